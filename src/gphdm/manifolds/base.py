@@ -117,6 +117,14 @@ class Manifold(abc.ABC):
             q = q.index_put(idx, self.half_chordal_sq_pointwise(x[idx[0]], z[idx[1]]))
         return q.clamp_min(0.0)
 
+    @abc.abstractmethod
+    def half_chordal_sq_vjp(self, g: torch.Tensor, x: torch.Tensor, z: torch.Tensor):
+        """Gradients (g-weighted) of the pairwise q(x, z) with respect to x and z, by matrix products."""
+
+    @abc.abstractmethod
+    def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
+        """q as a function of the geodesic distance (inverse of :meth:`dist_from_half_chordal_sq`)."""
+
     def _magnitude(self, x: torch.Tensor) -> torch.Tensor:
         return 1.0 + (x * x).sum(-1)
 

@@ -43,6 +43,13 @@ class Euclidean(Manifold):
     def half_chordal_sq_fast(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         return 0.5 * (x * x).sum(-1)[:, None] + 0.5 * (z * z).sum(-1)[None, :] - x @ z.T
 
+    def half_chordal_sq_vjp(self, g, x, z):
+        """q = |x - z|^2 / 2: dq/dx = x - z, dq/dz = z - x."""
+        return g.sum(1, keepdim=True) * x - g @ z, g.sum(0)[:, None] * z - g.T @ x
+
+    def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
+        return 0.5 * rho * rho
+
     def dist_from_half_chordal_sq(self, q: torch.Tensor) -> torch.Tensor:
         return safe_sqrt(2.0 * q)
 

@@ -68,8 +68,16 @@ class Lorentz(Manifold):
         return smooth + (exact - smooth).detach()
 
     def half_chordal_sq_fast(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        # q = -1 - <x, z>_L
-        return x[:, :1] @ z[:, :1].T - x[:, 1:] @ z[:, 1:].T - 1.0
+        # q = -1 - <x, z>_L, one matrix product
+        return -((x * self.metric_diag(x)) @ z.T) - 1.0
+
+    def half_chordal_sq_vjp(self, g, x, z):
+        """q = -1 - <x, z>_L: dq/dx = -G z, dq/dz = -G x."""
+        gdiag = self.metric_diag(x)
+        return -(g @ z) * gdiag, -(g.T @ x) * gdiag
+
+    def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
+        return 2.0 * torch.sinh(0.5 * rho) ** 2
 
     def dist_from_half_chordal_sq(self, q: torch.Tensor) -> torch.Tensor:
         return 2.0 * torch.asinh(safe_sqrt(0.5 * q))

@@ -1,0 +1,249 @@
+"""Radial profiles of the heat (squared-exponential) kernels, exact in every dimension.
+
+A stationary kernel on H^D or R^D is a function of the distance alone. Everything here is written in
+the variable q = cosh(rho) - 1 (hyperbolic; q = rho^2 / 2 in R^D), which is a smooth quadratic
+function of the points: the Gram matrix and its gradients never go through arccosh, so they are
+finite on the diagonal too.
+
+Heat kernels on H^D (Grigor'yan and Noguchi 1998; paper eqs. hyp_heat2, hyp_heat3; SPEC Sec. 3).
+With c = cosh(rho) and F(c) = exp(-arccosh(c)^2 / (2 l^2)), the recursion in dimension
+k_{D+2} ~ -(1/sinh rho) d/drho k_D is k_{D+2} ~ -d/dc k_D, so that
+
+    odd  D = 2m + 1:  k_D(c) ~ (-d/dc)^m F(c)                       (m = 0: H^1, m = 1: H^3)
+    even D = 2m + 2:  k_D(c) ~ 2 int_0^inf (-d/dc)^(m+1) F(c + w^2) dw  (m = 0: H^2)
+
+and each is normalized so that k(0) = 1. The derivatives (-d/dc)^j F = F (-1)^j j! e_j come from
+Taylor jets: the Taylor coefficients a_n of arccosh(c)^2 at c (from its series at c = 1, or from the
+ODE (c^2 - 1) y'' + c y' = 2 elsewhere), then e = exp-series of -a / (2 l^2) with F factored out, so
+no power of 1/sinh(rho) ever cancels. The even-dimensional integral is computed with Gauss-Legendre
+quadrature after the substitution s = rho + v^2 (smooth integrand, no singularity) on a small grid
+of rho nodes, and the residual r(t) = log k + t / (2 l^2), t = rho^2 (smooth, slowly varying), is
+interpolated by cubic Hermite splines in t with exact node derivatives. Gradients with respect to the
+lengthscale flow through the node values; with respect to the points through the spline.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import torch
+
+from gphdm.manifolds._safe import log_sinh
+
+_SERIES_TERMS = 40  # terms of the series of arccosh(1 + x)^2, used for x <= cosh(1) - 1
+_SERIES_RHO = 1.0
+
+
+@lru_cache(maxsize=None)
+def _acosh_sq_series() -> np.ndarray:
+    """b_n of arccosh(1 + x)^2 = sum_{n >= 1} b_n x^n, b_n = 2 (-1)^(n-1) 2^n / (n^2 C(2n, n))."""
+    b = np.zeros(_SERIES_TERMS + 1)
+    for n in range(1, _SERIES_TERMS + 1):
+        b[n] = 2.0 * (-1) ** (n - 1) * 2.0**n / (n * n * math.comb(2 * n, n))
+    return b
+
+
+@lru_cache(maxsize=None)
+def _reexpansion(order: int) -> np.ndarray:
+    """C[i, k] = b_{i+k} binom(i+k, k): a_k(x0) = sum_i C[i, k] x0^i (Taylor shift of the series)."""
+    b = _acosh_sq_series()
+    C = np.zeros((_SERIES_TERMS + 1, order + 1))
+    for k in range(order + 1):
+        for i in range(_SERIES_TERMS + 1 - k):
+            C[i, k] = b[i + k] * math.comb(i + k, k)
+    return C
+
+
+def acosh_sq_jet(rho: torch.Tensor, order: int) -> torch.Tensor:
+    """Taylor coefficients a_0..a_order of A(c) = arccosh(c)^2 around c = cosh(rho): [..., order + 1].
+
+    For rho < 1 the series at c = 1 is shifted to c (Horner; radius of convergence 2, no
+    cancellation); beyond, the ODE (c^2 - 1) A'' + c A' = 2 gives
+    a_{n+2} = (2 [n = 0] - c (n+1)(2n+1) a_{n+1} - n^2 a_n) / (sinh^2(rho) (n+2)(n+1)).
+    """
+    shape = rho.shape
+    rho = rho.reshape(-1)
+    out = torch.empty(rho.shape[0], order + 1, dtype=rho.dtype, device=rho.device)
+    near = rho < _SERIES_RHO
+    if near.any():
+        rn = rho[near]
+        x0 = (2.0 * torch.sinh(0.5 * rn) ** 2).unsqueeze(-1)
+        C = torch.as_tensor(_reexpansion(order), dtype=rho.dtype, device=rho.device)
+        acc = C[-1].expand(rn.shape[0], order + 1)
+        for i in range(_SERIES_TERMS - 1, -1, -1):
+            acc = acc * x0 + C[i]
+        out[near] = acc
+    far = ~near
+    if far.any():
+        rf = rho[far]
+        c = torch.cosh(rf)
+        s2 = torch.sinh(rf) ** 2
+        ode = [rf * rf, 2.0 * rf / torch.sinh(rf)]
+        for m in range(0, order - 1):
+            rhs = -c * (m + 1) * (2 * m + 1) * ode[m + 1] - m * m * ode[m]
+            if m == 0:
+                rhs = rhs + 2.0
+            ode.append(rhs / (s2 * (m + 2) * (m + 1)))
+        out[far] = torch.stack(ode[: order + 1], dim=-1)
+    return out.reshape(*shape, order + 1)
+
+
+def exp_jet(a: torch.Tensor, lengthscale: torch.Tensor, order: int) -> torch.Tensor:
+    """e_0..e_order with exp(-A(c0 + h) / (2 l^2)) = F(c0) sum_n e_n h^n (a: Taylor jet of A)."""
+    u = -a[..., 1:] / (2.0 * lengthscale**2)  # u_1..u_J
+    e = [torch.ones_like(a[..., 0])]
+    for n in range(1, order + 1):
+        acc = torch.zeros_like(e[0])
+        for k in range(1, n + 1):
+            acc = acc + k * u[..., k - 1] * e[n - k]
+        e.append(acc / n)
+    return torch.stack(e, dim=-1)
+
+
+def heat_derivative_ratio(rho: torch.Tensor, lengthscale: torch.Tensor, j: int) -> torch.Tensor:
+    """(-d/dc)^j F(c) / F(c) at c = cosh(rho), for j = 0..(last axis) — shape [..., j + 1]."""
+    e = exp_jet(acosh_sq_jet(rho, j), lengthscale, j)
+    signs = torch.as_tensor([(-1.0) ** i * math.factorial(i) for i in range(j + 1)], dtype=e.dtype, device=e.device)
+    return e * signs
+
+
+_GL_NODES = 96
+
+
+@lru_cache(maxsize=None)
+def _gauss_legendre01() -> tuple[np.ndarray, np.ndarray]:
+    x, w = np.polynomial.legendre.leggauss(_GL_NODES)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+class HeatProfile:
+    """log(k(rho) / k(0)) of the heat kernel on H^dim as a function of the distance rho.
+
+    ``log_profile(rho, sinh_rho, l)`` returns (log k, d log k / d rho) — vectorized, built from plain
+    torch operations (so differentiable in rho and l). H^1 and H^3 are closed forms; every other
+    dimension is the Gaussian exp(-rho^2 / 2l^2) times exp(r(rho)) with the smooth residual r
+    interpolated by a cubic Hermite spline in rho whose node values and slopes are exact.
+    """
+
+    def __init__(self, dim: int, grid_step: float = 0.02):
+        self.dim = int(dim)
+        self.odd = bool(self.dim % 2)
+        self.m = (self.dim - 1) // 2 if self.odd else (self.dim - 2) // 2
+        self.h = float(grid_step)
+        self.closed_form = self.dim in (1, 3)
+
+    # -- exact node values ------------------------------------------------------------------
+    def node_residual(self, rho: torch.Tensor, l: torch.Tensor):
+        """Residual r = log(k/k(0)) + rho^2/(2 l^2) and dr/drho at nodes rho (exact, differentiable in l)."""
+        m = self.m
+        if self.odd:
+            g = heat_derivative_ratio(rho, l, m + 1)  # [..., m+2]
+            g0 = heat_derivative_ratio(torch.zeros(1, dtype=rho.dtype, device=rho.device), l, m)[0, m]
+            ratio_val, ratio_next = g[..., m], g[..., m + 1]
+            log_norm = torch.log(ratio_val / g0)
+        else:
+            ratio_val, ratio_next, log_norm = self._even_integrals(rho, l)
+        # dk/dc = -k_next, c = cosh(rho): dr/drho = -(G_{j+1} / G_j) sinh(rho) + rho / l^2
+        drdrho = -(ratio_next / ratio_val) * torch.sinh(rho) + rho / l**2
+        return log_norm, drdrho
+
+    def _even_integrals(self, rho: torch.Tensor, l: torch.Tensor):
+        """I_j(rho) / F(rho) for j = m (value) and m + 1 (its c-derivative), and log(I_m / I_m(0))."""
+        m = self.m
+        rho_all = torch.cat([torch.zeros(1, dtype=rho.dtype, device=rho.device), rho])
+        t01, w01 = (torch.as_tensor(a, dtype=rho.dtype, device=rho.device) for a in _gauss_legendre01())
+        with torch.no_grad():
+            # upper limit: where (2 rho v^2 + v^4) / (2 l^2) + v^2 / 2 reaches 45 (integrand < e^-45)
+            bcoef = rho_all / l.detach() ** 2 + 0.5
+            vmax = torch.sqrt(90.0 / (bcoef + torch.sqrt(bcoef**2 + 90.0 / l.detach() ** 2)))
+        v = vmax[:, None] * t01[None, :]  # [R, Q]
+        wts = vmax[:, None] * w01[None, :]
+        r = rho_all[:, None]
+        v2 = v * v
+        s = r + v2
+        # 2 sinh(s) v / w, w = sqrt(2 sinh(rho + v^2/2) sinh(v^2/2)), in logs (no overflow)
+        log_jac = (
+            math.log(2.0)
+            + log_sinh(s)
+            + torch.log(v)
+            - 0.5 * (math.log(2.0) + log_sinh(r + 0.5 * v2) + log_sinh(0.5 * v2))
+        )
+        log_gauss = -(2.0 * r * v2 + v2 * v2) / (2.0 * l**2)
+        g = heat_derivative_ratio(s, l, m + 2)  # [R, Q, m+3]
+        base = wts * torch.exp(log_gauss + log_jac)
+        val = (base * g[..., m + 1]).sum(-1)
+        nxt = (base * g[..., m + 2]).sum(-1)
+        return val[1:], nxt[1:], torch.log(val[1:] / val[0])
+
+    # -- the spline -----------------------------------------------------------------------------
+    def coefficients(self, rho_max: float, l: torch.Tensor) -> torch.Tensor | None:
+        """Cubic coefficients [n, 4] of r on the intervals [j h, (j+1) h] covering [0, rho_max].
+
+        None for the closed forms (H^1, H^3). Beyond rho = 40 l + 2 the kernel is below 1e-300 and
+        the spline is held at its last value.
+        """
+        if self.closed_form:
+            return None
+        cap = float(l.detach().max()) * 40.0 + 2.0
+        top = min(max(float(rho_max), self.h), cap)
+        n = int(math.ceil(top / self.h)) + 1
+        nodes = torch.arange(n + 1, dtype=l.dtype, device=l.device) * self.h
+        r, d = self.node_residual(nodes, l)
+        d = d * self.h
+        r0, r1, d0, d1 = r[:-1], r[1:], d[:-1], d[1:]
+        return torch.stack([r0, d0, 3 * (r1 - r0) - 2 * d0 - d1, 2 * (r0 - r1) + d0 + d1], dim=-1)
+
+    def residual(self, rho: torch.Tensor, sinh_rho: torch.Tensor, l: torch.Tensor, coeffs):
+        """(r, dr/drho) at rho: closed form for H^1 / H^3, else the spline with ``coeffs``."""
+        if self.dim == 1:
+            z = torch.zeros_like(rho)
+            return z, z
+        if self.dim == 3:
+            # r = log(rho / sinh rho), r' = 1/rho - coth(rho); both written to be exact at rho = 0
+            tiny = 1e-300
+            r = torch.log((rho + tiny) / (sinh_rho + tiny))
+            c = torch.sqrt(1.0 + sinh_rho * sinh_rho)
+            small = rho < 1e-3
+            rs = torch.where(small, torch.ones_like(rho), rho)
+            dr = torch.where(small, -rho / 3.0 + rho**3 / 45.0, 1.0 / rs - c / torch.where(small, torch.ones_like(rho), sinh_rho))
+            return r, dr
+        n = coeffs.shape[0]
+        x = rho / self.h
+        j = x.detach().floor().clamp(0, n - 1)
+        sfrac = torch.minimum(x - j, torch.ones_like(x))
+        c = coeffs[j.long()]  # [..., 4]
+        r = c[..., 0] + sfrac * (c[..., 1] + sfrac * (c[..., 2] + sfrac * c[..., 3]))
+        dr = (c[..., 1] + sfrac * (2.0 * c[..., 2] + 3.0 * sfrac * c[..., 3])) / self.h
+        dr = torch.where(x - j <= 1.0, dr, torch.zeros_like(dr))
+        return r, dr
+
+    def dlogk_dq_at_zero(self, l: torch.Tensor) -> torch.Tensor:
+        """lim_{rho -> 0} (d log k / d rho) / sinh(rho) = d log k / dc at c = 1, exactly."""
+        zero = torch.zeros(1, dtype=l.dtype, device=l.device)
+        if self.odd:
+            g = heat_derivative_ratio(zero, l, self.m + 1)[0]
+            return -g[self.m + 1] / g[self.m]
+        val, nxt, _ = self._even_integrals(zero, l)
+        return -nxt[0] / val[0]
+
+
+class RBFProfile:
+    """The Euclidean squared exponential exp(-rho^2 / (2 l^2)): zero residual, no spline."""
+
+    closed_form = True
+
+    def __init__(self, dim: int):
+        self.dim = int(dim)
+
+    def coefficients(self, rho_max, l):
+        return None
+
+    def residual(self, rho, sinh_rho, l, coeffs):
+        z = torch.zeros_like(rho)
+        return z, z
+
+    def dlogk_dq_at_zero(self, l):
+        """d log k / dq at q = 0 (q = rho^2 / 2)."""
+        return -1.0 / l**2
