@@ -1,0 +1,377 @@
+"""GPLVM, GPDM, GPHLVM and GPHDM behind one class (paper Sec. II-III, SPEC Sec. 4).
+
+Two switches give the four models of the paper's Table I:
+
+=============  ==============  ============
+geometry       dynamics=False  dynamics=True
+=============  ==============  ============
+"euclidean"    GPLVM           GPDM
+"hyperbolic"   GPHLVM          GPHDM
+=============  ==============  ============
+
+The MAP objective (eq. gphdm-loss) is
+    beta1 log p(Y | X) + beta2 log p(X) - beta3 stress(X) + log-priors(theta),
+divided by the number of samples N (as the authors' code does). Without dynamics, log p(X) is the
+wrapped-Gaussian prior N_H(x_n; mu0, I) of every point.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from gphdm.errors import GPHDMError
+from gphdm.kernels import make_kernel
+from gphdm.manifolds import Lorentz, make_manifold
+from gphdm.models import priors
+from gphdm.models.dynamics import dynamics_conditional, dynamics_log_prior, local_steps, step_indices
+from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood, with_noise
+from gphdm.models.stress import anchors, graph_distance_matrix, stress
+from gphdm.distributions import standard_wrapped_log_prob
+
+MODEL_NAMES = {("euclidean", False): "GPLVM", ("euclidean", True): "GPDM",
+               ("hyperbolic", False): "GPHLVM", ("hyperbolic", True): "GPHDM"}
+
+
+def _check_positive(value, name, allow_zero=False):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise GPHDMError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise GPHDMError(f"{name} must be {'non-negative' if allow_zero else 'positive'} and finite, got {value!r}")
+    return v
+
+
+class GPHDM(nn.Module):
+    """A Gaussian-process latent variable model with optional dynamics on a hyperbolic or flat latent space.
+
+    Parameters
+    ----------
+    latent_dim : int
+        D, the latent dimension (points have D + 1 Lorentz coordinates in the hyperbolic case).
+    geometry : "hyperbolic" or "euclidean"
+    dynamics : bool
+        Use the (hyperbolic) dynamics prior (GPDM / GPHDM) instead of an i.i.d. latent prior.
+    back_constraints : bool
+        Latents as a kernel map of the data, x_t = Exp_mu0((0, sum_m w_m k(y_t, y_m))) (eq. backconstraints).
+    likelihood_weight, dynamics_weight, stress_weight : float
+        beta1, beta2, beta3 of eq. gphdm-loss. ``stress_weight=None`` means 60 N (the ratio 5500 / 94 of
+        the authors' GPHLVM experiment, per sample).
+    graph_radius : float or None
+        Rescale the taxonomy distances so that the largest equals this (None keeps them).
+    device : torch device for every tensor of the model (default cpu).
+    """
+
+    def __init__(self, latent_dim: int, geometry: str = "hyperbolic", dynamics: bool = True,
+                 back_constraints: bool = False, likelihood_weight: float = 1.0, dynamics_weight: float = 1.0,
+                 stress_weight: float | None = None, graph_radius: float | None = 5.0,
+                 back_constraint_lengthscale: float | None = None, device="cpu"):
+        super().__init__()
+        if isinstance(latent_dim, bool) or not isinstance(latent_dim, (int, np.integer)) or latent_dim < 1:
+            raise GPHDMError(f"latent_dim must be an integer >= 1, got {latent_dim!r}")
+        self.config = {
+            "latent_dim": int(latent_dim), "geometry": str(geometry), "dynamics": bool(dynamics),
+            "back_constraints": bool(back_constraints),
+            "likelihood_weight": _check_positive(likelihood_weight, "likelihood_weight", allow_zero=True),
+            "dynamics_weight": _check_positive(dynamics_weight, "dynamics_weight", allow_zero=True),
+            "stress_weight": None if stress_weight is None else _check_positive(stress_weight, "stress_weight", allow_zero=True),
+            "graph_radius": None if graph_radius is None else _check_positive(graph_radius, "graph_radius"),
+            "back_constraint_lengthscale": None if back_constraint_lengthscale is None
+            else _check_positive(back_constraint_lengthscale, "back_constraint_lengthscale"),
+        }
+        self.manifold = make_manifold(geometry, int(latent_dim))
+        self.device = torch.device(device)
+        self.kernel_y = make_kernel(self.manifold)
+        self.raw_noise_y = nn.Parameter(torch.tensor(math.log(1e-2), dtype=torch.float64))
+        if dynamics:
+            self.kernel_x = make_kernel(self.manifold)
+            self.raw_noise_x = nn.Parameter(torch.full((int(latent_dim),), math.log(1e-2), dtype=torch.float64))
+        self.dataset = None
+        self.fitted_iterations = 0
+        self.history: list[dict] = []
+        self._cache = None
+        self.to(self.device)
+
+    # -- identity ---------------------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        c = self.config
+        return MODEL_NAMES[(c["geometry"], c["dynamics"])] + (" (back-constrained)" if c["back_constraints"] else "")
+
+    @property
+    def geometry(self) -> str:
+        return self.config["geometry"]
+
+    @property
+    def latent_dim(self) -> int:
+        return self.config["latent_dim"]
+
+    @property
+    def dynamics(self) -> bool:
+        return self.config["dynamics"]
+
+    def __repr__(self) -> str:
+        state = f"fitted {self.fitted_iterations} iterations on {self.n_points} points" if self.dataset is not None else "not fitted"
+        return f"<{self.name} {self.geometry} D={self.latent_dim}: {state}>"
+
+    # -- data -------------------------------------------------------------------------------------
+    @property
+    def n_points(self) -> int:
+        return 0 if self.dataset is None else int(self.Y.shape[0])
+
+    def setup(self, dataset, seed: int = 0) -> "GPHDM":
+        """Attach the data and initialize latents and hyperparameters (paper Sec. V-A)."""
+        from gphdm.models.init import embed_nodes, initial_latents
+
+        gen = torch.Generator().manual_seed(int(seed))
+        self.attach(dataset)
+        lengths, nodes = self.lengths, self.anchor_nodes
+        src, dst = self.step_src, self.step_dst
+        N = self.Y.shape[0]
+        # initialization: stress embedding of the anchored nodes, geodesics in between
+        unique = sorted(set(nodes), key=nodes.index)
+        Dg = graph_distance_matrix(dataset.taxonomy, unique, self.config["graph_radius"])
+        root = unique.index(dataset.taxonomy.root) if dataset.taxonomy.root in unique else None
+        pos = embed_nodes(self.manifold, Dg, root, generator=gen)
+        X0 = initial_latents(self.manifold, {n: pos[i] for i, n in enumerate(unique)}, lengths,
+                             self.start_nodes, self.end_nodes, generator=gen).to(self.device)
+        self._init_latent_parameters(X0)
+        # hyperparameters from the data scale
+        var_y = float(self.Y.var(0).mean()) if N > 1 else 1.0
+        self.kernel_y.outputscale = var_y
+        self.kernel_y.lengthscale = 1.0
+        with torch.no_grad():
+            self.raw_noise_y.fill_(math.log(1e-2 * var_y))
+        self.prior_locs = {"outputscale_y": math.log(var_y), "noise_y": math.log(1e-2 * var_y)}
+        if self.dynamics:
+            with torch.no_grad():
+                steps = local_steps(self.manifold, X0[src], X0[dst])
+                var_x = float((steps * steps).mean()) + 1e-12
+            self.kernel_x.outputscale = var_x
+            self.kernel_x.lengthscale = 1.0
+            with torch.no_grad():
+                self.raw_noise_x.fill_(math.log(0.1 * var_x))
+            self.prior_locs.update(outputscale_x=math.log(var_x), noise_x=math.log(0.1 * var_x))
+        self.stress_weight = self.config["stress_weight"] if self.config["stress_weight"] is not None else 60.0 * N
+        self._cache = None
+        return self
+
+    def attach(self, dataset) -> None:
+        """Store the data and everything derived from it (no initialization)."""
+        lengths = [int(t.shape[0]) for t in dataset.trajectories]
+        if self.dynamics:
+            short = [i for i, T in enumerate(lengths) if T < 2]
+            if short:
+                raise GPHDMError(
+                    f"the dynamics prior needs trajectories of at least 2 samples; trajectory {short[0]} "
+                    f"has {lengths[short[0]]} (use dynamics=False for static poses)"
+                )
+        dev, f64 = self.device, torch.float64
+        self.dataset = dataset
+        self.lengths = lengths
+        self.start_nodes, self.end_nodes = list(dataset.start_nodes), list(dataset.end_nodes)
+        Yraw = torch.cat([torch.as_tensor(t, dtype=f64) for t in dataset.trajectories]).to(dev)
+        self.register_buffer("y_mean", Yraw.mean(0))
+        self.register_buffer("Y", Yraw - self.y_mean)
+        idx, nodes = anchors(lengths, self.start_nodes, self.end_nodes)
+        self.anchor_nodes = nodes
+        self.register_buffer("anchor_index", torch.as_tensor(idx, device=dev))
+        self.register_buffer("graph_dist", torch.as_tensor(
+            graph_distance_matrix(dataset.taxonomy, nodes, self.config["graph_radius"]), dtype=f64, device=dev))
+        src, dst, first = step_indices(lengths)
+        self.register_buffer("step_src", src.to(dev))
+        self.register_buffer("step_dst", dst.to(dev))
+        self.register_buffer("step_first", first.to(dev))
+        self._cache = None
+
+    @property
+    def prior_outputscale_y(self):
+        return priors.LogNormalPrior(self.prior_locs["outputscale_y"], 2.0)
+
+    @property
+    def prior_noise_y(self):
+        return priors.LogNormalPrior(self.prior_locs["noise_y"], 2.0)
+
+    @property
+    def prior_outputscale_x(self):
+        return priors.LogNormalPrior(self.prior_locs["outputscale_x"], 2.0)
+
+    @property
+    def prior_noise_x(self):
+        return priors.LogNormalPrior(self.prior_locs["noise_x"], 2.0)
+
+    def _init_latent_parameters(self, X0: torch.Tensor) -> None:
+        import geoopt
+
+        if self.config["back_constraints"]:
+            Yc = self.Y
+            with torch.no_grad():
+                d2 = torch.cdist(Yc, Yc) ** 2
+                ls = self.config["back_constraint_lengthscale"]
+                if ls is None:
+                    ls = float(torch.sqrt(0.5 * d2[d2 > 0].median())) if (d2 > 0).any() else 1.0
+                self.bc_lengthscale = ls
+                Kbc = torch.exp(-d2 / (2 * ls * ls))
+                o = self.manifold.origin(X0.shape[0], dtype=X0.dtype, device=X0.device)
+                target = self.manifold.to_local(o, self.manifold.log(o, X0))
+                W = torch.linalg.solve(Kbc + 1e-6 * torch.eye(Kbc.shape[0], dtype=Kbc.dtype, device=Kbc.device), target)
+            self.register_buffer("bc_kernel", Kbc)
+            self.bc_weights = nn.Parameter(W)
+        else:
+            geo = geoopt.Lorentz() if isinstance(self.manifold, Lorentz) else geoopt.Euclidean(ndim=1)
+            self.latent = geoopt.ManifoldParameter(X0.clone(), manifold=geo)
+
+    def _require_fitted(self):
+        if self.dataset is None:
+            raise GPHDMError("the model has no data yet: call fit(dataset) (or gphdm.load a trained model) first")
+
+    # -- latents ------------------------------------------------------------------------------------
+    def latent_matrix(self) -> torch.Tensor:
+        """The stacked latent points X [N, A] (a function of the weights when back-constrained)."""
+        self._require_fitted()
+        if self.config["back_constraints"]:
+            xc = self.bc_kernel @ self.bc_weights
+            o = self.manifold.origin(xc.shape[0], dtype=xc.dtype, device=xc.device)
+            return self.manifold.exp(o, self.manifold.from_local(o, xc))
+        return self.latent
+
+    @property
+    def latents(self) -> list[torch.Tensor]:
+        """One [T_i, A] tensor of latent points per training trajectory (detached)."""
+        X = self.latent_matrix().detach()
+        return list(torch.split(X, self.lengths))
+
+    @property
+    def noise_y(self) -> torch.Tensor:
+        return self.raw_noise_y.exp()
+
+    @property
+    def noise_x(self) -> torch.Tensor:
+        return self.raw_noise_x.exp()
+
+    # -- objective ----------------------------------------------------------------------------------
+    def objective_terms(self) -> dict:
+        """Every term of the MAP objective (unweighted) and 'objective', the weighted total / N."""
+        X = self.latent_matrix()
+        N = X.shape[0]
+        c = self.config
+        terms = {}
+        Ky = with_noise(self.kernel_y(X), self.noise_y)
+        terms["loglik"] = gaussian_log_likelihood(Ky, self.Y, "likelihood kernel matrix")
+        if self.dynamics:
+            dyn = dynamics_log_prior(self.manifold, self.kernel_x, self.noise_x, X, self.step_src, self.step_dst, self.step_first)
+            terms["log_prior_x"] = dyn["first"] + dyn["gp"] + dyn["volume"]
+        else:
+            terms["log_prior_x"] = standard_wrapped_log_prob(self.manifold, X).sum()
+        terms["stress"] = stress(self.manifold, X[self.anchor_index], self.graph_dist)
+        lp = priors.LENGTHSCALE.log_prob(self.kernel_y.raw_lengthscale) + self.prior_outputscale_y.log_prob(
+            self.kernel_y.raw_outputscale) + self.prior_noise_y.log_prob(self.raw_noise_y)
+        if self.dynamics:
+            lp = lp + priors.LENGTHSCALE.log_prob(self.kernel_x.raw_lengthscale) + self.prior_outputscale_x.log_prob(
+                self.kernel_x.raw_outputscale) + self.prior_noise_x.log_prob(self.raw_noise_x)
+        terms["log_prior_theta"] = lp
+        total = (c["likelihood_weight"] * terms["loglik"] + c["dynamics_weight"] * terms["log_prior_x"]
+                 - self.stress_weight * terms["stress"] + lp)
+        terms["objective"] = total / N
+        return terms
+
+    def loss(self) -> torch.Tensor:
+        """The negated objective, to minimize."""
+        return -self.objective_terms()["objective"]
+
+    # -- training ----------------------------------------------------------------------------------
+    def fit(self, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 0.05, **kwargs) -> "GPHDM":
+        """MAP training with Riemannian Adam; see :func:`gphdm.training.fit` for every option."""
+        from gphdm.training import fit
+
+        return fit(self, dataset, iterations=iterations, seed=seed, lr=lr, **kwargs)
+
+    # -- prediction --------------------------------------------------------------------------------
+    def invalidate(self) -> None:
+        """Forget cached factorizations (call after changing parameters by hand)."""
+        self._cache = None
+
+    def posterior_cache(self) -> dict:
+        """Cholesky factors and weights of the trained GPs, computed once (no grad)."""
+        self._require_fitted()
+        if self._cache is None:
+            with torch.no_grad():
+                X = self.latent_matrix().detach().clone()
+                L, _ = cholesky_with_jitter(with_noise(self.kernel_y(X), self.noise_y), "likelihood kernel matrix")
+                cache = {"X": X, "L": L, "alpha": torch.cholesky_solve(self.Y, L)}
+                if self.dynamics:
+                    X_in = X[self.step_src]
+                    steps = local_steps(self.manifold, X_in, X[self.step_dst])
+                    Kx = self.kernel_x(X_in)
+                    cache["X_in"], cache["steps"] = X_in, steps
+                    cache["dyn_L"] = [cholesky_with_jitter(with_noise(Kx, self.noise_x[d]), "dynamics kernel matrix")[0]
+                                      for d in range(self.latent_dim)]
+            self._cache = cache
+        return self._cache
+
+    def check_latent_points(self, X, name: str = "X") -> torch.Tensor:
+        """Validate latent points given by a user (shape, finiteness, on the manifold)."""
+        X = torch.as_tensor(X)
+        X = self.manifold.check_points(X.to(dtype=torch.float64, device=self.device), name)
+        return X
+
+    def predict(self, X, include_noise: bool = False):
+        """GP posterior mean [M, Dy] (data mean added back) and variance [M] of y at latent points X [M, A]."""
+        cache = self.posterior_cache()
+        X = self.check_latent_points(X)
+        squeeze = X.dim() == 1
+        X = X.reshape(-1, X.shape[-1])
+        with torch.no_grad():
+            ks = self.kernel_y(X, cache["X"])
+            mean = ks @ cache["alpha"] + self.y_mean
+            v = torch.linalg.solve_triangular(cache["L"], ks.T, upper=False)
+            var = (self.kernel_y.diag(X) - (v * v).sum(0)).clamp_min(0.0)
+            if include_noise:
+                var = var + self.noise_y
+        return (mean[0], var[0]) if squeeze else (mean, var)
+
+    def predict_differentiable(self, X: torch.Tensor):
+        """Posterior mean (centered) and variance of y at X, differentiable in X (for generation)."""
+        cache = self.posterior_cache()
+        ks = self.kernel_y(X, cache["X"])
+        mean = ks @ cache["alpha"]
+        v = torch.linalg.solve_triangular(cache["L"], ks.T, upper=False)
+        return mean, (self.kernel_y.diag(X) - (v * v).sum(0)).clamp_min(0.0)
+
+    def dynamics_step(self, x, differentiable: bool = False):
+        """Conditional mean m~* [M, D] and variance [M, D] of the next local step at x [M, A]."""
+        if not self.dynamics:
+            raise GPHDMError(f"{self.name} has no dynamics prior: train with dynamics=True to predict steps")
+        cache = self.posterior_cache()
+        if not differentiable:
+            x = self.check_latent_points(x, "x")
+        x = x.reshape(-1, x.shape[-1])
+        ctx = torch.enable_grad() if differentiable else torch.no_grad()
+        with ctx:
+            return dynamics_conditional(self.manifold, self.kernel_x, self.noise_x, cache["X_in"], cache["steps"],
+                                        cache["dyn_L"], x)
+
+    # -- generation --------------------------------------------------------------------------------
+    def class_point(self, node: str) -> torch.Tensor:
+        """The mean latent point (Frechet mean) of the anchored points of a taxonomy class."""
+        from gphdm.generation.endpoints import class_point
+
+        return class_point(self, node)
+
+    def generate(self, method: str, start, goal=None, steps: int = 50, **kwargs):
+        """A new motion: method in {"mean", "conditional", "pullback", "geodesic"} (paper Sec. IV)."""
+        from gphdm.generation import generate
+
+        return generate(self, method, start, goal=goal, steps=steps, **kwargs)
+
+    # -- files -----------------------------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write the model (configuration, parameters, data, taxonomy) to ``path`` atomically."""
+        from gphdm.models.serialization import save
+
+        save(self, path)

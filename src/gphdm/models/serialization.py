@@ -1,0 +1,190 @@
+"""Model files: a versioned, pickle-free format, written atomically (SPEC Sec. 8, issue 'Reliability').
+
+A file is ``torch.save`` of plain containers of tensors, strings and numbers, read back with
+``torch.load(weights_only=True)``, which refuses anything that would execute code. It holds the
+configuration, every parameter and buffer, the training data (raw trajectories, nodes, joint names)
+and the taxonomy's edges: all that predicting and generating need.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+from gphdm.errors import GPHDMError, ModelFileError
+
+FORMAT = "gphdm-model"
+CHECKPOINT = "gphdm-checkpoint"
+VERSION = 1
+
+
+def atomic_write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    if path.exists() and path.is_dir():
+        raise GPHDMError(f"cannot write {path}: it is a folder")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def _payload(model, kind: str) -> dict:
+    if model.dataset is None:
+        raise GPHDMError("cannot save a model that has not been fitted (no data attached)")
+    ds = model.dataset
+    meta = {
+        "name": model.name,
+        "config": model.config,
+        "lengths": model.lengths,
+        "start_nodes": model.start_nodes,
+        "end_nodes": model.end_nodes,
+        "joint_names": list(ds.joint_names),
+        "dataset_name": getattr(ds, "name", "dataset"),
+        "taxonomy_edges": [list(e) for e in ds.taxonomy.edges],
+        "fitted_iterations": int(model.fitted_iterations),
+        "stress_weight": float(model.stress_weight),
+        "prior_locs": model.prior_locs,
+        "bc_lengthscale": getattr(model, "bc_lengthscale", None),
+        "gphdm_version": __import__("gphdm").__version__,
+    }
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    return {"format": kind, "version": VERSION, "meta": json.dumps(meta), "state": state,
+            "data": torch.cat([torch.as_tensor(t, dtype=torch.float64) for t in ds.trajectories]).cpu(),
+            "history": json.dumps(model.history[-2000:])}
+
+
+def _serialize(payload: dict) -> bytes:
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return buf.getvalue()
+
+
+def save(model, path) -> Path:
+    """Save a fitted model to ``path`` (any suffix; ``.pt`` is customary), atomically."""
+    atomic_write_bytes(path, _serialize(_payload(model, FORMAT)))
+    return Path(path)
+
+
+def save_checkpoint(model, optimizer, path, lr: float) -> Path:
+    """A training checkpoint: the model plus optimizer state and learning rate."""
+    payload = _payload(model, CHECKPOINT)
+    payload["optimizer"] = optimizer.state_dict()
+    payload["lr"] = float(lr)
+    atomic_write_bytes(path, _serialize(payload))
+    return Path(path)
+
+
+def _read(path, kinds) -> dict:
+    path = Path(path)
+    if not path.exists():
+        raise ModelFileError(f"model file not found: {path}")
+    if path.is_dir():
+        raise ModelFileError(f"{path} is a folder, not a model file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated zip, foreign file, pickled objects refused by weights_only
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelFileError(f"{path} is not a readable gphdm model file (truncated, corrupt or foreign): {first[:200]}") from None
+    if not isinstance(payload, dict) or payload.get("format") not in (FORMAT, CHECKPOINT):
+        raise ModelFileError(f"{path} is not a gphdm model file (no '{FORMAT}' format tag)")
+    if payload["format"] not in kinds:
+        raise ModelFileError(f"{path} is a {payload['format']} file, expected {' or '.join(kinds)}")
+    version = payload.get("version")
+    if not isinstance(version, int):
+        raise ModelFileError(f"{path}: missing or invalid format version")
+    if version > VERSION:
+        raise ModelFileError(f"{path} was written by a newer gphdm (format version {version}; this one reads up to {VERSION})")
+    for key in ("meta", "state", "data"):
+        if key not in payload:
+            raise ModelFileError(f"{path} is incomplete: missing '{key}'")
+    try:
+        payload["meta"] = json.loads(payload["meta"])
+    except (TypeError, ValueError):
+        raise ModelFileError(f"{path}: the metadata block is corrupt") from None
+    return payload
+
+
+def _build(payload, path):
+    from gphdm.datasets import Dataset
+    from gphdm.models.gphdm import GPHDM
+    from gphdm.taxonomy import Taxonomy
+
+    meta = payload["meta"]
+    try:
+        cfg = meta["config"]
+        model = GPHDM(**cfg)
+        taxonomy = Taxonomy.from_edges([tuple(e) for e in meta["taxonomy_edges"]], source=str(path))
+        data = payload["data"]
+        lengths = [int(t) for t in meta["lengths"]]
+        if not isinstance(data, torch.Tensor) or data.dim() != 2 or sum(lengths) != data.shape[0]:
+            raise ModelFileError(f"{path}: the stored data do not match the stored trajectory lengths")
+        trajectories = list(torch.split(data.to(torch.float64), lengths))
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ds = Dataset(trajectories, meta["start_nodes"], meta["end_nodes"], taxonomy, meta["joint_names"],
+                         name=meta.get("dataset_name", "dataset"), min_length=1)
+        model.attach(ds)
+        model.prior_locs = dict(meta["prior_locs"])
+        model.stress_weight = float(meta["stress_weight"])
+        placeholder = model.manifold.origin(data.shape[0])
+        if cfg["back_constraints"] and meta.get("bc_lengthscale") is not None:
+            model.config = dict(cfg, back_constraint_lengthscale=float(meta["bc_lengthscale"]))
+        model._init_latent_parameters(placeholder)
+        model.config = cfg
+        model.load_state_dict(payload["state"], strict=True)
+        model.fitted_iterations = int(meta["fitted_iterations"])
+        model.history = json.loads(payload.get("history", "[]"))
+    except ModelFileError:
+        raise
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise ModelFileError(f"{path}: inconsistent model file ({type(exc).__name__}: {str(exc)[:200]})") from None
+    if model.geometry == "hyperbolic" and not model.config["back_constraints"]:
+        viol = model.manifold.constraint_violation(model.latent.detach()).max()
+        if not torch.isfinite(viol) or viol > 1e-6:
+            raise ModelFileError(f"{path}: the stored latent points are off the hyperbolic manifold (corrupt file)")
+    for name, p in model.named_parameters():
+        if not torch.isfinite(p).all():
+            raise ModelFileError(f"{path}: parameter {name} has non-finite values (corrupt file)")
+    return model
+
+
+def load(path):
+    """Load a model saved by :meth:`GPHDM.save` (or a training checkpoint)."""
+    payload = _read(path, (FORMAT, CHECKPOINT))
+    return _build(payload, path)
+
+
+def load_checkpoint(model, path):
+    """Restore ``model`` in place from a checkpoint; returns (optimizer state, learning rate)."""
+    payload = _read(path, (CHECKPOINT,))
+    loaded = _build(payload, path)
+    if loaded.config != model.config:
+        raise GPHDMError(f"{path} holds a {loaded.name} with configuration {loaded.config}, not this model's {model.config}")
+    model.attach(loaded.dataset)
+    model.prior_locs = loaded.prior_locs
+    model.stress_weight = loaded.stress_weight
+    if model.config["back_constraints"]:
+        model.bc_lengthscale = loaded.bc_lengthscale
+    model._init_latent_parameters(loaded.manifold.origin(loaded.n_points))
+    model.load_state_dict(loaded.state_dict(), strict=True)
+    model.fitted_iterations = loaded.fitted_iterations
+    model.history = loaded.history
+    return payload["optimizer"], float(payload["lr"])
