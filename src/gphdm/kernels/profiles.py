@@ -17,9 +17,10 @@ Taylor jets: the Taylor coefficients a_n of arccosh(c)^2 at c (from its series a
 ODE (c^2 - 1) y'' + c y' = 2 elsewhere), then e = exp-series of -a / (2 l^2) with F factored out, so
 no power of 1/sinh(rho) ever cancels. The even-dimensional integral is computed with Gauss-Legendre
 quadrature after the substitution s = rho + v^2 (smooth integrand, no singularity) on a small grid
-of rho nodes, and the residual r(t) = log k + t / (2 l^2), t = rho^2 (smooth, slowly varying), is
-interpolated by cubic Hermite splines in t with exact node derivatives. Gradients with respect to the
-lengthscale flow through the node values; with respect to the points through the spline.
+of rho nodes, and the residual r(rho) = log k + rho^2 / (2 l^2) (smooth, slowly varying) is
+interpolated by a quintic Hermite spline in rho with exact node values, slopes and curvatures.
+Gradients with respect to the lengthscale flow through the node values; with respect to the points
+through the spline.
 """
 
 from __future__ import annotations
@@ -109,7 +110,7 @@ def heat_derivative_ratio(rho: torch.Tensor, lengthscale: torch.Tensor, j: int) 
     return e * signs
 
 
-_GL_NODES = 96
+_GL_NODES = 48
 
 
 @lru_cache(maxsize=None)
@@ -124,33 +125,40 @@ class HeatProfile:
     ``log_profile(rho, sinh_rho, l)`` returns (log k, d log k / d rho) — vectorized, built from plain
     torch operations (so differentiable in rho and l). H^1 and H^3 are closed forms; every other
     dimension is the Gaussian exp(-rho^2 / 2l^2) times exp(r(rho)) with the smooth residual r
-    interpolated by a cubic Hermite spline in rho whose node values and slopes are exact.
+    interpolated by a quintic Hermite spline in rho whose node values, slopes and curvatures are exact.
     """
 
-    def __init__(self, dim: int, grid_step: float = 0.02):
+    def __init__(self, dim: int, grid_step: float = 0.1):
         self.dim = int(dim)
         self.odd = bool(self.dim % 2)
         self.m = (self.dim - 1) // 2 if self.odd else (self.dim - 2) // 2
         self.h = float(grid_step)
         self.closed_form = self.dim in (1, 3)
+        self.n_coefficients = 6
 
     # -- exact node values ------------------------------------------------------------------
     def node_residual(self, rho: torch.Tensor, l: torch.Tensor):
-        """Residual r = log(k/k(0)) + rho^2/(2 l^2) and dr/drho at nodes rho (exact, differentiable in l)."""
+        """r = log(k/k(0)) + rho^2/(2 l^2), dr/drho and d2r/drho2 at nodes rho (exact, differentiable in l).
+
+        With g_j = (-d/dc)^j of the profile and R1 = g_{j+1}/g_j, R2 = g_{j+2}/g_j (c = cosh rho):
+        (log k)' = -sinh(rho) R1 and (log k)'' = -cosh(rho) R1 + sinh^2(rho) (R2 - R1^2).
+        """
         m = self.m
         if self.odd:
-            g = heat_derivative_ratio(rho, l, m + 1)  # [..., m+2]
+            g = heat_derivative_ratio(rho, l, m + 2)  # [..., m+3]
             g0 = heat_derivative_ratio(torch.zeros(1, dtype=rho.dtype, device=rho.device), l, m)[0, m]
-            ratio_val, ratio_next = g[..., m], g[..., m + 1]
-            log_norm = torch.log(ratio_val / g0)
+            val, nxt, nxt2 = g[..., m], g[..., m + 1], g[..., m + 2]
+            log_norm = torch.log(val / g0)
         else:
-            ratio_val, ratio_next, log_norm = self._even_integrals(rho, l)
-        # dk/dc = -k_next, c = cosh(rho): dr/drho = -(G_{j+1} / G_j) sinh(rho) + rho / l^2
-        drdrho = -(ratio_next / ratio_val) * torch.sinh(rho) + rho / l**2
-        return log_norm, drdrho
+            val, nxt, nxt2, log_norm = self._even_integrals(rho, l)
+        R1, R2 = nxt / val, nxt2 / val
+        sh = torch.sinh(rho)
+        d1 = -sh * R1 + rho / l**2
+        d2 = -torch.cosh(rho) * R1 + sh * sh * (R2 - R1 * R1) + 1.0 / l**2
+        return log_norm, d1, d2
 
     def _even_integrals(self, rho: torch.Tensor, l: torch.Tensor):
-        """I_j(rho) / F(rho) for j = m (value) and m + 1 (its c-derivative), and log(I_m / I_m(0))."""
+        """I_j(rho) / F(rho) for j = m, m + 1, m + 2 (value and c-derivatives) and log(I_m / I_m(0))."""
         m = self.m
         rho_all = torch.cat([torch.zeros(1, dtype=rho.dtype, device=rho.device), rho])
         t01, w01 = (torch.as_tensor(a, dtype=rho.dtype, device=rho.device) for a in _gauss_legendre01())
@@ -171,18 +179,20 @@ class HeatProfile:
             - 0.5 * (math.log(2.0) + log_sinh(r + 0.5 * v2) + log_sinh(0.5 * v2))
         )
         log_gauss = -(2.0 * r * v2 + v2 * v2) / (2.0 * l**2)
-        g = heat_derivative_ratio(s, l, m + 2)  # [R, Q, m+3]
+        g = heat_derivative_ratio(s, l, m + 3)  # [R, Q, m+4]
         base = wts * torch.exp(log_gauss + log_jac)
         val = (base * g[..., m + 1]).sum(-1)
         nxt = (base * g[..., m + 2]).sum(-1)
-        return val[1:], nxt[1:], torch.log(val[1:] / val[0])
+        nxt2 = (base * g[..., m + 3]).sum(-1)
+        return val[1:], nxt[1:], nxt2[1:], torch.log(val[1:] / val[0])
 
     # -- the spline -----------------------------------------------------------------------------
     def coefficients(self, rho_max: float, l: torch.Tensor) -> torch.Tensor | None:
-        """Cubic coefficients [n, 4] of r on the intervals [j h, (j+1) h] covering [0, rho_max].
+        """Quintic Hermite coefficients [n, 6] of r on the intervals [j h, (j+1) h] covering [0, rho_max].
 
-        None for the closed forms (H^1, H^3). Beyond rho = 40 l + 2 the kernel is below 1e-300 and
-        the spline is held at its last value.
+        Node values, slopes and curvatures are exact, so the interpolation error is O(h^6) (about 1e-11
+        at the default h). None for the closed forms (H^1, H^3). Beyond rho = 40 l + 2 the kernel is
+        below 1e-300 and the spline is held at its last value.
         """
         if self.closed_form:
             return None
@@ -190,10 +200,15 @@ class HeatProfile:
         top = min(max(float(rho_max), self.h), cap)
         n = int(math.ceil(top / self.h)) + 1
         nodes = torch.arange(n + 1, dtype=l.dtype, device=l.device) * self.h
-        r, d = self.node_residual(nodes, l)
-        d = d * self.h
-        r0, r1, d0, d1 = r[:-1], r[1:], d[:-1], d[1:]
-        return torch.stack([r0, d0, 3 * (r1 - r0) - 2 * d0 - d1, 2 * (r0 - r1) + d0 + d1], dim=-1)
+        r, d1, d2 = self.node_residual(nodes, l)
+        v, a = d1 * self.h, d2 * self.h * self.h
+        p0, p1, v0, v1, a0, a1 = r[:-1], r[1:], v[:-1], v[1:], a[:-1], a[1:]
+        return torch.stack([
+            p0, v0, 0.5 * a0,
+            -10 * p0 - 6 * v0 - 1.5 * a0 + 0.5 * a1 - 4 * v1 + 10 * p1,
+            15 * p0 + 8 * v0 + 1.5 * a0 - a1 + 7 * v1 - 15 * p1,
+            -6 * p0 - 3 * v0 - 0.5 * a0 + 0.5 * a1 - 3 * v1 + 6 * p1,
+        ], dim=-1)
 
     def residual(self, rho: torch.Tensor, sinh_rho: torch.Tensor, l: torch.Tensor, coeffs):
         """(r, dr/drho) at rho: closed form for H^1 / H^3, else the spline with ``coeffs``."""
@@ -213,10 +228,15 @@ class HeatProfile:
         x = rho / self.h
         j = x.detach().floor().clamp(0, n - 1)
         sfrac = torch.minimum(x - j, torch.ones_like(x))
-        c = coeffs[j.long()]  # [..., 4]
-        r = c[..., 0] + sfrac * (c[..., 1] + sfrac * (c[..., 2] + sfrac * c[..., 3]))
-        dr = (c[..., 1] + sfrac * (2.0 * c[..., 2] + 3.0 * sfrac * c[..., 3])) / self.h
-        dr = torch.where(x - j <= 1.0, dr, torch.zeros_like(dr))
+        jl = j.long()
+        c = [coeffs[:, i][jl] for i in range(coeffs.shape[1])]
+        r = c[-1]
+        dr = c[-1] * (len(c) - 1)
+        for i in range(len(c) - 2, -1, -1):
+            r = r * sfrac + c[i]
+            if i >= 1:
+                dr = dr * sfrac + i * c[i]
+        dr = torch.where(x - j <= 1.0, dr / self.h, torch.zeros_like(dr))
         return r, dr
 
     def dlogk_dq_at_zero(self, l: torch.Tensor) -> torch.Tensor:
@@ -225,7 +245,7 @@ class HeatProfile:
         if self.odd:
             g = heat_derivative_ratio(zero, l, self.m + 1)[0]
             return -g[self.m + 1] / g[self.m]
-        val, nxt, _ = self._even_integrals(zero, l)
+        val, nxt, _, _ = self._even_integrals(zero, l)
         return -nxt[0] / val[0]
 
 

@@ -81,9 +81,10 @@ class _Gram(torch.autograd.Function):
             s = torch.minimum(x - j, torch.ones_like(x))
             w = gK.reshape(-1)
             jl = j.long()
-            g_coeffs = torch.zeros(n, 4, dtype=K.dtype, device=K.device)
+            ncol = kernel.profile.n_coefficients
+            g_coeffs = torch.zeros(n, ncol, dtype=K.dtype, device=K.device)
             p = torch.ones_like(s)
-            for col in range(4):
+            for col in range(ncol):
                 g_coeffs[:, col].index_add_(0, jl, w * p)
                 p = p * s
         return gX, gZ, g_logsigma, g_l, g_coeffs, None

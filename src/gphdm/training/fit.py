@@ -127,7 +127,7 @@ def fit(model, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 
             it += 1
             model.fitted_iterations = it
             rollbacks = 0
-            record = {k: float(v) for k, v in terms.items()}
+            record = {k: float(v.detach()) for k, v in terms.items()}
             model.history.append({"iteration": it, **record})
             good = _snapshot(model, optimizer)
             if progress and (it % 5 == 0 or it == iterations):

@@ -1,0 +1,266 @@
+"""The four models: every log-density term against an independent dense computation, gradients,
+training invariants, prediction, files and metrics."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from scipy.stats import multivariate_normal
+
+import gphdm
+from gphdm.datasets import Dataset, hand_grasps
+from gphdm.distributions import WrappedNormal
+from gphdm.errors import GPHDMError, NumericalError
+from gphdm.metrics import evaluate, mean_squared_jerk
+from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood
+
+F64 = torch.float64
+
+
+@pytest.fixture(scope="module")
+def small():
+    return hand_grasps(per_grasp=1).subset(range(5))
+
+
+def _model(small, geometry="hyperbolic", dynamics=True, D=2, **kw):
+    m = gphdm.GPHDM(D, geometry=geometry, dynamics=dynamics, **kw)
+    m.setup(small, seed=0)
+    # move away from the initialization's symmetric state a little
+    with torch.no_grad():
+        if not m.config["back_constraints"]:
+            X = m.latent.detach()
+            U = m.manifold.from_local(X, 0.05 * torch.randn(X.shape[0], D, dtype=F64))
+            m.latent.copy_(m.manifold.exp(X, U))
+    return m
+
+
+# -- the Gaussian likelihood ------------------------------------------------------------------
+def test_gaussian_log_likelihood_matches_scipy_and_gradients():
+    A = torch.randn(30, 30, dtype=F64)
+    K = A @ A.T / 30 + 0.5 * torch.eye(30, dtype=F64)
+    Y = torch.randn(30, 4, dtype=F64)
+    ref = sum(multivariate_normal(np.zeros(30), K.numpy()).logpdf(Y[:, d].numpy()) for d in range(4))
+    assert abs(gaussian_log_likelihood(K, Y).item() - ref) < 1e-9 * abs(ref)
+    Kr, Yr = K.clone().requires_grad_(True), Y.clone().requires_grad_(True)
+    gaussian_log_likelihood(Kr, Yr).backward()
+    Ka, Ya = K.clone().requires_grad_(True), Y.clone().requires_grad_(True)
+    L = torch.linalg.cholesky(Ka)
+    naive = -0.5 * (4 * 2 * torch.log(L.diagonal()).sum() + (Ya * torch.cholesky_solve(Ya, L)).sum() + 120 * math.log(2 * math.pi))
+    naive.backward()
+    # the symmetric part of the gradient is what a symmetric K sees
+    sym = lambda G: 0.5 * (G + G.T)
+    assert torch.allclose(sym(Kr.grad), sym(Ka.grad), atol=1e-10)
+    assert torch.allclose(Yr.grad, Ya.grad, atol=1e-10)
+
+
+def test_cholesky_jitter_and_errors():
+    v = torch.randn(20, 3, dtype=F64)
+    K = v @ v.T  # rank 3: singular
+    L, jitter = cholesky_with_jitter(K)
+    assert jitter > 0 and torch.isfinite(L).all()
+    with pytest.raises(NumericalError, match="non-finite"):
+        cholesky_with_jitter(torch.full((3, 3), float("nan"), dtype=F64))
+    with pytest.raises(NumericalError, match="failed even with jitter"):
+        cholesky_with_jitter(-torch.eye(4, dtype=F64), "test matrix")
+
+
+# -- the dynamics prior against a loop over trajectories -----------------------------------------
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+def test_dynamics_prior_matches_loop(small, geometry):
+    m = _model(small, geometry)
+    M, k = m.manifold, m.kernel_x
+    X = m.latent_matrix().detach()
+    inputs, targets, first = [], [], []
+    offset = 0
+    for T in m.lengths:
+        traj = X[offset: offset + T]
+        first.append(traj[0])
+        for t in range(T - 1):
+            x, z = traj[t], traj[t + 1]
+            u = M.log(x[None], z[None])[0]
+            V = M.basis(x)
+            G = torch.diag(M.metric_diag(x))
+            inputs.append(x)
+            targets.append(V.T @ G @ u)  # local coordinates, from the explicit basis
+        offset += T
+    inputs, targets = torch.stack(inputs), torch.stack(targets)
+    S = inputs.shape[0]
+    # kernel from the scalar profile of the pairwise geodesic distance, entry by entry
+    D = torch.stack([M.pointwise_dist(inputs[i].expand(S, -1), inputs) for i in range(S)])
+    K = k.k_rho(D).detach().numpy()
+    ref = 0.0
+    for d in range(M.dim):
+        cov = K + m.noise_x[d].item() * np.eye(S)
+        ref += multivariate_normal(np.zeros(S), cov).logpdf(targets[:, d].numpy())
+    wn = WrappedNormal(M, M.origin(), torch.eye(M.dim, dtype=F64))
+    ref += float(sum(wn.log_prob(x[None])[0] for x in first))
+    r = targets.norm(dim=-1).numpy()
+    if geometry == "hyperbolic":
+        ref += (M.dim - 1) * np.log(r / np.sinh(r)).sum()
+    from gphdm.models.dynamics import dynamics_log_prior
+
+    terms = dynamics_log_prior(M, k, m.noise_x, X, m.step_src, m.step_dst, m.step_first)
+    ours = float(terms["first"] + terms["gp"] + terms["volume"])
+    assert abs(ours - ref) < 1e-8 * abs(ref)
+
+
+def test_euclidean_gpdm_prior_is_the_classical_one(small):
+    """Euclidean: steps are x_{t+1} - x_t, no volume term, x_1 ~ N(0, I) (Wang et al. 2008, offset form)."""
+    m = _model(small, "euclidean")
+    X = m.latent_matrix().detach().numpy()
+    lengths = m.lengths
+    src = np.concatenate([np.arange(o, o + T - 1) for o, T in zip(np.cumsum([0] + lengths[:-1]), lengths)])
+    Xin, dX = X[src], X[src + 1] - X[src]
+    l, s2 = m.kernel_x.lengthscale.item(), m.kernel_x.outputscale.item()
+    sq = ((Xin[:, None] - Xin[None]) ** 2).sum(-1)
+    K = s2 * np.exp(-sq / (2 * l * l))
+    ref = sum(multivariate_normal(np.zeros(len(src)), K + m.noise_x[d].item() * np.eye(len(src))).logpdf(dX[:, d]) for d in range(2))
+    firsts = X[np.cumsum([0] + lengths[:-1])]
+    ref += multivariate_normal(np.zeros(2), np.eye(2)).logpdf(firsts).sum()
+    from gphdm.models.dynamics import dynamics_log_prior
+
+    t = dynamics_log_prior(m.manifold, m.kernel_x, m.noise_x, m.latent_matrix().detach(), m.step_src, m.step_dst, m.step_first)
+    assert abs(float(t["first"] + t["gp"] + t["volume"]) - ref) < 1e-8 * abs(ref)
+    assert float(t["volume"]) == 0.0
+
+
+def test_likelihood_term_matches_scipy(small):
+    m = _model(small, "hyperbolic", dynamics=False)
+    X = m.latent_matrix().detach()
+    D = m.manifold.dist(X, X)
+    K = m.kernel_y.k_rho(D).detach().numpy() + m.noise_y.item() * np.eye(X.shape[0])
+    Y = m.Y.numpy()
+    ref = sum(multivariate_normal(np.zeros(len(Y)), K).logpdf(Y[:, d]) for d in range(Y.shape[1]))
+    assert abs(float(m.objective_terms()["loglik"]) - ref) < 1e-8 * abs(ref)
+
+
+def test_stress_term_matches_manual(small):
+    m = _model(small)
+    X = m.latent_matrix().detach()[m.anchor_index]
+    nodes = m.anchor_nodes
+    tax = small.taxonomy
+    scale = 5.0 / tax.max_distance
+    vals = []
+    for i in range(len(nodes)):
+        for j in range(i + 1, len(nodes)):
+            dg = tax.distance(nodes[i], nodes[j]) * scale
+            dl = float(m.manifold.pointwise_dist(X[i], X[j]))
+            vals.append((dg - dl) ** 2)
+    assert abs(float(m.objective_terms()["stress"]) - np.mean(vals)) < 1e-10
+    assert abs(evaluate_stress(m) - np.mean(vals)) < 1e-10
+
+
+def evaluate_stress(m):
+    m.invalidate()
+    return gphdm.metrics.evaluate(m)["stress"]["mean"]
+
+
+# -- gradients ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("geometry,dynamics,bc", [("hyperbolic", True, False), ("euclidean", True, False),
+                                                   ("hyperbolic", False, False), ("hyperbolic", True, True)])
+def test_objective_gradient_matches_finite_differences(small, geometry, dynamics, bc):
+    m = _model(small, geometry, dynamics, back_constraints=bc)
+    loss = m.loss()
+    m.zero_grad()
+    loss.backward()
+    eps = 1e-6
+    for name, p in m.named_parameters():
+        g = p.grad.detach().clone()
+        if name == "latent":
+            X = p.detach().clone()
+            U = m.manifold.from_local(X, torch.randn(X.shape[0], m.latent_dim, dtype=F64))
+
+            def at(s):
+                with torch.no_grad():
+                    p.copy_(m.manifold.exp(X, s * U))
+                return float(m.loss())
+
+            num = (at(eps) - at(-eps)) / (2 * eps)
+            with torch.no_grad():
+                p.copy_(X)
+            ana = float((g * U).sum())
+        else:
+            direction = torch.randn_like(p)
+            base = p.detach().clone()
+
+            def at(s):
+                with torch.no_grad():
+                    p.copy_(base + s * direction)
+                return float(m.loss())
+
+            num = (at(eps) - at(-eps)) / (2 * eps)
+            with torch.no_grad():
+                p.copy_(base)
+            ana = float((g * direction).sum())
+        assert abs(num - ana) < 1e-5 * max(1.0, abs(ana)), (name, num, ana)
+
+
+# -- training, prediction, files -----------------------------------------------------------------
+def test_fit_keeps_latents_on_manifold_and_is_reproducible(small):
+    a = gphdm.GPHDM(2).fit(small, iterations=15, seed=3, progress=False)
+    b = gphdm.GPHDM(2).fit(small, iterations=15, seed=3, progress=False)
+    assert a.manifold.constraint_violation(a.latent_matrix().detach()).max() < 1e-10
+    for (n, p), (_, q) in zip(a.named_parameters(), b.named_parameters()):
+        assert torch.equal(p, q), n
+    assert a.history[-1]["objective"] > a.history[0]["objective"]
+    c = gphdm.GPHDM(2).fit(small, iterations=15, seed=4, progress=False)
+    assert not torch.equal(a.latent, c.latent)
+
+
+def test_predict_save_load_round_trip(small, tmp_path):
+    m = gphdm.GPHDM(3).fit(small, iterations=10, progress=False)
+    X = m.latents[2]
+    mean, var = m.predict(X)
+    assert mean.shape == (X.shape[0], 24) and var.shape == (X.shape[0],) and (var >= 0).all()
+    # the posterior mean at the training latents is close to the data
+    assert ((mean - small.trajectories[2]) ** 2).mean() < 0.1 * small.trajectories[2].var()
+    path = tmp_path / "m.pt"
+    m.save(path)
+    loaded = gphdm.load(path)
+    assert loaded.name == m.name and loaded.config == m.config
+    m2, v2 = loaded.predict(X)
+    assert torch.allclose(mean, m2, atol=1e-12) and torch.allclose(var, v2, atol=1e-12)
+    assert loaded.dataset.joint_names == small.joint_names
+    assert evaluate(loaded)["mse"]["mean"] == pytest.approx(evaluate(m)["mse"]["mean"], rel=1e-10)
+    ms, vs = m.dynamics_step(X[:4])
+    assert ms.shape == (4, 3) and (vs > 0).all()
+
+
+def test_back_constrained_latents(small):
+    m = gphdm.GPHDM(2, back_constraints=True).fit(small, iterations=5, progress=False)
+    X = m.latent_matrix()
+    assert m.manifold.constraint_violation(X.detach()).max() < 1e-10
+    assert {n for n, _ in m.named_parameters()} >= {"bc_weights"}
+    assert "latent" not in dict(m.named_parameters())
+
+
+def test_static_poses_need_dynamics_off(small):
+    poses = Dataset([t[-1:] for t in small.trajectories], small.end_nodes, small.end_nodes, small.taxonomy,
+                    small.joint_names, min_length=1)
+    with pytest.raises(GPHDMError, match="at least 2 samples"):
+        gphdm.GPHDM(2, dynamics=True).fit(poses, iterations=2, progress=False)
+    m = gphdm.GPHDM(2, dynamics=False).fit(poses, iterations=3, progress=False)
+    assert len(m.anchor_index) == 5
+
+
+def test_msj_matches_manual():
+    from gphdm.manifolds import Lorentz
+
+    M = Lorentz(2)
+    X = M.geodesic(M.origin(), M.random(1, scale=1.0)[0], 9)
+    X = torch.cat([X[:6], M.exp(X[6:], M.from_local(X[6:], torch.full((3, 2), 0.1, dtype=F64)))])
+    v = [float(M.pointwise_dist(X[t], X[t - 1])) for t in range(1, 9)]
+    jerk = [(v[t] - 2 * v[t - 1] + v[t - 2]) ** 2 for t in range(2, 8)]
+    assert abs(mean_squared_jerk(M, X) - sum(jerk) / (9 - 4)) < 1e-12
+
+
+def test_argument_validation():
+    with pytest.raises(GPHDMError, match="latent_dim"):
+        gphdm.GPHDM(0)
+    with pytest.raises(GPHDMError, match="geometry"):
+        gphdm.GPHDM(2, geometry="spherical")
+    with pytest.raises(GPHDMError, match="stress_weight"):
+        gphdm.GPHDM(2, stress_weight=-1)
+    with pytest.raises(GPHDMError, match="no data"):
+        gphdm.GPHDM(2).predict(torch.zeros(1, 3, dtype=F64))
