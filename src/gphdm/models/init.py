@@ -1,8 +1,8 @@
 """Latent initialization (paper Sec. V-A, SPEC Sec. 4).
 
-1. Embed the anchored taxonomy nodes by minimizing their stress: classical MDS and an Adam refinement
-   in R^D (the Euclidean pre-fit), then, for hyperbolic models, Riemannian Adam on H^D started from
-   Exp_mu0 of the Euclidean solution.
+1. Embed the anchored taxonomy nodes by minimizing their stress: classical MDS and a refinement
+   in R^D (the Euclidean pre-fit, L-BFGS), then, for hyperbolic models, the hyperbolic stress fit
+   started from Exp_mu0 of the Euclidean solution.
 2. Each trajectory's start and end take their nodes' positions (plus a tiny seeded jitter that breaks
    ties between trajectories of the same class); its inner points are spaced evenly along the
    geodesic between its ends.
@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import geoopt
 import numpy as np
 import torch
 
@@ -30,34 +29,44 @@ def _classical_mds(D: np.ndarray, dim: int) -> np.ndarray:
     return coords
 
 
-def embed_nodes(manifold: Manifold, graph_dist: np.ndarray, root_index: int | None = None, iterations: int = 400,
+def _lbfgs(fn, v: torch.Tensor, iterations: int) -> torch.Tensor:
+    v = torch.nn.Parameter(v.clone())
+    opt = torch.optim.LBFGS([v], lr=1.0, max_iter=iterations, tolerance_grad=1e-10, tolerance_change=1e-14,
+                            history_size=20, line_search_fn="strong_wolfe")
+
+    def closure():
+        opt.zero_grad()
+        loss = fn(v)
+        loss.backward()
+        v.grad = v.grad.contiguous()
+        return loss
+
+    opt.step(closure)
+    return v.detach()
+
+
+def embed_nodes(manifold: Manifold, graph_dist: np.ndarray, root_index: int | None = None, iterations: int = 200,
                 generator: torch.Generator | None = None) -> torch.Tensor:
-    """Positions [K, A] of K taxonomy nodes whose latent distances best match ``graph_dist`` [K, K]."""
+    """Positions [K, A] of K taxonomy nodes whose latent distances best match ``graph_dist`` [K, K].
+
+    Both fits use L-BFGS; the hyperbolic one on the tangent coordinates v at the origin, x = Exp_mu0(v),
+    which cover H^D, so it is an unconstrained problem.
+    """
+    from gphdm.manifolds import Euclidean
+
     Dg = torch.as_tensor(graph_dist, dtype=torch.float64)
     coords = torch.as_tensor(_classical_mds(graph_dist, manifold.dim), dtype=torch.float64)
     if root_index is not None:
         coords = coords - coords[root_index]
     coords = coords + 1e-3 * torch.randn(coords.shape, dtype=torch.float64, generator=generator)
-    from gphdm.manifolds import Euclidean
-
     eucl = Euclidean(manifold.dim)
-    v = torch.nn.Parameter(coords.clone())
-    opt = torch.optim.Adam([v], lr=0.02)
-    for _ in range(iterations):
-        opt.zero_grad()
-        stress(eucl, v, Dg).backward()
-        opt.step()
+    v = _lbfgs(lambda c: stress(eucl, c, Dg), coords, iterations)
     if not isinstance(manifold, Lorentz):
-        return v.detach()
+        return v
     o = manifold.origin(v.shape[0])
-    x0 = manifold.exp(o, manifold.from_local(o, v.detach()))
-    x = geoopt.ManifoldParameter(x0, manifold=geoopt.Lorentz())
-    opt = geoopt.optim.RiemannianAdam([x], lr=0.02)
-    for _ in range(iterations):
-        opt.zero_grad()
-        stress(manifold, x, Dg).backward()
-        opt.step()
-    return manifold.project_point(x.detach())
+    to_point = lambda c: manifold.exp(o, manifold.from_local(o, c))
+    v = _lbfgs(lambda c: stress(manifold, to_point(c), Dg), v, iterations)
+    return to_point(v)
 
 
 def initial_latents(manifold: Manifold, node_positions: dict, lengths, start_nodes, end_nodes,

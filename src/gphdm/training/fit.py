@@ -40,12 +40,21 @@ def _snapshot(model, optimizer):
     return {n: p.detach().clone() for n, p in model.named_parameters()}, copy.deepcopy(optimizer.state_dict())
 
 
+def _load_optimizer_state(optimizer, state) -> None:
+    """Load optimizer state, keeping geoopt's integer step counts integers (torch's loader may turn
+    them into float32 tensors, whose bias corrections differ from an uninterrupted run's in the 7th digit)."""
+    optimizer.load_state_dict(state)
+    for st in optimizer.state.values():
+        if "step" in st and torch.is_tensor(st["step"]):
+            st["step"] = int(st["step"].item())
+
+
 def _restore(model, optimizer, snapshot):
     params = dict(model.named_parameters())
     with torch.no_grad():
         for n, v in snapshot[0].items():
             params[n].copy_(v)
-    optimizer.load_state_dict(copy.deepcopy(snapshot[1]))
+    _load_optimizer_state(optimizer, copy.deepcopy(snapshot[1]))
 
 
 def fit(model, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 0.05, progress: bool | None = None,
@@ -86,7 +95,7 @@ def fit(model, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 
         raise GPHDMError("fit needs a dataset (or resume=True with a checkpoint)")
     optimizer = geoopt.optim.RiemannianAdam([p for p in model.parameters() if p.requires_grad], lr=lr)
     if opt_state is not None:
-        optimizer.load_state_dict(opt_state)
+        _load_optimizer_state(optimizer, opt_state)
         for g in optimizer.param_groups:
             g["lr"] = lr
     start = model.fitted_iterations

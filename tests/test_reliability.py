@@ -1,0 +1,246 @@
+"""Bad input at every Python entry point, model-file corruption, numerical robustness (issue 'Reliability')."""
+
+import io
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import gphdm
+from gphdm.datasets import Dataset, hand_grasps
+from gphdm.errors import GPHDMError, ModelFileError, NumericalError
+from gphdm.kernels import HeatKernel
+from gphdm.taxonomy import Taxonomy
+
+F64 = torch.float64
+
+
+@pytest.fixture(scope="module")
+def small():
+    return hand_grasps(per_grasp=1).subset(range(4))
+
+
+@pytest.fixture(scope="module")
+def trained(small):
+    return gphdm.GPHDM(2).fit(small, iterations=3, progress=False)
+
+
+def _traj(ds, i=0):
+    return [t.clone() for t in ds.trajectories]
+
+
+def _dataset(ds, trajectories=None, ends=None, **kw):
+    return Dataset(trajectories if trajectories is not None else ds.trajectories, ds.start_nodes,
+                   ends if ends is not None else ds.end_nodes, ds.taxonomy, ds.joint_names, **kw)
+
+
+def _with_nan(ds):
+    t = _traj(ds)
+    t[1][3, 5] = float("nan")
+    return _dataset(ds, t)
+
+
+def _with_inf(ds):
+    t = _traj(ds)
+    t[2][0, 0] = float("inf")
+    return _dataset(ds, t)
+
+
+def _ragged_dim(ds):
+    t = _traj(ds)
+    t[1] = t[1][:, :20]
+    return _dataset(ds, t)
+
+
+def _one_dim(ds):
+    t = _traj(ds)
+    t[0] = t[0][:, 0]
+    return _dataset(ds, t)
+
+
+def _too_short(ds):
+    t = _traj(ds)
+    t[3] = t[3][:1]
+    return _dataset(ds, t)
+
+
+def _unknown_node(ds):
+    return _dataset(ds, ends=["La", "Nope", "St", "Ri"])
+
+
+def _far_point(trained, d=15.0):
+    M = trained.manifold
+    o = M.origin(1)
+    return M.exp(o, M.from_local(o, torch.tensor([[d, 0.0]], dtype=F64)))
+
+
+CASES = [
+    # (id, thunk taking (small, trained), error type, substring the message must contain)
+    ("latent-dim-0", lambda s, m: gphdm.GPHDM(0), GPHDMError, "latent_dim"),
+    ("latent-dim-float", lambda s, m: gphdm.GPHDM(2.5), GPHDMError, "latent_dim"),
+    ("geometry", lambda s, m: gphdm.GPHDM(2, geometry="spherical"), GPHDMError, "spherical"),
+    ("stress-weight", lambda s, m: gphdm.GPHDM(2, stress_weight=-3), GPHDMError, "stress_weight"),
+    ("graph-radius", lambda s, m: gphdm.GPHDM(2, graph_radius=0), GPHDMError, "graph_radius"),
+    ("iterations-0", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=0), GPHDMError, "iterations"),
+    ("iterations-negative", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=-4), GPHDMError, "iterations"),
+    ("lr-0", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, lr=0), GPHDMError, "lr"),
+    ("lr-nan", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, lr=float("nan")), GPHDMError, "lr"),
+    ("checkpoint-without-path", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, checkpoint_every=1), GPHDMError, "checkpoint_path"),
+    ("nan-in-data", lambda s, m: _with_nan(s), GPHDMError, "sample 3"),
+    ("inf-in-data", lambda s, m: _with_inf(s), GPHDMError, "trajectory 2"),
+    ("joint-count", lambda s, m: _ragged_dim(s), GPHDMError, "trajectory 1"),
+    ("not-2d", lambda s, m: _one_dim(s), GPHDMError, "trajectory 0"),
+    ("too-short", lambda s, m: _too_short(s), GPHDMError, "trajectory 3"),
+    ("unknown-node", lambda s, m: _unknown_node(s), GPHDMError, "Nope"),
+    ("taxonomy-cycle", lambda s, m: Taxonomy.from_edges([("a", "b"), ("b", "c"), ("c", "a")]), GPHDMError, "cycle"),
+    ("taxonomy-disconnected", lambda s, m: Taxonomy.from_edges([("a", "b"), ("c", "d")]), GPHDMError, "c"),
+    ("dynamics-static-poses", lambda s, m: gphdm.GPHDM(2).fit(_dataset(s, [t[:1] for t in s.trajectories], min_length=1), iterations=2),
+     GPHDMError, "at least 2 samples"),
+    ("predict-nan", lambda s, m: m.predict(torch.tensor([[float("nan"), 0.0, 0.0]])), GPHDMError, "non-finite"),
+    ("predict-shape", lambda s, m: m.predict(torch.zeros(3, 2, dtype=F64)), GPHDMError, "shape"),
+    ("predict-off-manifold", lambda s, m: m.predict(torch.tensor([[3.0, 0.2, 0.1]], dtype=F64)), GPHDMError, "off the hyperbolic manifold"),
+    ("predict-unfitted", lambda s, m: gphdm.GPHDM(2).predict(torch.zeros(1, 3)), GPHDMError, "fit"),
+    ("kernel-lengthscale", lambda s, m: HeatKernel(2, lengthscale=-1.0), GPHDMError, "lengthscale"),
+    ("kernel-dim", lambda s, m: HeatKernel(0), GPHDMError, "dimension"),
+    ("load-missing", lambda s, m: gphdm.load("/nonexistent/model.pt"), ModelFileError, "not found"),
+    ("dataset-missing", lambda s, m: gphdm.datasets.load("/nonexistent/folder"), GPHDMError, "/nonexistent/folder"),
+    ("dataset-source", lambda s, m: gphdm.datasets.resolve_source("poses:only-one-path"), GPHDMError, "poses"),
+]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
+def test_bad_input(case, small, trained):
+    _, thunk, etype, text = case
+    with pytest.raises(etype) as info:
+        thunk(small, trained)
+    assert text in str(info.value), str(info.value)
+    assert isinstance(info.value, ValueError)
+    assert "\n" not in str(info.value).strip() or len(str(info.value)) < 500
+
+
+def test_points_within_tolerance_are_projected(trained):
+    x = trained.latents[0][:3] + 1e-10
+    mean, var = trained.predict(x)
+    assert torch.isfinite(mean).all() and torch.isfinite(var).all()
+
+
+def test_far_latent_points_keep_working(trained):
+    mean, var = trained.predict(_far_point(trained, 15.0))
+    assert torch.allclose(mean[0], trained.y_mean, atol=1e-8)  # no data there: the prior mean
+    assert abs(var[0].item() - trained.kernel_y.outputscale.item()) < 1e-8
+    ms, vs = trained.dynamics_step(_far_point(trained, 15.0))
+    assert torch.isfinite(ms).all() and torch.isfinite(vs).all()
+
+
+# -- model files ----------------------------------------------------------------------------------
+def _corruptions(path, tmp_path):
+    data = path.read_bytes()
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(data[: len(data) // 2])
+    noise = tmp_path / "noise.pt"
+    noise.write_bytes(np.random.default_rng(0).bytes(4096))
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.ones(3)}, foreign)
+    payload = torch.load(path, weights_only=True)
+    future = tmp_path / "future.pt"
+    torch.save(dict(payload, version=99), future)
+    broken_meta = tmp_path / "meta.pt"
+    torch.save(dict(payload, meta="{not json"), broken_meta)
+    off = tmp_path / "off.pt"
+    state = dict(payload["state"])
+    state["latent"] = state["latent"] * 2.0
+    torch.save(dict(payload, state=state), off)
+    pickled = tmp_path / "pickled.pt"
+    torch.save(dict(payload, meta=io.StringIO("code")), pickled)  # an arbitrary Python object
+    return [(truncated, "truncated"), (noise, "not a readable"), (foreign, "format tag"), (future, "newer gphdm"),
+            (broken_meta, "metadata"), (off, "off the hyperbolic manifold"), (pickled, "not a readable")]
+
+
+def test_corrupt_model_files(trained, tmp_path):
+    path = tmp_path / "model.pt"
+    trained.save(path)
+    assert gphdm.load(path).config == trained.config
+    for bad, text in _corruptions(path, tmp_path):
+        with pytest.raises(ModelFileError) as info:
+            gphdm.load(bad)
+        assert text in str(info.value), (bad.name, str(info.value))
+        assert str(bad) in str(info.value)
+
+
+def test_save_is_atomic(trained, tmp_path, monkeypatch):
+    path = tmp_path / "model.pt"
+    trained.save(path)
+    before = path.read_bytes()
+    import gphdm.models.serialization as ser
+
+    def boom(payload):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ser, "_serialize", boom)
+    with pytest.raises(KeyboardInterrupt):
+        trained.save(path)
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["model.pt"]
+
+
+# -- numerical robustness ---------------------------------------------------------------------------
+def test_nonfinite_objective_rolls_back_and_continues(small, monkeypatch):
+    m = gphdm.GPHDM(2)
+    calls = {"n": 0}
+    original = gphdm.GPHDM.objective_terms
+
+    def flaky(self):
+        calls["n"] += 1
+        terms = original(self)
+        if calls["n"] in (3, 4):
+            terms["objective"] = terms["objective"] * float("nan")
+        return terms
+
+    monkeypatch.setattr(gphdm.GPHDM, "objective_terms", flaky)
+    m.fit(small, iterations=5, progress=False, lr=0.04)
+    assert m.fitted_iterations == 5 and len(m.history) == 5
+    assert all(math.isfinite(h["objective"]) for h in m.history)
+    assert all(torch.isfinite(p).all() for p in m.parameters())
+
+
+def test_persistent_nonfinite_objective_stops_with_clear_error(small, monkeypatch):
+    original = gphdm.GPHDM.objective_terms
+
+    def broken(self):
+        terms = original(self)
+        terms["objective"] = terms["objective"] * float("nan")
+        return terms
+
+    monkeypatch.setattr(gphdm.GPHDM, "objective_terms", broken)
+    with pytest.raises(NumericalError, match="diverged at iteration 0"):
+        gphdm.GPHDM(2).fit(small, iterations=3, progress=False)
+
+
+def test_keyboard_interrupt_keeps_last_good_checkpoint(small, tmp_path):
+    ckpt = tmp_path / "run.ckpt"
+
+    def stop(it, record):
+        if it == 4:
+            raise KeyboardInterrupt
+
+    m = gphdm.GPHDM(2)
+    with pytest.raises(KeyboardInterrupt):
+        m.fit(small, iterations=8, seed=1, progress=False, checkpoint_path=ckpt, checkpoint_every=2, callback=stop)
+    resumed = gphdm.GPHDM(2)
+    resumed.fit(iterations=8, seed=1, progress=False, checkpoint_path=ckpt, resume=True)
+    straight = gphdm.GPHDM(2).fit(small, iterations=8, seed=1, progress=False)
+    assert resumed.fitted_iterations == 8
+    for (n, p), (_, q) in zip(resumed.named_parameters(), straight.named_parameters()):
+        assert torch.allclose(p, q, atol=1e-8, rtol=0), n
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("D", [2, 3])
+def test_ten_seeds_never_nan(D):
+    for seed in range(10):
+        data = hand_grasps(seed=seed, per_grasp=1)
+        m = gphdm.GPHDM(D).fit(data, iterations=12, seed=seed, progress=False)
+        assert all(math.isfinite(v) for h in m.history for v in h.values()), seed
+        assert all(torch.isfinite(p).all() for p in m.parameters()), seed
+        assert m.manifold.constraint_violation(m.latent_matrix().detach()).max() < 1e-10
