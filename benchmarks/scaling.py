@@ -1,0 +1,129 @@
+"""How one GPHDM training iteration scales with the number of points N (H^2 and H^3).
+
+For N = 325, 650, 1300, 2600, 5200 (``--sizes``): built-in hand-grasp motions with about N points
+(``hand_grasps(per_grasp=ceil(N / 673))``, then whole trajectories taken round-robin over the grasp
+types until N is reached; the actual N is printed), a ``GPHDM(2)`` and a ``GPHDM(3)`` set up with
+seed 0, and for each:
+
+- the time of one training iteration (objective, backward, RiemannianAdam step; median of repeats,
+  fewer at large N: a 5200 x 5200 float64 Cholesky alone is ~1.5 s here and its backward much more),
+- the Cholesky floor at the same N (``torch.linalg.cholesky`` of an N x N SPD matrix plus its
+  autograd backward), interleaved with the iteration, and the ratio iteration / floor,
+- the peak memory of one iteration (its first, untimed call);
+
+then the exponent of time against N (least squares on log-log, over N >= 1300; target <= 3.2),
+the ratio target (<= 4 from N = 1300 up), and at the smallest N the share of an iteration that is
+not kernel or Cholesky work (torch.profiler: the fixed per-iteration overhead).
+
+    python benchmarks/scaling.py [--sizes 325 650 1300 2600 5200] [--dims 2 3] [--device cpu] [--quick]
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+from training import cholesky_fn, iteration_fn, make_model  # noqa: E402
+
+FULL_SIZES = (325, 650, 1300, 2600, 5200)
+QUICK_SIZES = (120, 240)
+
+
+def reps_for(n: int, args) -> int:
+    if args.repeats:
+        return args.repeats
+    if args.quick:
+        return 1
+    return 5 if n <= 700 else 3 if n <= 1400 else 2 if n <= 2800 else 1
+
+
+def fit_exponent(ns, ts) -> float:
+    if len(ns) < 2:
+        return float("nan")
+    slope, _ = np.polyfit(np.log(ns), np.log(ts), 1)
+    return float(slope)
+
+
+def run(args) -> list[common.Report]:
+    device = common.setup_run(args)
+    sizes = tuple(args.sizes) if args.sizes else (QUICK_SIZES if args.quick else FULL_SIZES)
+    dims = tuple(args.dims)
+    fit_from = args.fit_from if args.fit_from is not None else (0 if args.quick else 1300)
+    rep = common.Report("Scaling: one GPHDM training iteration against N")
+    results = {D: [] for D in dims}
+    overhead = {}
+    for n_target in sizes:
+        dataset = common.hand_grasps_n(n_target)
+        N = common.n_points(dataset)
+        for D in dims:
+            model, opt, setup_s = make_model(dataset, D, device)
+            it = iteration_fn(model, opt)
+            ch = cholesky_fn(N, device)
+            r = reps_for(N, args)
+            mem = common.peak_memory(it, device)  # also the iteration's warm-up call
+            # below ~3000 points one more untimed round (first-call costs are visible there); above, the
+            # calls take tens of seconds and the warm-up call above is enough
+            t = common.interleaved({"it": it, "chol": ch}, repeats=r, warmup=1 if N <= 3000 else 0, device=device)
+            res = {"N": N, "it": t["it"]["median"], "chol": t["chol"]["median"],
+                   "ratio": common.paired_ratio(t["it"], t["chol"]), "mem": mem, "reps": r, "setup": setup_s,
+                   "traj": len(dataset.trajectories)}
+            results[D].append(res)
+            if n_target == sizes[0]:
+                headers, rows, other = common.iteration_breakdown(it, device)
+                overhead[D] = (headers, rows, other)
+            del model, opt, it, ch
+            print(f"[scaling] N={N} H^{D}: iteration {common.fmt_s(res['it'])}, Cholesky floor "
+                  f"{common.fmt_s(res['chol'])}, ratio {res['ratio']:.3g}", file=sys.stderr, flush=True)
+    rows = []
+    for D in dims:
+        for res in results[D]:
+            rows.append([f"H^{D}", res["N"], res["traj"], common.fmt_s(res["it"]), common.fmt_s(res["chol"]),
+                         common.fmt_x(res["ratio"]), f"{common.fmt_bytes(res['mem']['peak_bytes'])} "
+                         f"(+{common.fmt_bytes(res['mem']['delta_bytes'])})", res["reps"]])
+    rep.table(["model", "N", "trajectories", "iteration (median)", "Cholesky + backward (median)",
+               "ratio (paired median)", f"peak memory of an iteration ({results[dims[0]][0]['mem']['kind']}; rise)",
+               "repeats"], rows,
+              caption="Iteration: objective + backward + RiemannianAdam step; floor: Cholesky of an N x N SPD matrix "
+                      "+ its torch autograd backward, interleaved with it.")
+    ex_rows = []
+    for D in dims:
+        sel = [r for r in results[D] if r["N"] >= fit_from * 0.97]
+        e_it = fit_exponent([r["N"] for r in sel], [r["it"] for r in sel])
+        e_ch = fit_exponent([r["N"] for r in sel], [r["chol"] for r in sel])
+        ex_rows.append([f"H^{D}", f"{sel[0]['N'] if sel else '-'}..{sel[-1]['N'] if sel else '-'}", f"{e_it:.3g}",
+                        f"{e_ch:.3g}"])
+        ok = e_it <= 3.2 if math.isfinite(e_it) else None
+        rep.target(f"H^{D}: exponent of iteration time vs N <= 3.2 (N >= {fit_from})", f"{e_it:.3g}", ok)
+        big = [r for r in results[D] if r["N"] >= fit_from * 0.97]
+        worst = max((r["ratio"] for r in big), default=float("nan"))
+        rep.target(f"H^{D}: iteration / Cholesky floor <= 4 for N >= {fit_from}",
+                   ", ".join(f"{r['N']}: {r['ratio']:.3g}x" for r in big), worst <= 4 if big else None)
+    rep.table(["model", "N range", "exponent: iteration", "exponent: Cholesky floor"], ex_rows,
+              caption="Least-squares slope of log time against log N.")
+    for D in dims:
+        headers, rows, other = overhead[D]
+        rep.table(headers, rows, caption=f"Fixed per-iteration overhead at the smallest N "
+                                         f"({results[D][0]['N']}), H^{D}: where one iteration goes (torch.profiler).")
+    return [rep]
+
+
+def parser():
+    p = common.base_parser(__doc__.splitlines()[0])
+    p.add_argument("--sizes", type=int, nargs="+", default=None, help="target numbers of points")
+    p.add_argument("--dims", type=int, nargs="+", default=[2, 3], help="latent dimensions (default 2 3)")
+    p.add_argument("--fit-from", type=int, default=None, help="smallest N of the exponent fit (default 1300)")
+    return p
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    common.emit(run(args), args.device)
+
+
+if __name__ == "__main__":
+    main()

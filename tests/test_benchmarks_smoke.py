@@ -1,0 +1,82 @@
+"""Smoke test of the benchmark scripts: import each one and run its smallest configuration.
+
+This only keeps the scripts from rotting (API changes, broken tables); it checks no timing. Optional
+comparison packages (GPy, geometric-kernels) may be missing: the scripts then say so in their report.
+"""
+
+import contextlib
+import importlib
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+#: The smallest configuration of each script (tiny sizes, one repeat).
+SMOKE_ARGS = {
+    "kernels": ["--n", "40", "--repeats", "1", "--quick"],
+    "kernel_accuracy": ["--n", "30", "--repeats", "1", "--quick", "--mc-features", "50", "--gk-features", "20"],
+    "gpy_parity": ["--n", "40", "--repeats", "1", "--quick"],
+    "training": ["--quick", "--repeats", "1", "--fit-iterations", "2"],
+    "predecessor": ["--quick", "--iterations", "3"],
+    "scaling": ["--quick", "--sizes", "40", "80", "--dims", "2", "--repeats", "1"],
+}
+
+
+@pytest.fixture(autouse=True)
+def _bench_path_and_threads():
+    """benchmarks/ importable; one torch (and BLAS) thread during the test, restored after."""
+    sys.path.insert(0, str(BENCH))
+    old = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        from threadpoolctl import threadpool_limits
+
+        limits = threadpool_limits(1)
+    except ImportError:
+        limits = contextlib.nullcontext()
+    with limits:
+        yield
+    torch.set_num_threads(old)
+    sys.path.remove(str(BENCH))
+
+
+def _run(name, argv):
+    mod = importlib.import_module(name)
+    args = mod.parser().parse_args(argv)
+    reports = mod.run(args)
+    assert reports, name
+    for r in reports:
+        text = r.markdown()
+        assert text.startswith("## ") and "|" in text, text
+    return reports
+
+
+@pytest.mark.parametrize("name", list(SMOKE_ARGS))
+def test_benchmark_smallest_configuration(name, hand_grasps_dir):
+    reports = _run(name, SMOKE_ARGS[name])
+    assert any(r.targets for r in reports), f"{name} reports no target"
+
+
+def test_common_helpers():
+    import common
+
+    t = common.interleaved({"a": lambda: None, "b": lambda: sum(range(1000))}, repeats=3, warmup=0)
+    assert set(t) == {"a", "b"} and t["a"]["n"] == 3
+    assert common.paired_ratio(t["b"], t["b"]) == pytest.approx(1.0)
+    mem = common.peak_memory(lambda: torch.ones(1_000_000, dtype=torch.float64).sum())
+    assert mem["peak_bytes"] > 0
+    table = common.markdown_table(["x", "y"], [[1, 2]])
+    assert table.splitlines()[1] == "|---|---|"
+    ds = common.hand_grasps_n(100)
+    assert 100 <= common.n_points(ds) <= 100 + 40
+
+
+def test_run_all_quick_subset(capsys):
+    import run_all
+
+    assert run_all.main(["--quick", "--only", "kernels", "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "## Summary of targets" in out and "H^2 / H^3" in out
