@@ -35,19 +35,6 @@ def cholesky_with_jitter(K: torch.Tensor, what: str = "kernel matrix"):
     raise NumericalError(f"Cholesky factorization of the {what} failed even with jitter {JITTERS[-1]:g} x mean diagonal")
 
 
-def cholesky_inverse(L: torch.Tensor) -> torch.Tensor:
-    """K^-1 from the lower Cholesky factor of K (LAPACK potri through scipy on the CPU: ~1.5x faster)."""
-    if L.device.type != "cpu":
-        return torch.cholesky_inverse(L)
-    import scipy.linalg
-
-    inv, info = scipy.linalg.lapack.dpotri(L.numpy(), lower=1)
-    if info != 0:
-        return torch.cholesky_inverse(L)
-    low = torch.from_numpy(inv).tril()
-    return low + low.tril(-1).T
-
-
 class _GaussianLogLik(torch.autograd.Function):
     @staticmethod
     def forward(ctx, K, Y, what):
@@ -65,7 +52,7 @@ class _GaussianLogLik(torch.autograd.Function):
         L, alpha = ctx.saved_tensors
         gK = gY = None
         if ctx.needs_input_grad[0]:
-            Kinv = cholesky_inverse(L)
+            Kinv = torch.cholesky_inverse(L)
             gK = (0.5 * g) * (alpha @ alpha.T - ctx.D * Kinv)
         if ctx.needs_input_grad[1]:
             gY = -g * alpha
