@@ -1,0 +1,15 @@
+"""The ``gphdm`` command line (SPEC Sec. 8): ``demo``, ``train``, ``evaluate``, ``generate``, ``plot``, ``compare``.
+
+Entry point :func:`gphdm.cli.main.main` (``main(argv=None) -> int``), also run by ``python -m gphdm.cli.main``
+and the ``gphdm`` console script. See ``docs/cli.md`` or ``gphdm COMMAND --help``.
+"""
+
+
+def main(argv=None) -> int:
+    """Run the command line; see :func:`gphdm.cli.main.main`."""
+    from gphdm.cli.main import main as _main
+
+    return _main(argv)
+
+
+__all__ = ["main"]

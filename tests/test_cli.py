@@ -1,0 +1,441 @@
+"""The ``gphdm`` command line: help, bad input (one line, exit 2), each command, and end to end (slow):
+``demo --quick``, ``compare``, and train interrupted by SIGINT/SIGTERM then resumed."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+import gphdm
+from gphdm.cli.main import build_parser, main
+from gphdm.datasets import hand_grasps, save
+
+COMMANDS = ("demo", "train", "evaluate", "generate", "plot", "compare")
+
+
+def run_main(argv, capsys):
+    code = main(argv)
+    cap = capsys.readouterr()
+    return code, cap.out, cap.err
+
+
+def one_error_line(err: str) -> str:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, f"expected exactly one stderr line, got {lines!r}"
+    assert lines[0].startswith("gphdm: error: "), lines[0]
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def cli(*args, timeout=300, env=None, check=True):
+    """Run ``python -m gphdm.cli.main ARGS`` in a subprocess."""
+    e = dict(os.environ, **(env or {}))
+    r = subprocess.run([sys.executable, "-m", "gphdm.cli.main", *map(str, args)], capture_output=True, text=True,
+                       timeout=timeout, env=e)
+    if check and r.returncode != 0:
+        raise AssertionError(f"exit {r.returncode}\nstdout:\n{r.stdout}\nstderr:\n{r.stderr}")
+    return r
+
+
+# ------------------------------------------------------------------------------------ fixtures
+@pytest.fixture(scope="module")
+def small_data(tmp_path_factory) -> Path:
+    """A 6-motion dataset folder (one motion per grasp for the first 6 grasps, about 220 samples)."""
+    folder = tmp_path_factory.mktemp("data") / "small"
+    save(hand_grasps(per_grasp=1).subset(range(6)), folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory) -> Path:
+    """A 4-motion GPHDM trained for 2 iterations (enough for every command to run on it)."""
+    path = tmp_path_factory.mktemp("model") / "tiny.pt"
+    ds = hand_grasps(per_grasp=1).subset([0, 1, 5, 6])
+    m = gphdm.GPHDM(2)
+    m.fit(ds, iterations=2, progress=False)
+    m.save(path)
+    return path
+
+
+# ------------------------------------------------------------------------------------ help, version
+def test_version(capsys):
+    code, out, err = run_main(["--version"], capsys)
+    assert code == 0 and out.strip() == f"gphdm {gphdm.__version__}"
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_help_explains_every_option(command, capsys):
+    code, out, _ = run_main([command, "--help"], capsys)
+    assert code == 0
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction").choices[command]
+    for action in sub._actions:
+        assert action.help, f"{command}: option {action.option_strings or action.dest} has no help"
+        for opt in action.option_strings:
+            assert opt in out, f"{command} --help does not mention {opt}"
+        if not action.option_strings:
+            assert action.metavar in out
+
+
+def test_top_help_lists_commands(capsys):
+    code, out, _ = run_main(["--help"], capsys)
+    assert code == 0
+    for c in COMMANDS:
+        assert c in out
+
+
+def test_console_script_is_declared():
+    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    assert 'gphdm = "gphdm.cli.main:main"' in text
+
+
+# ------------------------------------------------------------------------------------ bad input
+def _corrupt(tmp_path) -> Path:
+    p = tmp_path / "corrupt.pt"
+    p.write_bytes(b"this is not a model file\x00\x01")
+    return p
+
+
+def _truncated(tmp_path, tiny_model) -> Path:
+    p = tmp_path / "truncated.pt"
+    data = tiny_model.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+    return p
+
+
+BAD = {
+    # argparse
+    "no command": [],
+    "unknown command": ["frobnicate"],
+    "unknown option": ["evaluate", "{model}", "--frob"],
+    "train no --out": ["train"],
+    "train zero iterations": ["train", "--out", "{tmp}/m.pt", "--iterations", "0"],
+    "train negative iterations": ["train", "--out", "{tmp}/m.pt", "--iterations", "-5"],
+    "train text iterations": ["train", "--out", "{tmp}/m.pt", "--iterations", "many"],
+    "train bad latent dim": ["train", "--out", "{tmp}/m.pt", "--latent-dim", "0"],
+    "train bad lr": ["train", "--out", "{tmp}/m.pt", "--lr", "-1"],
+    "train bad geometry": ["train", "--out", "{tmp}/m.pt", "--geometry", "spherical"],
+    "demo zero iterations": ["demo", "--out", "{tmp}/d", "--iterations", "0"],
+    "compare zero dims": ["compare", "--out", "{tmp}/c", "--latent-dims", "0"],
+    "compare zero iterations": ["compare", "--out", "{tmp}/c", "--iterations", "0"],
+    "generate bad method": ["generate", "{model}", "--method", "teleport", "--start", "La", "--goal", "St",
+                            "--out", "{tmp}/x.csv"],
+    "generate bad steps": ["generate", "{model}", "--method", "geodesic", "--start", "La", "--goal", "St",
+                           "--steps", "1", "--out", "{tmp}/x.csv"],
+    "plot bad kind": ["plot", "{model}", "--out", "{tmp}/x.png", "--kind", "pie"],
+    # files and data
+    "train missing data": ["train", "--data", "{tmp}/nowhere", "--out", "{tmp}/m.pt"],
+    "train empty data folder": ["train", "--data", "{empty}", "--out", "{tmp}/m.pt"],
+    "train bad poses spec": ["train", "--data", "poses:only-one", "--out", "{tmp}/m.pt"],
+    "train resume without checkpoint": ["train", "--out", "{tmp}/never.pt", "--resume"],
+    "compare missing data": ["compare", "--out", "{tmp}/c", "--data", "{tmp}/nowhere"],
+    "evaluate missing model": ["evaluate", "{tmp}/missing.pt"],
+    "evaluate corrupt model": ["evaluate", "{corrupt}"],
+    "evaluate truncated model": ["evaluate", "{truncated}"],
+    "evaluate folder as model": ["evaluate", "{tmp}"],
+    "plot missing model": ["plot", "{tmp}/missing.pt", "--out", "{tmp}/x.png"],
+    "plot corrupt model": ["plot", "{corrupt}", "--out", "{tmp}/x.png"],
+    "plot bad suffix": ["plot", "{model}", "--out", "{tmp}/x.jpg"],
+    "generate missing model": ["generate", "{tmp}/missing.pt", "--method", "geodesic", "--start", "La",
+                               "--goal", "St", "--out", "{tmp}/x.csv"],
+    "generate corrupt model": ["generate", "{corrupt}", "--method", "geodesic", "--start", "La", "--goal", "St",
+                               "--out", "{tmp}/x.csv"],
+    "generate bad suffix": ["generate", "{model}", "--method", "geodesic", "--start", "La", "--goal", "St",
+                            "--out", "{tmp}/x.txt"],
+    "generate unknown class": ["generate", "{model}", "--method", "geodesic", "--start", "Xyz", "--goal", "St",
+                               "--out", "{tmp}/x.csv"],
+    "generate class without data": ["generate", "{model}", "--method", "geodesic", "--start", "La", "--goal",
+                                    "pFG", "--out", "{tmp}/x.csv"],
+    "generate missing goal": ["generate", "{model}", "--method", "pullback", "--start", "La",
+                              "--out", "{tmp}/x.csv"],
+    "generate bad point": ["generate", "{model}", "--method", "geodesic", "--start", "0.1,0.2,0.3,0.4",
+                           "--goal", "St", "--out", "{tmp}/x.csv"],
+    "generate point outside disk": ["generate", "{model}", "--method", "geodesic", "--start", "0.9,0.9",
+                                    "--goal", "St", "--out", "{tmp}/x.csv"],
+    "demo unknown class": ["demo", "--out", "{tmp}/d", "--start", "Xyz"],
+    "demo same classes": ["demo", "--out", "{tmp}/d", "--start", "St", "--goal", "St"],
+    "demo out is a file": ["demo", "--out", "{corrupt}"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_is_one_line_and_status_2(case, tmp_path, tiny_model, capsys):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    subs = {"tmp": str(tmp_path), "model": str(tiny_model), "corrupt": str(_corrupt(tmp_path)),
+            "truncated": str(_truncated(tmp_path, tiny_model)), "empty": str(empty)}
+    argv = [a.format(**subs) for a in BAD[case]]
+    code, out, err = run_main(argv, capsys)
+    line = one_error_line(err)
+    assert code == 2, (case, line)
+    assert out == ""
+
+
+def test_bad_input_messages_say_what_and_where(tmp_path, tiny_model, capsys):
+    code, _, err = run_main(["evaluate", str(tmp_path / "missing.pt")], capsys)
+    assert "missing.pt" in one_error_line(err)
+    code, _, err = run_main(["train", "--out", str(tmp_path / "m.pt"), "--iterations", "0"], capsys)
+    line = one_error_line(err)
+    assert "--iterations" in line and "train" in line
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "Lq", "--goal", "St",
+                             "--out", str(tmp_path / "x.csv")], capsys)
+    line = one_error_line(err)
+    assert "--start" in line and "'Lq'" in line and "La" in line
+    code, _, err = run_main(["plot", str(tiny_model), "--out", str(tmp_path / "x.svg")], capsys)
+    assert ".svg" in one_error_line(err)
+
+
+def test_unexpected_error_is_one_line_status_1(monkeypatch, tiny_model, capsys):
+    from gphdm.cli import commands
+
+    def boom(args, signals):
+        raise RuntimeError("kaboom\nsecond line")
+
+    monkeypatch.setattr(commands, "cmd_evaluate", boom)
+    code, _, err = run_main(["evaluate", str(tiny_model)], capsys)
+    assert code == 1
+    assert "kaboom second line" in one_error_line(err)
+    code, _, err = run_main(["--debug", "evaluate", str(tiny_model)], capsys)
+    assert code == 1 and "Traceback" in err and "kaboom" in err
+    code, _, err = run_main(["evaluate", str(tiny_model), "--debug"], capsys)
+    assert code == 1 and "Traceback" in err
+
+
+def test_debug_shows_traceback_for_bad_input(tmp_path, capsys):
+    code, _, err = run_main(["--debug", "evaluate", str(_corrupt(tmp_path))], capsys)
+    assert code == 2 and "Traceback" in err and err.strip().splitlines()[-1].startswith("gphdm: error:")
+
+
+# ------------------------------------------------------------------------------------ commands
+def test_evaluate_table_and_json(tiny_model, capsys):
+    code, out, err = run_main(["evaluate", str(tiny_model)], capsys)
+    assert code == 0 and err == ""
+    for word in ("stress", "MSJ (x100)", "MSE (x100)", "GPHDM"):
+        assert word in out
+    code, out, _ = run_main(["evaluate", str(tiny_model), "--json"], capsys)
+    res = json.loads(out)
+    assert code == 0 and res["model"] == "GPHDM" and res["latent_dim"] == 2
+    for key in ("stress", "msj", "mse"):
+        assert set(res[key]) >= {"mean", "std", "n"}
+    assert res["stress"]["mean"] >= 0
+
+
+def test_plot_both_kinds(tiny_model, tmp_path, capsys):
+    import matplotlib.image as mpimg
+
+    for kind, name in (("latent", "l.png"), ("distance-error", "d.png"), ("latent", "l.pdf")):
+        code, out, err = run_main(["plot", str(tiny_model), "--out", str(tmp_path / name), "--kind", kind], capsys)
+        assert code == 0, err
+        assert (tmp_path / name).stat().st_size > 1000
+    assert mpimg.imread(tmp_path / "l.png").ndim == 3
+    assert (tmp_path / "l.pdf").read_bytes()[:4] == b"%PDF"
+
+
+def test_generate_geodesic_csv_npz_and_point(tiny_model, tmp_path, capsys):
+    from gphdm.generation import Motion
+
+    code, out, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "La", "--goal", "St",
+                               "--steps", "12", "--out", str(tmp_path / "g.csv")], capsys)
+    assert code == 0, err
+    m = Motion.load(tmp_path / "g.csv")
+    assert m.mean.shape == (12, 24) and m.latent.shape == (12, 3)
+    # a latent point in Poincare coordinates, to npz
+    code, out, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "0.05,-0.1",
+                               "--goal", "St", "--steps", "5", "--out", str(tmp_path / "g.npz")], capsys)
+    assert code == 0, err
+    m2 = Motion.load(tmp_path / "g.npz")
+    assert m2.latent.shape == (5, 3)
+    p = gphdm.load(tiny_model).manifold.to_poincare(m2.latent[0])
+    assert torch.allclose(p, torch.tensor([0.05, -0.1], dtype=torch.float64), atol=1e-10)
+
+
+def test_train_then_evaluate_in_process(small_data, tmp_path, capsys):
+    out = tmp_path / "m.pt"
+    code, o, err = run_main(["train", "--data", str(small_data), "--out", str(out), "--iterations", "2",
+                             "--geometry", "euclidean", "--no-dynamics", "--latent-dim", "3"], capsys)
+    assert code == 0, err
+    m = gphdm.load(out)
+    assert m.name == "GPLVM" and m.latent_dim == 3 and m.fitted_iterations == 2
+    assert Path(str(out) + ".ckpt").exists()
+    # a resume with a conflicting option is refused, naming it
+    code, _, err = run_main(["train", "--out", str(out), "--resume", "--geometry", "hyperbolic",
+                             "--iterations", "3"], capsys)
+    assert code == 2 and "--geometry" in one_error_line(err)
+    # resume to a larger total
+    code, _, err = run_main(["train", "--out", str(out), "--resume", "--iterations", "3"], capsys)
+    assert code == 0, err
+    assert gphdm.load(out).fitted_iterations == 3
+
+
+def test_keyboard_interrupt_in_process_is_130(monkeypatch, tiny_model, capsys):
+    from gphdm.cli import commands
+
+    def interrupted(args, signals):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(commands, "cmd_evaluate", interrupted)
+    code, _, err = run_main(["evaluate", str(tiny_model)], capsys)
+    assert code == 130 and "interrupted" in err and "Traceback" not in err
+
+
+def test_report_escapes_and_embeds(tmp_path):
+    import matplotlib.figure
+
+    from gphdm.cli.report import Report
+    from gphdm.plotting import save_figure
+
+    fig = matplotlib.figure.Figure()
+    fig.add_subplot(1, 1, 1).plot([0, 1], [1, 0])
+    save_figure(fig, tmp_path / "a.png")
+    rep = Report("T <&>", subtitle="s")
+    rep.paragraph("use `x < y` here & <b>not bold</b>")
+    rep.table(["a", "b"], [["1", "<2>"]])
+    rep.figure(tmp_path / "a.png", "cap", "text")
+    html = rep.write(tmp_path / "r.html").read_text()
+    assert "<code>x &lt; y</code>" in html and "&lt;b&gt;not bold" in html and "&lt;2&gt;" in html
+    assert 'data-file="a.png"' in html and "data:image/png;base64," in html
+    assert "http://" not in html and "https://" not in html and "<script" not in html
+
+
+# ------------------------------------------------------------------------------------ end to end (slow)
+DEMO_FILES = ["model.pt", "metrics.json", "latent.png", "latent.pdf", "distance_error.png", "filmstrip.png",
+              "report.html"] + [f"{kind}_{m}.{ext}" for m in ("mean", "conditional", "pullback", "geodesic")
+                                for kind, ext in (("path", "png"), ("joint", "png"), ("motion", "csv"))]
+
+
+@pytest.mark.slow
+def test_demo_quick_end_to_end(tmp_path):
+    import matplotlib.image as mpimg
+
+    from gphdm.generation import Motion
+
+    out = tmp_path / "demo"
+    t = time.perf_counter()
+    r = cli("demo", "--out", out, "--quick", "--iterations", "3", "--steps", "16", "--generation-iterations", "15",
+            timeout=600)
+    elapsed = time.perf_counter() - t
+    stages = [ln for ln in r.stderr.splitlines() if re.match(r"gphdm demo: \[\s*[\d.]+ s\]", ln)]
+    assert len(stages) >= 8, r.stderr
+    assert "Traceback" not in r.stderr
+    for name in DEMO_FILES:
+        p = out / name
+        assert p.is_file() and p.stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("stress", "msj", "mse"):
+        assert metrics[key]["mean"] is not None and metrics[key]["mean"] >= 0
+    assert metrics["training"]["iterations"] == 3
+    assert set(metrics["generation"]["motions"]) == {"mean", "conditional", "pullback", "geodesic"}
+    for name in DEMO_FILES:
+        if name.endswith(".png"):
+            img = mpimg.imread(out / name)
+            assert img.ndim == 3 and min(img.shape[:2]) > 100, name
+        if name.endswith(".csv"):
+            m = Motion.load(out / name)
+            assert m.mean.shape[1] == 24 and bool(torch.isfinite(m.mean).all())
+    html = (out / "report.html").read_text(encoding="utf-8")
+    for name in DEMO_FILES:
+        if name.endswith(".png"):
+            assert f'data-file="{name}"' in html, name
+    assert html.count("data:image/png;base64,") == sum(n.endswith(".png") for n in DEMO_FILES)
+    assert "stress" in html and "MSJ" in html and "<table>" in html
+    assert gphdm.load(out / "model.pt").fitted_iterations == 3
+    print(f"demo --quick --iterations 3: {elapsed:.1f} s")
+
+
+@pytest.mark.slow
+def test_compare_tiny(tmp_path, small_data):
+    import matplotlib.image as mpimg
+
+    out = tmp_path / "cmp"
+    r = cli("compare", "--out", out, "--data", small_data, "--latent-dims", "2", "--iterations", "3", timeout=600)
+    table = (out / "table.md").read_text(encoding="utf-8")
+    for name in ("GPLVM", "GPDM", "GPHLVM", "GPHDM"):
+        assert f"| {name} " in table
+        assert (out / f"{name.lower()}_d2.pt").stat().st_size > 0
+        assert gphdm.load(out / f"{name.lower()}_d2.pt").fitted_iterations == 3
+    rows = [ln for ln in table.splitlines() if ln.startswith("| GP")]
+    assert len(rows) == 4 and all(ln.count("±") == 3 for ln in rows)
+    assert "**" in table
+    data = json.loads((out / "table.json").read_text())
+    assert [m["name"] for m in data["models"]] == ["GPLVM", "GPDM", "GPHLVM", "GPHDM"]
+    assert all(m["latent_dim"] == 2 and m["stress"]["mean"] is not None for m in data["models"])
+    assert mpimg.imread(out / "models.png").ndim == 3
+    assert (out / "models.pdf").read_bytes()[:4] == b"%PDF"
+    assert "GPHDM" in r.stdout
+
+
+def _wait_for_new(path: Path, proc, old=None, timeout=180.0):
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"training ended (status {proc.returncode}) before it could be interrupted:\n{err}")
+        try:
+            st = path.stat()
+            stamp = (st.st_ino, st.st_mtime_ns)
+            if stamp != old and st.st_size > 0:
+                return stamp
+        except FileNotFoundError:
+            pass
+        time.sleep(0.02)
+    proc.kill()
+    raise AssertionError(f"no checkpoint {path} after {timeout} s")
+
+
+@pytest.mark.slow
+def test_train_interrupt_and_resume_equals_uninterrupted(tmp_path, small_data):
+    total = 8
+    base = ["train", "--data", str(small_data), "--iterations", str(total), "--seed", "3", "--checkpoint-every", "1"]
+    model = tmp_path / "m.pt"
+    ckpt = Path(str(model) + ".ckpt")
+    cmd = [sys.executable, "-m", "gphdm.cli.main", *base, "--out", str(model)]
+
+    # 1. SIGINT after the first checkpoint: status 130, one line naming the iteration and the checkpoint
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_new(ckpt, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    msg = [ln for ln in err.splitlines() if "interrupted at iteration" in ln]
+    assert len(msg) == 1 and str(ckpt) in msg[0] and "resume with --resume" in msg[0], err
+    assert "Traceback" not in err
+    k = int(re.search(r"interrupted at iteration (\d+)", msg[0]).group(1))
+    saved = gphdm.load(ckpt)
+    assert saved.fitted_iterations == k and 1 <= k < total
+    assert not model.exists()
+
+    # 2. resume, then SIGTERM after its next checkpoint: status 143
+    proc = subprocess.Popen(cmd + ["--resume"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_new(ckpt, proc, old=(ckpt.stat().st_ino, ckpt.stat().st_mtime_ns))
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:  # it finished first (a fast machine): nothing left to interrupt
+        assert gphdm.load(model).fitted_iterations == total
+    else:
+        assert proc.returncode == 143, err
+        assert "interrupted at iteration" in err and "Traceback" not in err
+        k2 = gphdm.load(ckpt).fitted_iterations
+        assert k <= k2 < total
+        print(f"SIGINT at iteration {k}, SIGTERM at {k2} of {total}")
+        # 3. resume to the end
+        r = cli(*base, "--out", model, "--resume")
+        assert "resuming" in r.stderr
+
+    # 4. the same run without interruption
+    other = tmp_path / "u.pt"
+    cli(*base, "--out", other)
+    a, b = gphdm.load(model), gphdm.load(other)
+    assert a.fitted_iterations == b.fitted_iterations == total
+    sa, sb = a.state_dict(), b.state_dict()
+    assert sa.keys() == sb.keys()
+    for key in sa:
+        assert torch.allclose(sa[key], sb[key], rtol=0, atol=1e-8), key
