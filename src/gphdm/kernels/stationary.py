@@ -60,6 +60,7 @@ class _Gram(torch.autograd.Function):
             K = torch.exp(logk + log_outputscale)
         ctx.kernel = kernel
         ctx.has_coeffs = coeffs is not None
+        ctx.n_coeffs = 0 if coeffs is None else coeffs.shape[0]
         ctx.save_for_backward(X, Z, K, dlogk, rho, lengthscale)
         return K
 
@@ -74,7 +75,7 @@ class _Gram(torch.autograd.Function):
         g_l = (gK * rho * rho).sum() / l**3  # d/dl of -rho^2 / (2 l^2)
         g_coeffs = None
         if ctx.has_coeffs:
-            n = kernel._last_coeff_count
+            n = ctx.n_coeffs
             h = kernel.profile.h
             x = (rho / h).reshape(-1)
             j = x.floor().clamp(0, n - 1)

@@ -25,7 +25,7 @@ def cholesky_with_jitter(K: torch.Tensor, what: str = "kernel matrix"):
     """
     if not torch.isfinite(K).all():
         raise NumericalError(f"{what} has non-finite entries (NaN or inf): the parameters diverged")
-    scale = K.diagonal().mean().abs().clamp_min(1e-300)
+    scale = K.detach().diagonal().mean().abs().clamp_min(1e-300)
     eye = torch.eye(K.shape[-1], dtype=K.dtype, device=K.device)
     for rel in JITTERS:
         jitter = rel * scale

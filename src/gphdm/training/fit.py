@@ -105,7 +105,7 @@ def fit(model, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 
         progress = sys.stderr.isatty()
     bar = tqdm(total=iterations, initial=start, disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
                dynamic_ncols=True, leave=False)
-    good = _snapshot(model, optimizer)
+    good, good_it = _snapshot(model, optimizer), start
     rollbacks = 0
     it = start
     try:
@@ -138,7 +138,8 @@ def fit(model, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 
             rollbacks = 0
             record = {k: float(v.detach()) for k, v in terms.items()}
             model.history.append({"iteration": it, **record})
-            good = _snapshot(model, optimizer)
+            good, good_it = _snapshot(model, optimizer), it
+            model.invalidate()  # predictions inside a callback see the new parameters
             if progress and (it % 5 == 0 or it == iterations):
                 bar.set_postfix(loss=f"{-record['objective']:.4g}", loglik=f"{record['loglik']:.4g}",
                                 prior=f"{record['log_prior_x']:.4g}", stress=f"{record['stress']:.3g}")
@@ -150,6 +151,8 @@ def fit(model, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 
     except KeyboardInterrupt:
         if checkpoint_path is not None:
             _restore(model, optimizer, good)
+            model.fitted_iterations = good_it
+            model.history = [h for h in model.history if h["iteration"] <= good_it]
             save_checkpoint(model, optimizer, checkpoint_path, lr)
         raise
     finally:
