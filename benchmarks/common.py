@@ -97,21 +97,39 @@ def sync(device) -> None:
         torch.cuda.synchronize(device)
 
 
+_LAST_CPU = [0.0]
+
+
 def time_once(fn: Callable[[], object], device="cpu") -> float:
-    """Wall-clock seconds of one call of ``fn``."""
+    """Wall-clock seconds of one call of ``fn`` (its process CPU time is left in :func:`last_cpu_time`)."""
     sync(device)
+    c = time.process_time()
     t = time.perf_counter()
     fn()
     sync(device)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    _LAST_CPU[0] = time.process_time() - c
+    return wall
+
+
+def last_cpu_time() -> float:
+    """Process CPU seconds (all threads) of the last :func:`time_once` call.
+
+    With one thread this is the work itself, nearly independent of the machine's load (which only
+    stretches the wall time); with several threads it also counts their spinning.
+    """
+    return _LAST_CPU[0]
 
 
 def time_median(fn: Callable[[], object], repeats: int = 5, warmup: int = 1, device="cpu") -> dict:
     """Median (and min, max, all) wall-clock seconds of ``fn`` over ``repeats`` calls after ``warmup``."""
     for _ in range(warmup):
         fn()
-    times = [time_once(fn, device) for _ in range(max(1, repeats))]
-    return summarize(times)
+    times, cpu = [], []
+    for _ in range(max(1, repeats)):
+        times.append(time_once(fn, device))
+        cpu.append(last_cpu_time())
+    return summarize(times, cpu)
 
 
 def interleaved(fns: dict[str, Callable[[], object]], repeats: int = 5, warmup: int = 1, device="cpu") -> dict:
@@ -123,21 +141,31 @@ def interleaved(fns: dict[str, Callable[[], object]], repeats: int = 5, warmup: 
         for fn in fns.values():
             fn()
     times = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
     for _ in range(max(1, repeats)):
         for k, fn in fns.items():
             times[k].append(time_once(fn, device))
-    return {k: summarize(v) for k, v in times.items()}
+            cpu[k].append(last_cpu_time())
+    return {k: summarize(v, cpu[k]) for k, v in times.items()}
 
 
-def summarize(times: Sequence[float]) -> dict:
+def summarize(times: Sequence[float], cpu: Sequence[float] | None = None) -> dict:
+    """Median, min, max and all of wall times (and the median and all of process CPU times, if given)."""
     times = list(times)
-    return {"median": statistics.median(times), "min": min(times), "max": max(times), "n": len(times),
-            "all": times}
+    out = {"median": statistics.median(times), "min": min(times), "max": max(times), "n": len(times),
+           "all": times}
+    if cpu:
+        out["cpu_median"] = statistics.median(cpu)
+        out["cpu_all"] = list(cpu)
+    return out
 
 
-def paired_ratio(a: dict, b: dict) -> float:
-    """Median of the per-repeat ratios a_i / b_i of two interleaved timings (robust to load drift)."""
-    ra = [x / y for x, y in zip(a["all"], b["all"]) if y > 0]
+def paired_ratio(a: dict, b: dict, key: str = "all") -> float:
+    """Median of the per-repeat ratios a_i / b_i of two interleaved timings (robust to load drift).
+
+    ``key="cpu_all"`` takes the ratio of process CPU times instead of wall times.
+    """
+    ra = [x / y for x, y in zip(a.get(key, []), b.get(key, [])) if y > 0]
     return statistics.median(ra) if ra else float("nan")
 
 

@@ -70,7 +70,7 @@ class Ours:
 
     def numbers(self):
         v = float(self.evaluate().detach())
-        l, s2 = float(self.kernel.lengthscale), float(self.kernel.outputscale)
+        l, s2 = float(self.kernel.lengthscale.detach()), float(self.kernel.outputscale.detach())
         # the kernel is parametrized by log l and log sigma^2: d/dtheta = (d/dlog theta) / theta
         return {"objective": np.array([v]), "X": self.X.grad.detach().cpu().numpy(),
                 "variance": np.array([float(self.kernel.raw_outputscale.grad) / s2]),

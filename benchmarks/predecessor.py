@@ -37,10 +37,12 @@ def fit_one(dataset, D: int, iterations: int, device, bare_repeats: int = 20) ->
     model.setup(dataset, seed=0)
     common.sync(device)
     t1 = time.perf_counter()
+    c1 = time.process_time()
     mem = common.peak_memory(lambda: model.fit(None, iterations=iterations, seed=0, lr=0.05, progress=False),
                              device)
     common.sync(device)
     t2 = time.perf_counter()
+    cpu_per_it = (time.process_time() - c1) / iterations
     m = evaluate(model)
     # the same iteration outside fit() (no rollback snapshots, history, finiteness checks): fit's bookkeeping
     import copy
@@ -54,7 +56,8 @@ def fit_one(dataset, D: int, iterations: int, device, bare_repeats: int = 20) ->
     bare = common.time_median(step, repeats=bare_repeats, warmup=2, device=device)["median"]
     headers, rows, _ = common.iteration_breakdown(step, device)
     top = common.profile_table(step, rows=10)
-    return {"top": top, "setup": t1 - t0, "loop": t2 - t1, "per_it": (t2 - t1) / iterations, "mem": mem, "bare": bare,
+    return {"top": top, "cpu_per_it": cpu_per_it, "setup": t1 - t0, "loop": t2 - t1, "per_it": (t2 - t1) / iterations,
+            "mem": mem, "bare": bare,
             "breakdown": (headers, rows),
             "stress": m["stress"]["mean"], "mse": m["mse"]["mean"], "msj": m["msj"]["mean"], "n": model.n_points}
 
@@ -73,7 +76,8 @@ def run(args) -> list[common.Report]:
         r = fit_one(dataset, D, iterations, device, bare_repeats=3 if args.quick else 20)
         res[D] = r
         p = PAPER[D]
-        rows.append([f"{D}-D, this project", common.fmt_s(r["per_it"]), common.fmt_x(p["s_per_it"] / r["per_it"]),
+        rows.append([f"{D}-D, this project", f"{common.fmt_s(r['per_it'])} (CPU {common.fmt_s(r['cpu_per_it'])})",
+                     f"{common.fmt_x(p['s_per_it'] / r['per_it'])} (CPU {common.fmt_x(p['s_per_it'] / r['cpu_per_it'])})",
                      f"{common.fmt_bytes(r['mem']['peak_bytes'])} ({r['mem']['kind']}; "
                      f"+{common.fmt_bytes(r['mem']['delta_bytes'])})",
                      f"{r['stress']:.4g}", f"{r['mse']:.3g}", common.fmt_s(r["setup"])])
@@ -82,7 +86,8 @@ def run(args) -> list[common.Report]:
     rep.table(["model", "time / iteration", "speed-up vs paper code", "peak memory (fit)", "final stress (mean)",
                "final MSE (mean)", "set-up"], rows,
               caption=(f"stress_weight 5500 (2-D) / 6000 (3-D), graph_radius 5, lr 0.05, seed 0; time per iteration "
-                       f"= the fit loop's wall time / {iterations} (set-up apart). Peak memory: the process's peak "
+                       f"= the fit loop's wall time / {iterations} (set-up apart; in brackets its process CPU time, which with "
+                       f"--threads 1 does not grow with the machine's load). Peak memory: the process's peak "
                        "during the fit (and its rise over the resident set before)."))
     rep.table(["model", "fit() time / iteration", "bare iteration (median)", "fit() bookkeeping share"],
               [[f"{D}-D", common.fmt_s(res[D]["per_it"]), common.fmt_s(res[D]["bare"]),

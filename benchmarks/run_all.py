@@ -79,7 +79,10 @@ def main(argv=None) -> int:
         print(f"[run_all] {name} done in {secs:.0f} s", file=sys.stderr, flush=True)
     head = ["# gphdm benchmarks" + (" (quick)" if args.quick else ""), "",
             f"Command: `python benchmarks/run_all.py {' '.join(argv if argv is not None else sys.argv[1:])}`", "",
-            f"Start: {start}", "", "## Summary of targets", "",
+            f"Start: {start}", "",
+            *(["Quick run: small sizes and one repeat, a smoke run; its verdicts say nothing about the targets, "
+               "which are stated for the full sizes.", ""] if args.quick else []),
+            "## Summary of targets", "",
             common.markdown_table(["benchmark", "target", "measured", "verdict"], summary), ""]
     text = "\n".join(head + sections + [f"End: {common.machine_line(args.device)}", ""])
     print(text)

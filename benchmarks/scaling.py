@@ -11,7 +11,9 @@ seed 0, and for each:
   autograd backward), interleaved with the iteration, and the ratio iteration / floor,
 - the peak memory of one iteration (its first, untimed call);
 
-then the exponent of time against N (least squares on log-log, over N >= 1300; target <= 3.2),
+then the exponent of time against N (least squares on log-log, over N >= 1300; target <= 3.2; taken
+on the process CPU time, which with ``--threads 1`` does not move with the machine's load, and also
+shown on the wall time),
 the ratio target (<= 4 from N = 1300 up), and at the smallest N the share of an iteration that is
 not kernel or Cholesky work (torch.profiler: the fixed per-iteration overhead).
 
@@ -32,6 +34,7 @@ from training import cholesky_fn, iteration_fn, make_model  # noqa: E402
 
 FULL_SIZES = (325, 650, 1300, 2600, 5200)
 QUICK_SIZES = (120, 240)
+BIG_N = 3000  # above: one timed call of each (they take minutes)
 
 
 def reps_for(n: int, args) -> int:
@@ -65,13 +68,22 @@ def run(args) -> list[common.Report]:
             it = iteration_fn(model, opt)
             ch = cholesky_fn(N, device)
             r = reps_for(N, args)
-            mem = common.peak_memory(it, device)  # also the iteration's warm-up call
-            # below ~3000 points one more untimed round (first-call costs are visible there); above, the
-            # calls take tens of seconds and the warm-up call above is enough
-            t = common.interleaved({"it": it, "chol": ch}, repeats=r, warmup=1 if N <= 3000 else 0, device=device)
+            if N <= BIG_N or r > 1:
+                mem = common.peak_memory(it, device)  # also the iteration's warm-up call
+                t = common.interleaved({"it": it, "chol": ch}, repeats=r, warmup=1, device=device)
+            else:
+                # calls of minutes: one timed call each, the iteration's peak memory taken during it
+                box = {}
+                mem = common.peak_memory(
+                    lambda: box.setdefault("it", (common.time_once(it, device), common.last_cpu_time())), device)
+                tc = common.time_once(ch, device)
+                t = {"it": common.summarize([box["it"][0]], [box["it"][1]]),
+                     "chol": common.summarize([tc], [common.last_cpu_time()])}
             res = {"N": N, "it": t["it"]["median"], "chol": t["chol"]["median"],
-                   "ratio": common.paired_ratio(t["it"], t["chol"]), "mem": mem, "reps": r, "setup": setup_s,
-                   "traj": len(dataset.trajectories)}
+                   "it_cpu": t["it"]["cpu_median"], "chol_cpu": t["chol"]["cpu_median"],
+                   "ratio": common.paired_ratio(t["it"], t["chol"]),
+                   "ratio_cpu": common.paired_ratio(t["it"], t["chol"], key="cpu_all"), "mem": mem, "reps": r,
+                   "setup": setup_s, "traj": len(dataset.trajectories)}
             results[D].append(res)
             if n_target == sizes[0]:
                 headers, rows, other = common.iteration_breakdown(it, device)
@@ -83,28 +95,37 @@ def run(args) -> list[common.Report]:
     for D in dims:
         for res in results[D]:
             rows.append([f"H^{D}", res["N"], res["traj"], common.fmt_s(res["it"]), common.fmt_s(res["chol"]),
-                         common.fmt_x(res["ratio"]), f"{common.fmt_bytes(res['mem']['peak_bytes'])} "
+                         common.fmt_x(res["ratio"]), common.fmt_s(res["it_cpu"]), common.fmt_s(res["chol_cpu"]),
+                         common.fmt_x(res["ratio_cpu"]), f"{common.fmt_bytes(res['mem']['peak_bytes'])} "
                          f"(+{common.fmt_bytes(res['mem']['delta_bytes'])})", res["reps"]])
-    rep.table(["model", "N", "trajectories", "iteration (median)", "Cholesky + backward (median)",
-               "ratio (paired median)", f"peak memory of an iteration ({results[dims[0]][0]['mem']['kind']}; rise)",
-               "repeats"], rows,
+    rep.table(["model", "N", "trajectories", "iteration (wall)", "Cholesky + backward (wall)", "ratio (wall)",
+               "iteration (CPU)", "Cholesky + backward (CPU)", "ratio (CPU)",
+               f"peak memory of an iteration ({results[dims[0]][0]['mem']['kind']}; rise)", "repeats"], rows,
               caption="Iteration: objective + backward + RiemannianAdam step; floor: Cholesky of an N x N SPD matrix "
-                      "+ its torch autograd backward, interleaved with it.")
+                      "+ its torch autograd backward, interleaved with it. Medians; ratios are medians of paired "
+                      "ratios. CPU: the process's CPU time, which with one thread (--threads 1) is the work itself "
+                      "and does not grow with the machine's load as the wall time does.")
     ex_rows = []
     for D in dims:
         sel = [r for r in results[D] if r["N"] >= fit_from * 0.97]
-        e_it = fit_exponent([r["N"] for r in sel], [r["it"] for r in sel])
-        e_ch = fit_exponent([r["N"] for r in sel], [r["chol"] for r in sel])
-        ex_rows.append([f"H^{D}", f"{sel[0]['N'] if sel else '-'}..{sel[-1]['N'] if sel else '-'}", f"{e_it:.3g}",
-                        f"{e_ch:.3g}"])
-        ok = e_it <= 3.2 if math.isfinite(e_it) else None
-        rep.target(f"H^{D}: exponent of iteration time vs N <= 3.2 (N >= {fit_from})", f"{e_it:.3g}", ok)
+        ns = [r["N"] for r in sel]
+        e_it = fit_exponent(ns, [r["it"] for r in sel])
+        e_ch = fit_exponent(ns, [r["chol"] for r in sel])
+        e_itc = fit_exponent(ns, [r["it_cpu"] for r in sel])
+        e_chc = fit_exponent(ns, [r["chol_cpu"] for r in sel])
+        ex_rows.append([f"H^{D}", f"{sel[0]['N'] if sel else '-'}..{sel[-1]['N'] if sel else '-'}", f"{e_itc:.3g}",
+                        f"{e_chc:.3g}", f"{e_it:.3g}", f"{e_ch:.3g}"])
+        ok = e_itc <= 3.2 if math.isfinite(e_itc) else None
+        rep.target(f"H^{D}: exponent of iteration time vs N <= 3.2 (N >= {fit_from}; CPU time, wall in the table)",
+                   f"{e_itc:.3g} (wall {e_it:.3g})", ok)
         big = [r for r in results[D] if r["N"] >= fit_from * 0.97]
         worst = max((r["ratio"] for r in big), default=float("nan"))
         rep.target(f"H^{D}: iteration / Cholesky floor <= 4 for N >= {fit_from}",
                    ", ".join(f"{r['N']}: {r['ratio']:.3g}x" for r in big), worst <= 4 if big else None)
-    rep.table(["model", "N range", "exponent: iteration", "exponent: Cholesky floor"], ex_rows,
-              caption="Least-squares slope of log time against log N.")
+    rep.table(["model", "N range", "exponent: iteration (CPU)", "exponent: Cholesky floor (CPU)",
+               "exponent: iteration (wall)", "exponent: Cholesky floor (wall)"], ex_rows,
+              caption="Least-squares slope of log time against log N (the wall-time slopes also carry the changes "
+                      "of the machine's load between sizes).")
     for D in dims:
         headers, rows, other = overhead[D]
         rep.table(headers, rows, caption=f"Fixed per-iteration overhead at the smallest N "

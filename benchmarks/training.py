@@ -107,15 +107,18 @@ def _fit(dataset, device, iterations: int) -> str:
     t0 = time.perf_counter()
     model.setup(dataset, seed=0)
     t1 = time.perf_counter()
+    c1 = time.process_time()
     model.fit(None, iterations=iterations, seed=0, lr=0.05, progress=False)  # continues from the set-up model
     common.sync(device)
     t2 = time.perf_counter()
+    cpu = time.process_time() - c1
     m = evaluate(model)
     return common.markdown_table(
-        ["fit", "set-up", "iterations", "total wall", "per iteration", "final stress", "MSJ", "MSE"],
-        [[f"GPHDM(2).fit, lr 0.05, seed 0", common.fmt_s(t1 - t0), f"{iterations}", common.fmt_s(t2 - t0),
-          common.fmt_s((t2 - t1) / iterations), f"{m['stress']['mean']:.4g}", f"{m['msj']['mean']:.3g}",
-          f"{m['mse']['mean']:.3g}"]])
+        ["fit", "set-up", "iterations", "total wall", "per iteration (wall)", "per iteration (CPU)", "final stress",
+         "MSJ", "MSE"],
+        [["GPHDM(2).fit, lr 0.05, seed 0", common.fmt_s(t1 - t0), f"{iterations}", common.fmt_s(t2 - t0),
+          common.fmt_s((t2 - t1) / iterations), common.fmt_s(cpu / iterations), f"{m['stress']['mean']:.4g}",
+          f"{m['msj']['mean']:.3g}", f"{m['mse']['mean']:.3g}"]])
 
 
 def parser():
