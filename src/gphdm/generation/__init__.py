@@ -1,0 +1,131 @@
+"""Motion generation from a trained model (paper Sec. IV, SPEC Sec. 5).
+
+``generate(model, method, start, goal=None, steps=50, **kwargs)`` returns a :class:`Motion`: the latent
+path, decoded through ``model.predict`` into joint angles (data mean added back) with the predictive
+variance. Methods:
+
+============== =========================================================== ==========================
+method         what                                                        needs
+============== =========================================================== ==========================
+"mean"         recursive mean prediction with the dynamics GP              dynamics; goal optional
+"conditional"  whole-path optimization of log p(Y*|X*) + log p(X*|X)       dynamics; goal
+"pullback"     geodesic of the expected pullback metric E[G]               goal
+"geodesic"     the plain hyperbolic geodesic (a straight line on R^D)      goal
+============== =========================================================== ==========================
+
+``start`` and ``goal`` are taxonomy class names (the Frechet mean of their anchored latents, see
+:func:`~gphdm.generation.endpoints.class_point`) or latent points. Extra keyword arguments go to the
+method: :func:`~gphdm.generation.mean_prediction.mean_prediction` (iterations, lr, tol, goal_tol),
+:func:`~gphdm.generation.conditional.conditional_path` (via, iterations, lr, rtol, patience),
+:func:`~gphdm.generation.pullback.pullback_geodesic` (lam, iterations, lr, init, rtol, patience).
+Every path is decoded by ``model.predict``; "pullback" and "geodesic" motions also carry their curve
+energy under the expected pullback metric (``Motion.energy``).
+"""
+
+from __future__ import annotations
+
+import inspect
+
+import torch
+
+from gphdm.errors import GPHDMError
+from gphdm.generation.motion import Motion
+
+__all__ = ["generate", "Motion", "expected_metric", "curve_energy", "METHODS", "class_point"]
+
+METHODS = ("mean", "conditional", "pullback", "geodesic")
+_NEEDS_GOAL = ("conditional", "pullback", "geodesic")
+_NEEDS_DYNAMICS = ("mean", "conditional")
+
+
+def __getattr__(name):  # keep `import gphdm.generation` light: geoopt only when a method runs
+    if name in ("expected_metric", "curve_energy"):
+        from gphdm.generation import pullback
+
+        return getattr(pullback, name)
+    if name == "class_point":
+        from gphdm.generation.endpoints import class_point
+
+        return class_point
+    raise AttributeError(f"module 'gphdm.generation' has no attribute {name!r}")
+
+
+def _check_steps(steps) -> int:
+    if isinstance(steps, bool) or not isinstance(steps, int):
+        try:
+            import numpy as np
+
+            if isinstance(steps, np.integer):
+                steps = int(steps)
+        except ImportError:  # pragma: no cover
+            pass
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
+        raise GPHDMError(f"steps must be an integer >= 2, got {steps!r}")
+    return steps
+
+
+def _check_kwargs(func, method: str, kwargs: dict, reserved=("model", "start", "goal", "steps")) -> None:
+    allowed = [p for p in inspect.signature(func).parameters if p not in reserved and p != "return_info"]
+    unknown = [k for k in kwargs if k not in allowed]
+    if unknown:
+        raise GPHDMError(f"method {method!r} got unknown option(s) {', '.join(map(repr, unknown))}; "
+                         f"it accepts {', '.join(allowed) or 'none'}")
+
+
+def decode(model, latent: torch.Tensor, method: str, start_label: str, goal_label: str, energy=None) -> Motion:
+    """A :class:`Motion` for a latent path, decoded through ``model.predict``."""
+    mean, var = model.predict(latent)
+    return Motion(latent=latent.detach().cpu(), mean=mean.cpu(), var=var.cpu(),
+                  joint_names=list(model.dataset.joint_names), method=method, start=start_label,
+                  goal=goal_label, energy=energy)
+
+
+def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) -> Motion:
+    """Generate a motion with ``method`` from ``start`` (to ``goal``) with ``steps`` latent points.
+
+    Raises :class:`GPHDMError` for an unknown method (listing the valid ones), ``steps`` < 2, a missing
+    goal where the method needs one, "mean" / "conditional" on a model without dynamics, an unknown
+    class or a class without data, and latent points off the manifold.
+    """
+    from gphdm.generation.endpoints import point_label, resolve_point
+
+    if not isinstance(method, str) or method not in METHODS:
+        raise GPHDMError(f"unknown generation method {method!r}; valid methods: {', '.join(METHODS)}")
+    steps = _check_steps(steps)
+    if method in _NEEDS_DYNAMICS and not model.dynamics:
+        raise GPHDMError(f"method {method!r} needs a model with a dynamics prior; {model.name} has none "
+                         f"(train with dynamics=True, or use 'pullback' or 'geodesic')")
+    if method in _NEEDS_GOAL and goal is None:
+        raise GPHDMError(f"method {method!r} needs a goal (a taxonomy class or a latent point)")
+    model._require_fitted()
+    x0 = resolve_point(model, start, "start")
+    x1 = None if goal is None else resolve_point(model, goal, "goal")
+    labels = (point_label(start), point_label(goal))
+    energy = None
+    if method == "mean":
+        from gphdm.generation.mean_prediction import mean_prediction
+
+        _check_kwargs(mean_prediction, method, kwargs)
+        latent = mean_prediction(model, x0, steps=steps, goal=x1, **kwargs)
+    elif method == "conditional":
+        from gphdm.generation.conditional import conditional_path
+
+        _check_kwargs(conditional_path, method, kwargs)
+        latent = conditional_path(model, x0, x1, steps=steps, **kwargs)
+    elif method == "pullback":
+        from gphdm.generation.pullback import curve_energy, pullback_geodesic
+
+        _check_kwargs(pullback_geodesic, method, kwargs)
+        latent = pullback_geodesic(model, x0, x1, steps=steps, **kwargs)
+        with torch.no_grad():
+            energy = float(curve_energy(model, latent))
+    else:
+        from gphdm.generation.geodesic import geodesic_path
+
+        _check_kwargs(geodesic_path, method, kwargs)
+        latent = geodesic_path(model, x0, x1, steps=steps)
+        with torch.no_grad():
+            from gphdm.generation.pullback import curve_energy
+
+            energy = float(curve_energy(model, latent))
+    return decode(model, latent, method, *labels, energy=energy)

@@ -1,0 +1,201 @@
+"""Conditional optimization of a whole latent path (paper eq. hyperbolic-conditional-prediction).
+
+Given start, goal and optional intermediate points at chosen indices, the free points of X* [M, A]
+maximize
+
+    log p(Y* | X*, Y, X) + log p(X* | X),     Y* = k_Y(X*, X)(K_Y + s^2 I)^-1 Y (the posterior mean).
+
+With Y* the posterior mean, the first term's quadratic part vanishes and what is left is
+-Dy/2 log|Sigma_Y(X*)| (Sigma_Y(X*) = K_Y(X*, X*) + s^2 I - k_Y(X*, X)(K_Y + s^2 I)^-1 k_Y(X, X*), the
+joint predictive covariance of the M outputs): it pulls the path towards the data. The conditional
+dynamics prior is, for each latent dimension d, a Gaussian over the M - 1 local steps
+X~*_d = (V_{x*_t}^T G Log_{x*_t}(x*_{t+1}))_d:
+
+    N(X~*_d; L*_d X~_d, K_X(X*_{1:M-1}) - L*_d k_X(X_in, X*_{1:M-1}) + sigma_{x,d}^2 I),
+    L*_d = k_X(X*_{1:M-1}, X_in)(K_X + sigma_{x,d}^2 I)^-1,
+
+times the volume terms prod_t (|u_t| / sinh |u_t|)^(D-1). The path starts on geodesic segments
+through the fixed points and is optimized with geoopt's Riemannian Adam.
+"""
+
+from __future__ import annotations
+
+import math
+
+import geoopt
+import torch
+
+from gphdm.errors import GPHDMError, NumericalError
+from gphdm.manifolds import Lorentz
+from gphdm.models.dynamics import local_steps
+
+__all__ = ["conditional_path", "conditional_objective", "initial_path"]
+
+
+def cholesky_with_jitter(K: torch.Tensor, what: str):
+    """Lower Cholesky factor of K (differentiable), with escalating jitter relative to its mean diagonal."""
+    if not torch.isfinite(K.detach()).all():
+        raise NumericalError(f"{what} has non-finite entries")
+    scale = float(K.detach().diagonal().mean().abs().clamp_min(1e-300))
+    eye = torch.eye(K.shape[-1], dtype=K.dtype, device=K.device)
+    for rel in (0.0, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2):
+        L, info = torch.linalg.cholesky_ex(K + (rel * scale) * eye if rel else K)
+        if int(info) == 0:
+            return L, rel * scale
+    raise NumericalError(f"Cholesky factorization of the {what} failed even with jitter 1e-2 x mean diagonal")
+
+
+def _gaussian_logpdf(y: torch.Tensor, mean: torch.Tensor, cov: torch.Tensor, what: str) -> torch.Tensor:
+    L, _ = cholesky_with_jitter(cov, what)
+    z = torch.linalg.solve_triangular(L, (y - mean)[:, None], upper=False)
+    n = y.shape[0]
+    return -0.5 * (z * z).sum() - torch.log(torch.diagonal(L)).sum() - 0.5 * n * math.log(2 * math.pi)
+
+
+def _logdet(K: torch.Tensor, what: str) -> torch.Tensor:
+    L, _ = cholesky_with_jitter(K, what)
+    return 2.0 * torch.log(torch.diagonal(L)).sum()
+
+
+def _gram_pair(kernel, X: torch.Tensor, Z: torch.Tensor):
+    """(k(X, X), k(X, Z)) from one Gram call.
+
+    One call rather than two: the kernel's hand-written backward reads the size of its spline from the
+    kernel object's latest forward call, so two Gram matrices of different spans in one graph would
+    get mismatched spline gradients.
+    """
+    K = kernel(X, torch.cat([X, Z]))
+    n = X.shape[0]
+    Kxx = K[:, :n]
+    return 0.5 * (Kxx + Kxx.T), K[:, n:]
+
+
+def conditional_objective(model, X: torch.Tensor, parts: bool = False):
+    """log p(Y* | X*, Y, X) + log p(X* | X) (up to constants of X*) for a path X [M, A]."""
+    cache = model.posterior_cache()
+    M = model.manifold
+    Dy = model.Y.shape[1]
+    eye = lambda n: torch.eye(n, dtype=X.dtype, device=X.device)  # noqa: E731
+    # the observation term at Y* = posterior mean: -Dy/2 log|Sigma_Y(X*)|
+    Kyy, ks = _gram_pair(model.kernel_y, X, cache["X"])
+    v = torch.linalg.solve_triangular(cache["L"], ks.T, upper=False)
+    Sy = Kyy - v.T @ v + model.noise_y.detach() * eye(X.shape[0])
+    obs = -0.5 * Dy * _logdet(0.5 * (Sy + Sy.T), "predictive covariance of the path")
+    # the conditional dynamics prior of the M - 1 steps
+    Xin = X[:-1]
+    steps = local_steps(M, Xin, X[1:])
+    Kss, kx = _gram_pair(model.kernel_x, Xin, cache["X_in"])  # [M-1, M-1], [M-1, S]
+    noise = model.noise_x.detach()
+    dyn = X.new_zeros(())
+    for d, Ld in enumerate(cache["dyn_L"]):
+        alpha = torch.cholesky_solve(cache["steps"][:, d:d + 1], Ld)
+        mean = (kx @ alpha)[:, 0]
+        w = torch.linalg.solve_triangular(Ld, kx.T, upper=False)
+        cov = Kss - w.T @ w + noise[d] * eye(Xin.shape[0])
+        dyn = dyn + _gaussian_logpdf(steps[:, d], mean, 0.5 * (cov + cov.T), "conditional dynamics covariance")
+    r = torch.sqrt((steps * steps).sum(-1) + 1e-300)
+    vol = M.volume_log_ratio(r).sum()
+    total = obs + dyn + vol
+    if parts:
+        return total, {"observation": float(obs.detach()), "dynamics": float(dyn.detach()), "volume": float(vol.detach())}
+    return total
+
+
+def initial_path(model, fixed: dict, steps: int) -> torch.Tensor:
+    """Geodesic segments [steps, A] through the fixed points {index: point}."""
+    idx = sorted(fixed)
+    pieces = []
+    for i, j in zip(idx[:-1], idx[1:]):
+        seg = model.manifold.geodesic(fixed[i], fixed[j], j - i + 1)
+        seg[0], seg[-1] = fixed[i], fixed[j]
+        pieces.append(seg if not pieces else seg[1:])
+    return torch.cat(pieces).detach()
+
+
+def _fixed_points(model, start, goal, steps: int, via) -> dict:
+    from gphdm.generation.endpoints import resolve_point
+
+    fixed = {0: start, steps - 1: goal}
+    if via is None:
+        return fixed
+    items = via.items() if isinstance(via, dict) else via
+    try:
+        items = list(items)
+    except TypeError:
+        raise GPHDMError("via must be a dict {index: point} or a list of (index, point) pairs") from None
+    for item in items:
+        try:
+            i, p = item
+        except (TypeError, ValueError):
+            raise GPHDMError("via must be a dict {index: point} or a list of (index, point) pairs") from None
+        if isinstance(i, bool) or not isinstance(i, int) or not 0 < i < steps - 1:
+            raise GPHDMError(f"via index {i!r} must be an integer between 1 and steps - 2 = {steps - 2}")
+        if i in fixed:
+            raise GPHDMError(f"via index {i} is given twice")
+        fixed[i] = resolve_point(model, p, f"via point {i}")
+    return fixed
+
+
+def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
+                     iterations: int = 200, lr: float = 0.01, rtol: float = 1e-5, patience: int = 30,
+                     return_info: bool = False):
+    """The conditionally optimized path [steps, A] from ``start`` to ``goal`` (both kept exactly).
+
+    ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
+    kept fixed. At most ``iterations`` Riemannian Adam steps with learning rate ``lr`` (latent units),
+    stopping early once the best objective improved by less than ``rtol`` (relative) over ``patience``
+    iterations (``rtol=0``: never). The path of highest objective seen is returned (with
+    ``return_info``, also a dict of its terms and the iterations run).
+    """
+    if not model.dynamics:
+        raise GPHDMError(
+            f"method 'conditional' needs a model with a dynamics prior; {model.name} has none (train with dynamics=True)"
+        )
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
+        raise GPHDMError(f"iterations must be a non-negative integer, got {iterations!r}")
+    if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
+        raise GPHDMError(f"lr must be a positive number, got {lr!r}")
+    if not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and rtol >= 0):
+        raise GPHDMError(f"rtol must be a non-negative number, got {rtol!r}")
+    if isinstance(patience, bool) or not isinstance(patience, int) or patience < 1:
+        raise GPHDMError(f"patience must be a positive integer, got {patience!r}")
+    steps = int(steps)
+    fixed = _fixed_points(model, start, goal, steps, via)
+    X0 = initial_path(model, fixed, steps)
+    free = torch.ones(steps, dtype=torch.bool)
+    free[sorted(fixed)] = False
+    free_idx = torch.nonzero(free)[:, 0]
+    if free_idx.numel() == 0 or iterations == 0:
+        value, parts = conditional_objective(model, X0, parts=True)
+        return (X0, {"objective": float(value.detach()), "iterations": 0, **parts}) if return_info else X0
+    geo = geoopt.Lorentz() if isinstance(model.manifold, Lorentz) else geoopt.Euclidean(ndim=1)
+    param = geoopt.ManifoldParameter(X0[free_idx].clone(), manifold=geo)
+    opt = geoopt.optim.RiemannianAdam([param], lr=float(lr))
+    base = X0.clone()
+
+    def assemble(p):
+        return base.index_put((free_idx,), p)
+
+    best_val, best = -math.inf, X0[free_idx].clone()
+    mark, mark_it, it = -math.inf, 0, 0
+    for it in range(iterations + 1):
+        X = assemble(param)
+        f = conditional_objective(model, X)
+        val = float(f.detach())
+        if math.isfinite(val) and val > best_val:
+            best_val, best = val, param.detach().clone()
+        if not math.isfinite(mark) or best_val > mark + rtol * abs(mark):
+            mark, mark_it = best_val, it
+        if it == iterations or not math.isfinite(val) or (rtol > 0 and it - mark_it >= patience):
+            break
+        (g,) = torch.autograd.grad(-f, [param])
+        if not torch.isfinite(g).all():
+            break
+        param.grad = g
+        opt.step()
+        opt.zero_grad(set_to_none=True)
+    X = assemble(best).detach()
+    if return_info:
+        value, parts = conditional_objective(model, X, parts=True)
+        return X, {"objective": float(value.detach()), "iterations": it, **parts}
+    return X

@@ -1,0 +1,254 @@
+"""Pullback-metric geodesics (paper eqs. hyperbolic-pullback-metric-tensor, curve_energy,
+loss_energy_regularized; SPEC Sec. 5).
+
+The GP f: latent -> R^Dy has a Gaussian Jacobian with independent rows, J_d ~ N(mu_J[d], Sigma_J), so
+the pullback metric J^T J is non-central Wishart with mean
+
+    E[G](x*) = mu_J^T mu_J + Dy Sigma_J            (D x D, local coordinates at x*)
+
+    mu_J    = sum_n alpha_n J_k[n]^T               alpha = (K_Y + s^2 I)^-1 Y
+    Sigma_J = -k'(0) I - J_k^T (K_Y + s^2 I)^-1 J_k
+
+with J_k [N, D] the Jacobian of k(x*, x_n) in the local coordinates of x* (x* -> Exp_x*(V_x* t)):
+J_k[n] = V_x*^T grad_x* k(x*, x_n) = k'(q_n) V_x*^T dq_n/dx*, where k is written as a function of
+q = cosh(rho) - 1 = -1 - <x*, x_n>_L (dq/dx* = -G x_n) on H^D, q = |x* - x_n|^2 / 2 (dq/dx* = x* - x_n)
+on R^D, and k'(q) comes from the kernel's 1-D profile (``value_and_dq``), so nothing is differentiated
+through arccosh and coincident points are exact. -k'(0) I is d^2 k(x, x') / dx~ dx~' at x = x'.
+
+The discrete curve energy of a path x_0..x_{M-1} is E = sum_i v~_i^T E[G](x_i) v~_i,
+v~_i = V_{x_i}^T G Log_{x_i}(x_{i+1}); the spline energy E_spline = sum_i dist(x_i, mid(x_{i-1}, x_{i+1}))^2
+keeps the points evenly spread. :func:`pullback_geodesic` minimizes E + lam E_spline over the interior
+points with Riemannian Adam, starting from the plain geodesic.
+"""
+
+from __future__ import annotations
+
+import math
+
+import geoopt
+import torch
+
+from gphdm.errors import GPHDMError
+from gphdm.manifolds import Lorentz
+
+__all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "pullback_geodesic",
+           "DEFAULT_LAM", "DEFAULT_ITERATIONS", "DEFAULT_LR"]
+
+#: Default spline weight, relative to the metric scale: lam = DEFAULT_LAM * s with s the mean of
+#: trace(E[G]) / D over the initial (plain-geodesic) path, so that the default does not depend on the
+#: units of the data. A kink of size e at one point costs ~2 s e^2 in E and ~1.5 e^2 in E_spline: with
+#: 1.0 both terms weigh alike. The left-point energy alone lets the points bunch where the metric is
+#: small and jump over the rest (on the built-in GPHDMs, step lengths then vary 20-fold); with 1.0 they
+#: vary ~10-fold and the energy still drops to 40-60 % of the plain geodesic's (0.1: ~25-fold; 10:
+#: ~4-fold, but the energy then stays at 70-80 % of the geodesic's).
+DEFAULT_LAM = 1.0
+#: Default Riemannian Adam iterations (an upper bound: see ``rtol``) and learning rate (about the
+#: largest move of a point per step, in latent units).
+DEFAULT_ITERATIONS = 300
+DEFAULT_LR = 0.02
+#: Early stop: when the best objective improved by less than DEFAULT_RTOL (relative) over the last
+#: DEFAULT_PATIENCE iterations.
+DEFAULT_RTOL = 1e-4
+DEFAULT_PATIENCE = 40
+
+
+def _spline_coeffs(model, X: torch.Tensor, train: torch.Tensor):
+    """The heat kernel's residual spline covering every distance between X and the training latents."""
+    k = model.kernel_y
+    if k.profile.closed_form:
+        return None
+    M = model.manifold
+    with torch.no_grad():
+        rx = M.pointwise_dist(X, M.origin(X.shape[0], dtype=X.dtype, device=X.device)).max()
+        rt = M.pointwise_dist(train, M.origin(train.shape[0], dtype=train.dtype, device=train.device)).max()
+        top = float(rx + rt) + 1.0
+    with torch.no_grad():
+        return k.spline(top).detach()
+
+
+#: Below this q (distance ~4.5e-5) the kernel is continued linearly from q = _Q_MIN: its 1-D profile,
+#: written through rho = arccosh(1 + q) (resp. sqrt(2 q)), has exact values at q = 0 but NaN
+#: gradients there (d sqrt(q) / dq = inf), and a path point may coincide with a training latent (a
+#: class point of a class with one anchored point is that point). The relative error is ~q_min.
+_Q_MIN = 1e-9
+
+
+def _kernel_value_and_dq(kernel, q: torch.Tensor, coeffs):
+    """(k, dk/dq) at q, differentiable in q everywhere (including q = 0)."""
+    qc = q.clamp_min(_Q_MIN)
+    k, dk = kernel.value_and_dq(qc, coeffs)
+    small = q < _Q_MIN
+    if bool(small.any()):
+        k = torch.where(small, k + dk * (q - qc), k)
+    return k, dk
+
+
+def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
+    """(k(X, X_train) [M, N], J_k [M, N, D]) with J_k[m, n] the local-coordinate gradient of k(x_m, x_n)."""
+    cache = model.posterior_cache()
+    Xt = cache["X"]
+    M = model.manifold
+    q = M.half_chordal_sq(X, Xt)  # [M, N]
+    if coeffs is None and not model.kernel_y.profile.closed_form:
+        coeffs = _spline_coeffs(model, X, Xt)
+    k, dk = _kernel_value_and_dq(model.kernel_y, q, coeffs)
+    V = M.basis(X)  # [M, A, D]
+    if isinstance(M, Lorentz):
+        # dq/dx* = -G x_n, J = V^T (dk * dq/dx*)
+        GXt = Xt * M.metric_diag(Xt)
+        B = -torch.einsum("na,mad->mnd", GXt, V)
+    else:
+        B = torch.einsum("ma,mad->md", X, V)[:, None, :] - torch.einsum("na,mad->mnd", Xt, V)
+    return k, dk.unsqueeze(-1) * B
+
+
+def jacobian_moments(model, X: torch.Tensor, coeffs=None):
+    """(mu_J [M, Dy, D], Sigma_J [M, D, D]) of the GP's Jacobian at points X [M, A], local coordinates."""
+    cache = model.posterior_cache()
+    _, J = _kernel_jacobian(model, X, coeffs)  # [M, N, D]
+    Mn, N, D = J.shape
+    mu = torch.einsum("mnd,nj->mjd", J, cache["alpha"])
+    W = torch.linalg.solve_triangular(cache["L"], J.permute(1, 0, 2).reshape(N, Mn * D), upper=False)
+    W = W.reshape(N, Mn, D)
+    k2 = model.kernel_y.k2_at_zero()  # dk/dq at q = 0 (negative)
+    eye = torch.eye(D, dtype=X.dtype, device=X.device)
+    Sigma = -k2 * eye - torch.einsum("nmd,nme->mde", W, W)
+    return mu, Sigma
+
+
+def expected_metric(model, X, coeffs=None, chunk: int = 256) -> torch.Tensor:
+    """The expected pullback metric E[G] = mu_J^T mu_J + Dy Sigma_J at points X [M, A] -> [M, D, D].
+
+    In the local coordinates of each point (orthonormal basis V_x), batched, any latent dimension and
+    both geometries; differentiable in X. Large batches are processed ``chunk`` points at a time.
+    """
+    if not torch.is_tensor(X) or not X.requires_grad:
+        X = model.check_latent_points(X, "X")
+    squeeze = X.dim() == 1
+    X = X.reshape(-1, X.shape[-1])
+    if coeffs is None:
+        coeffs = _spline_coeffs(model, X, model.posterior_cache()["X"])
+    Dy = model.Y.shape[1]
+    out = []
+    for s in range(0, X.shape[0], chunk):
+        mu, Sigma = jacobian_moments(model, X[s:s + chunk], coeffs)
+        out.append(torch.einsum("mjd,mje->mde", mu, mu) + Dy * Sigma)
+    G = torch.cat(out) if out else X.new_zeros(0, model.latent_dim, model.latent_dim)
+    return G[0] if squeeze else G
+
+
+def _local_velocities(manifold, path: torch.Tensor) -> torch.Tensor:
+    """v~_i = V_{x_i}^T G Log_{x_i}(x_{i+1}), i = 0..M-2 ([M-1, D])."""
+    return manifold.to_local(path[:-1], manifold.log(path[:-1], path[1:]))
+
+
+def curve_energy(model, path, coeffs=None, per_segment: bool = False) -> torch.Tensor:
+    """Discrete curve energy E = sum_i v~_i^T E[G](x_i) v~_i of a path [M, A] (paper eq. curve_energy)."""
+    if not torch.is_tensor(path) or not path.requires_grad:
+        path = model.check_latent_points(path, "path")
+    if path.dim() != 2 or path.shape[0] < 2:
+        raise GPHDMError(f"path must have shape [M >= 2, {model.manifold.ambient_dim}], got {tuple(path.shape)}")
+    v = _local_velocities(model.manifold, path)
+    G = expected_metric(model, path[:-1], coeffs)
+    e = torch.einsum("md,mde,me->m", v, G, v)
+    return e if per_segment else e.sum()
+
+
+def spline_energy(manifold, path: torch.Tensor) -> torch.Tensor:
+    """E_spline = sum_{i=1}^{M-2} dist(x_i, midpoint(x_{i-1}, x_{i+1}))^2 (squared via q, smooth at 0)."""
+    if path.shape[0] < 3:
+        return path.new_zeros(())
+    mid = manifold.midpoint(path[:-2], path[2:])
+    rho = manifold.pointwise_dist(path[1:-1], mid)
+    return (rho * rho).sum()
+
+
+def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, lam: float | None = None,
+                      iterations: int = DEFAULT_ITERATIONS, lr: float = DEFAULT_LR, init: torch.Tensor | None = None,
+                      rtol: float = DEFAULT_RTOL, patience: int = DEFAULT_PATIENCE, return_info: bool = False):
+    """A geodesic of the expected pullback metric from ``start`` to ``goal`` with ``steps`` points.
+
+    Minimizes E + lam E_spline (paper eq. loss_energy_regularized) over the interior points (the ends
+    stay fixed) with geoopt's Riemannian Adam, from the plain geodesic (or ``init`` [steps, A]).
+    ``lam=None`` uses DEFAULT_LAM times the mean metric scale trace(E[G]) / D on the initial path.
+    At most ``iterations`` steps of learning rate ``lr``; it stops early once the best objective has
+    improved by less than ``rtol`` (relative) over ``patience`` iterations (``rtol=0``: never).
+    Returns the path of lowest objective seen ([steps, A]); with ``return_info`` also a dict
+    (energy, spline, lam, iterations run, history of the objective).
+    """
+    from gphdm.generation.geodesic import geodesic_path
+
+    M = model.manifold
+    steps = int(steps)
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
+        raise GPHDMError(f"iterations must be a non-negative integer, got {iterations!r}")
+    if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
+        raise GPHDMError(f"lr must be a positive number, got {lr!r}")
+    path0 = geodesic_path(model, start, goal, steps) if init is None else model.check_latent_points(init, "init")
+    if path0.shape[0] != steps:
+        raise GPHDMError(f"init has {path0.shape[0]} points, expected steps={steps}")
+    path0 = path0.detach().clone()
+    path0[0], path0[-1] = start, goal
+    cache = model.posterior_cache()
+    train = cache["X"]
+    coeffs = _spline_coeffs(model, path0, train)
+    # radius that the spline covers (a path wandering further would need a new spline)
+    with torch.no_grad():
+        o = M.origin(1, dtype=path0.dtype, device=path0.device)
+        covered = float(M.pointwise_dist(train, o.expand_as(train)).max()) + 1.0
+        if lam is None:
+            G0 = expected_metric(model, path0[:-1], coeffs)
+            scale = float(torch.diagonal(G0, dim1=-2, dim2=-1).sum(-1).mean()) / model.latent_dim
+            lam = DEFAULT_LAM * scale
+    lam = float(lam)
+    if not math.isfinite(lam) or lam < 0:
+        raise GPHDMError(f"lam must be a non-negative number, got {lam!r}")
+    if not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and rtol >= 0):
+        raise GPHDMError(f"rtol must be a non-negative number, got {rtol!r}")
+    if isinstance(patience, bool) or not isinstance(patience, int) or patience < 1:
+        raise GPHDMError(f"patience must be a positive integer, got {patience!r}")
+    if steps == 2 or iterations == 0:
+        info = {"energy": float(curve_energy(model, path0, coeffs).detach()), "spline": 0.0, "lam": lam,
+                "iterations": 0, "history": []}
+        return (path0, info) if return_info else path0
+
+    geo = geoopt.Lorentz() if isinstance(M, Lorentz) else geoopt.Euclidean(ndim=1)
+    inner = geoopt.ManifoldParameter(path0[1:-1].clone(), manifold=geo)
+    opt = geoopt.optim.RiemannianAdam([inner], lr=float(lr))
+    a, b = path0[:1], path0[-1:]
+
+    def objective(p_inner, coeffs):
+        path = torch.cat([a, p_inner, b])
+        E = curve_energy(model, path, coeffs)
+        S = spline_energy(M, path)
+        return E + lam * S, E, S
+
+    best = (math.inf, path0[1:-1].clone(), 0.0, 0.0)
+    history = []
+    mark, mark_it = math.inf, 0  # best value at the last significant improvement, and when
+    for it in range(iterations + 1):
+        with torch.no_grad():
+            if coeffs is not None:
+                r = float(M.pointwise_dist(inner, o.expand_as(inner)).max())
+                if r + covered > float(coeffs.shape[0] * model.kernel_y.profile.h):
+                    coeffs = _spline_coeffs(model, inner.detach(), train)
+        total, E, S = objective(inner, coeffs)
+        value = float(total.detach())
+        history.append(value)
+        if math.isfinite(value) and value < best[0]:
+            best = (value, inner.detach().clone(), float(E.detach()), float(S.detach()))
+        if best[0] < mark - rtol * abs(mark) or not math.isfinite(mark):
+            mark, mark_it = best[0], it
+        if it == iterations or not math.isfinite(value) or (rtol > 0 and it - mark_it >= patience):
+            break
+        (g,) = torch.autograd.grad(total, [inner])
+        if not torch.isfinite(g).all():
+            break
+        inner.grad = g
+        opt.step()
+        opt.zero_grad(set_to_none=True)
+    path = torch.cat([a, best[1], b]).detach()
+    if return_info:
+        return path, {"energy": best[2], "spline": best[3], "lam": lam, "iterations": len(history) - 1,
+                      "history": history}
+    return path

@@ -1,0 +1,424 @@
+"""Motion generation (paper Sec. IV, SPEC Sec. 5): expected pullback metric, curve energy, pullback and plain
+geodesics, recursive mean prediction, conditional optimization, Motion files and error cases.
+
+Fast tests use tiny models (one motion per grasp, a few training iterations). The ``slow`` tests use a
+GPHDM 2-D and 3-D trained on the built-in data; they are trained once (in parallel, one process per
+model) and cached in the system's temp folder under a key that hashes the package's model-side sources,
+so that a later session reuses them unless the model code changed (set GPHDM_TEST_RETRAIN=1 to force).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+
+import numpy as np
+import pytest
+import torch
+
+import gphdm
+import gphdm.datasets
+from gphdm.errors import GPHDMError
+from gphdm.generation import Motion, curve_energy, expected_metric, generate
+from gphdm.generation.endpoints import class_point, class_points, resolve_point
+from gphdm.generation.pullback import jacobian_moments, spline_energy
+
+SRC = pathlib.Path(gphdm.__file__).resolve().parent
+
+# pairs of grasp classes far apart in the taxonomy tree (graph distance 6 to 10)
+FAR_PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("Qu", "TP")]
+TRAIN_ITERATIONS = 200
+
+
+# ------------------------------------------------------------------------------------------- fixtures
+_TINY: dict = {}
+
+
+def tiny_model(geometry: str, dim: int, dynamics: bool = True):
+    """A small model (19 motions, a few iterations), cached for the module."""
+    key = (geometry, dim, dynamics)
+    if key not in _TINY:
+        ds = gphdm.datasets.hand_grasps(per_grasp=1)
+        m = gphdm.GPHDM(dim, geometry=geometry, dynamics=dynamics)
+        m.fit(ds, iterations=3, seed=0, progress=False)
+        _TINY[key] = m
+    return _TINY[key]
+
+
+def _cache_key(dim: int, iterations: int) -> str:
+    h = hashlib.sha256()
+    for f in sorted(SRC.rglob("*.py")):
+        rel = f.relative_to(SRC).as_posix()
+        if rel.startswith(("generation/", "plotting/", "cli/", "metrics/")):
+            continue  # not used by training
+        h.update(rel.encode())
+        h.update(f.read_bytes())
+    h.update(f"{torch.__version__} D={dim} K={iterations} seed=0 hand_grasps()".encode())
+    return h.hexdigest()[:16]
+
+
+_TRAIN = """
+import sys, torch, gphdm, gphdm.datasets
+torch.set_num_threads(1)
+m = gphdm.GPHDM(int(sys.argv[1]))
+m.fit(gphdm.datasets.hand_grasps(), iterations=int(sys.argv[2]), seed=0, progress=False)
+m.save(sys.argv[3])
+"""
+
+
+@pytest.fixture(scope="session")
+def trained_models():
+    """{2: GPHDM 2-D, 3: GPHDM 3-D} trained on the built-in data (cached, trained in parallel if missing)."""
+    folder = pathlib.Path(tempfile.gettempdir()) / "gphdm-test-cache"
+    folder.mkdir(exist_ok=True)
+    paths = {D: folder / f"gphdm-{D}d-{TRAIN_ITERATIONS}-{_cache_key(D, TRAIN_ITERATIONS)}.pt" for D in (2, 3)}
+    retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
+    todo = [D for D, p in paths.items() if retrain or not p.exists()]
+    procs = {D: subprocess.Popen([sys.executable, "-c", _TRAIN, str(D), str(TRAIN_ITERATIONS), str(paths[D])],
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT) for D in todo}
+    for D, p in procs.items():
+        out, _ = p.communicate()
+        if p.returncode != 0:
+            pytest.fail(f"training the {D}-D test model failed:\n{out.decode(errors='replace')[-3000:]}")
+    models = {}
+    for D, p in paths.items():
+        try:
+            models[D] = gphdm.load(p)
+        except GPHDMError:  # a stale or broken cache file: train here
+            m = gphdm.GPHDM(D)
+            m.fit(gphdm.datasets.hand_grasps(), iterations=TRAIN_ITERATIONS, seed=0, progress=False)
+            m.save(p)
+            models[D] = m
+    return models
+
+
+# ------------------------------------------------------------------------------- expected metric
+def _fd_moments(model, x, eps=1e-3):
+    """Independent mu_J (central differences of the mean) and Sigma_J (dense GP posterior covariance of
+    the difference quotients) at one point x, along x -> Exp_x(+-eps V e_i)."""
+    M = model.manifold
+    D = model.latent_dim
+    V = M.basis(x)
+    P = torch.stack([M.exp(x, s * eps * V[:, i]) for i in range(D) for s in (1.0, -1.0)])
+    mean, _ = model.predict_differentiable(P)
+    mu = ((mean[0::2] - mean[1::2]) / (2 * eps)).T  # [Dy, D]
+    cache = model.posterior_cache()
+    v = torch.linalg.solve_triangular(cache["L"], model.kernel_y(P, cache["X"]).T, upper=False)
+    C = model.kernel_y(P) - v.T @ v  # joint posterior covariance of f at the 2D points
+    A = torch.zeros(D, 2 * D, dtype=torch.float64)
+    for i in range(D):
+        A[i, 2 * i], A[i, 2 * i + 1] = 1 / (2 * eps), -1 / (2 * eps)
+    return mu, A @ C @ A.T
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_expected_metric_matches_finite_differences(geometry, dim):
+    model = tiny_model(geometry, dim)
+    M = model.manifold
+    gen = torch.Generator().manual_seed(3)
+    X = torch.cat([M.random(5, scale=1.5, generator=gen), model.latent_matrix().detach()[[0, 7]]])
+    mu, Sigma = jacobian_moments(model, X)
+    G = expected_metric(model, X)
+    Dy = model.Y.shape[1]
+    prior = float(-model.kernel_y.k2_at_zero().detach())
+    assert G.shape == (X.shape[0], dim, dim)
+    for j in range(X.shape[0]):
+        mu_fd, S_fd = _fd_moments(model, X[j])
+        scale = float(mu_fd.detach().abs().max())
+        assert torch.allclose(mu[j], mu_fd, atol=1e-4 * scale, rtol=0), (j, float((mu[j] - mu_fd).abs().max()), scale)
+        assert torch.allclose(Sigma[j], S_fd, atol=1e-4 * prior, rtol=0), (j, Sigma[j], S_fd)
+        G_fd = mu_fd.T @ mu_fd + Dy * S_fd
+        assert torch.allclose(G[j], G_fd, atol=1e-4 * float(G_fd.abs().max()), rtol=0)
+    # symmetric positive definite; far from the data it is the prior's Dy (-k'(0)) I
+    assert torch.allclose(G, G.transpose(-1, -2), atol=1e-12)
+    assert (torch.linalg.eigvalsh(G) > 0).all()
+    far = M.exp(M.origin(), M.from_local(M.origin(), torch.full((dim,), 30.0, dtype=torch.float64)))
+    assert torch.allclose(expected_metric(model, far), Dy * prior * torch.eye(dim, dtype=torch.float64), rtol=1e-9)
+
+
+def test_expected_metric_batched_and_single_point():
+    model = tiny_model("hyperbolic", 2)
+    X = model.manifold.random(7, scale=1.0, generator=torch.Generator().manual_seed(0))
+    G = expected_metric(model, X)
+    G_small_chunks = expected_metric(model, X, chunk=3)
+    scale = float(G.abs().max())
+    assert torch.allclose(G, G_small_chunks, rtol=0, atol=1e-11 * scale)
+    assert torch.allclose(expected_metric(model, X[4]), G[4], rtol=0, atol=1e-11 * scale)
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+def test_curve_energy_definition_and_gradient(geometry):
+    model = tiny_model(geometry, 2)
+    M = model.manifold
+    path = M.geodesic(model.class_point("La"), model.class_point("St"), 12)
+    v = M.to_local(path[:-1], M.log(path[:-1], path[1:]))
+    G = expected_metric(model, path[:-1])
+    ref = sum(float(v[i] @ G[i] @ v[i]) for i in range(11))
+    assert math.isclose(float(curve_energy(model, path)), ref, rel_tol=1e-12)
+    # on an evenly spaced geodesic the midpoints are the points themselves
+    assert float(spline_energy(M, path)) < 1e-20
+    # the energy is differentiable in the path (finite gradients, matching a directional difference)
+    X = path.clone().requires_grad_(True)
+    (g,) = torch.autograd.grad(curve_energy(model, X), [X])
+    assert torch.isfinite(g).all()
+    u = M.proj(path, torch.randn(path.shape, dtype=torch.float64, generator=torch.Generator().manual_seed(1)))
+    u[0] = u[-1] = 0
+    h = 1e-5
+    e_p = float(curve_energy(model, M.exp(path, h * u)))
+    e_m = float(curve_energy(model, M.exp(path, -h * u)))
+    assert math.isclose((e_p - e_m) / (2 * h), float((g * u).sum()), rel_tol=1e-4)
+
+
+# --------------------------------------------------------------------------------- end points
+def test_class_point_is_the_frechet_mean():
+    model = tiny_model("hyperbolic", 3)
+    M = model.manifold
+    for node in ("La", model.dataset.taxonomy.root):
+        P = class_points(model, node)
+        x = class_point(model, node)
+        assert float(M.constraint_violation(x)) < 1e-12
+        grad = M.log(x.expand_as(P), P).mean(0)
+        assert float(M.norm(grad, x)) < 1e-9
+    assert torch.equal(model.class_point("La"), class_point(model, "La"))
+    # a point given as an array or a [1, A] tensor is taken as is
+    x = class_point(model, "St")
+    assert torch.allclose(resolve_point(model, x.numpy(), "start"), x)
+    assert torch.allclose(resolve_point(model, x[None], "start"), x)
+
+
+def test_endpoint_errors():
+    model = tiny_model("hyperbolic", 2)
+    with pytest.raises(GPHDMError, match="unknown taxonomy class 'Nope'.*La"):
+        model.class_point("Nope")
+    with pytest.raises(GPHDMError, match="class TS has no data"):
+        model.class_point("TS")
+    with pytest.raises(GPHDMError, match="unknown taxonomy class 'Nope'"):
+        model.generate("geodesic", "Nope", "La")
+    with pytest.raises(GPHDMError, match="class TS has no data"):
+        model.generate("pullback", "La", "TS")
+    x = model.class_point("La").clone()
+    x[1] += 0.5  # off the hyperboloid
+    with pytest.raises(GPHDMError, match="start row 0 is off the hyperbolic manifold"):
+        model.generate("geodesic", x, "St")
+    with pytest.raises(GPHDMError, match="goal must have shape"):
+        model.generate("geodesic", "La", torch.zeros(5, dtype=torch.float64))
+    with pytest.raises(GPHDMError, match="non-finite"):
+        model.generate("geodesic", "La", torch.tensor([float("nan"), 0.0, 0.0]))
+
+
+# ------------------------------------------------------------------------------- dispatcher errors
+def test_generate_argument_errors():
+    model = tiny_model("euclidean", 2)
+    with pytest.raises(GPHDMError, match="unknown generation method 'spline'.*mean, conditional, pullback, geodesic"):
+        model.generate("spline", "La", "St")
+    for bad in (1, 0, -3, 2.5, True, "50"):
+        with pytest.raises(GPHDMError, match="steps must be an integer >= 2"):
+            model.generate("geodesic", "La", "St", steps=bad)
+    for method in ("conditional", "pullback", "geodesic"):
+        with pytest.raises(GPHDMError, match=f"method '{method}' needs a goal"):
+            model.generate(method, "La")
+    with pytest.raises(GPHDMError, match="unknown option.*'bogus'"):
+        model.generate("pullback", "La", "St", bogus=1)
+    with pytest.raises(GPHDMError, match="via index 0"):
+        model.generate("conditional", "La", "St", steps=10, via={0: "PE"})
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+@pytest.mark.parametrize("method", ["mean", "conditional"])
+def test_dynamics_methods_need_dynamics(geometry, method):
+    model = tiny_model(geometry, 2, dynamics=False)
+    with pytest.raises(GPHDMError, match=f"method '{method}' needs a model with a dynamics prior"):
+        model.generate(method, "La", "St", steps=5)
+
+
+# ---------------------------------------------------------------------- every method, every model
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+@pytest.mark.parametrize("dynamics", [True, False])
+def test_all_methods_on_all_models(geometry, dynamics):
+    model = tiny_model(geometry, 2, dynamics=dynamics)
+    A = model.manifold.ambient_dim
+    methods = ["geodesic", "pullback"] + (["mean", "conditional"] if dynamics else [])
+    a, b = model.class_point("La"), model.class_point("PE")
+    opts = {"pullback": {"iterations": 20}, "conditional": {"iterations": 10}, "mean": {}, "geodesic": {}}
+    for method in methods:
+        goal = None if method == "mean" else "PE"
+        mo = model.generate(method, "La", goal, steps=9, **opts[method])
+        assert isinstance(mo, Motion) and mo.method == method and mo.start == "La" and mo.goal == (goal or "")
+        n = mo.latent.shape[0]
+        assert mo.latent.shape == (n, A) and mo.mean.shape == (n, model.Y.shape[1]) and mo.var.shape == (n,)
+        assert 2 <= n <= 9 and (n == 9 or method == "mean")
+        assert float(model.manifold.constraint_violation(mo.latent).max()) < 1e-9
+        mean, var = model.predict(mo.latent)  # every method decodes through model.predict
+        assert torch.allclose(mo.mean, mean) and torch.allclose(mo.var, var)
+        assert mo.joint_names == list(model.dataset.joint_names)
+        assert torch.allclose(mo.latent[0], a, atol=1e-12)
+        if method != "mean":
+            assert torch.allclose(mo.latent[-1], b, atol=1e-12)
+    # a latent point works as an end point too, and its label is "point"
+    mo = model.generate("geodesic", a, b, steps=4)
+    assert mo.start == "point" and mo.goal == "point"
+
+
+def test_conditional_keeps_via_points():
+    model = tiny_model("hyperbolic", 2)
+    via_point = model.class_point("IE")
+    X = model.generate("conditional", "La", "St", steps=12, via={5: "IE"}, iterations=5).latent
+    assert torch.equal(X[5], via_point)
+    assert torch.equal(X[0], model.class_point("La")) and torch.equal(X[-1], model.class_point("St"))
+
+
+def test_mean_prediction_stops_at_a_fixed_point():
+    model = tiny_model("euclidean", 2)
+    mo = model.generate("mean", "La", steps=40, tol=1e3)  # every step is shorter than tol
+    assert mo.latent.shape[0] == 2
+
+
+def test_pullback_lowers_the_objective_from_the_geodesic():
+    from gphdm.generation.pullback import pullback_geodesic
+
+    model = tiny_model("hyperbolic", 3)
+    a, b = model.class_point("La"), model.class_point("St")
+    path, info = pullback_geodesic(model, a, b, steps=15, iterations=40, return_info=True)
+    assert info["history"][-1] < info["history"][0] and min(info["history"]) == info["energy"] + info["lam"] * info["spline"]
+    assert torch.equal(path[0], a) and torch.equal(path[-1], b)
+
+
+# ---------------------------------------------------------------------------------------- Motion
+def _motion():
+    g = np.random.default_rng(0)
+    return Motion(latent=torch.as_tensor(g.standard_normal((6, 3))), mean=torch.as_tensor(g.standard_normal((6, 4))),
+                  var=torch.as_tensor(g.random(6)), joint_names=["a", "b", "c", "d"], method="pullback",
+                  start="La", goal="St", energy=1.25)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".npz"])
+def test_motion_round_trip(tmp_path, suffix):
+    mo = _motion()
+    path = tmp_path / f"sub/motion{suffix}"
+    mo.save(path)
+    back = Motion.load(path)
+    assert torch.equal(back.latent, mo.latent) and torch.equal(back.mean, mo.mean) and torch.equal(back.var, mo.var)
+    assert (back.joint_names, back.method, back.start, back.goal, back.energy) == (
+        mo.joint_names, mo.method, mo.start, mo.goal, mo.energy)
+    assert [p.name for p in path.parent.iterdir()] == [path.name]  # no temporary file left behind
+    if suffix == ".csv":
+        header = [line for line in path.read_text().splitlines() if not line.startswith("#")][0]
+        assert header == "step,a,b,c,d,variance,x0,x1,x2"
+    else:
+        with np.load(path, allow_pickle=False) as z:
+            assert set(z.files) >= {"latent", "mean", "var", "joint_names"}
+    mo2 = Motion(latent=mo.latent, mean=mo.mean, var=mo.var, joint_names=mo.joint_names, method="mean", start="La")
+    mo2.save(path)  # overwrites atomically
+    again = Motion.load(path)
+    assert again.energy is None and again.goal == "" and again.method == "mean"
+
+
+def test_motion_file_errors(tmp_path):
+    mo = _motion()
+    with pytest.raises(GPHDMError, match="unsupported motion file suffix '.json'"):
+        mo.save(tmp_path / "m.json")
+    with pytest.raises(GPHDMError, match=r"suffix '\(none\)'"):
+        mo.save(tmp_path / "m")
+    with pytest.raises(GPHDMError, match="no such motion file"):
+        Motion.load(tmp_path / "missing.csv")
+    (tmp_path / "bad.csv").write_text("step,a,variance,x0\n0,1,2\n")
+    with pytest.raises(GPHDMError, match="row 2 has 3 fields"):
+        Motion.load(tmp_path / "bad.csv")
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(GPHDMError, match="bad.npz"):
+        Motion.load(tmp_path / "bad.npz")
+    with pytest.raises(GPHDMError, match="same number of rows"):
+        Motion(latent=torch.zeros(3, 2), mean=torch.zeros(4, 1), var=torch.zeros(3))
+
+
+def test_generated_motion_saves(tmp_path):
+    model = tiny_model("hyperbolic", 2)
+    mo = model.generate("geodesic", "La", "St", steps=5)
+    mo.save(tmp_path / "g.csv")
+    back = Motion.load(tmp_path / "g.csv")
+    assert torch.equal(back.mean, mo.mean) and back.joint_names == list(model.dataset.joint_names)
+    assert back.energy == mo.energy
+
+
+# --------------------------------------------------------------------- acceptance on trained GPHDMs
+def _class_poses(model, node):
+    """The training poses of a class: the first sample of motions starting there, the last of those ending."""
+    poses = [t[0] for t, s in zip(model.dataset.trajectories, model.start_nodes) if s == node]
+    poses += [t[-1] for t, e in zip(model.dataset.trajectories, model.end_nodes) if e == node]
+    return torch.stack([torch.as_tensor(p, dtype=torch.float64) for p in poses])
+
+
+def _mean_nearest(model, path):
+    """Mean over a path's interior points of the distance to the nearest training latent."""
+    return float(model.manifold.dist(path[1:-1], model.latent_matrix().detach()).min(1).values.mean())
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pullback_geodesic_beats_plain_geodesic(trained_models, dim):
+    model = trained_models[dim]
+    tax = model.dataset.taxonomy
+    report = []
+    for a, b in FAR_PAIRS:
+        assert tax.distance(a, b) >= 6
+        geo = model.generate("geodesic", a, b, steps=50)
+        pull = model.generate("pullback", a, b, steps=50)
+        report.append((a, b, float(geo.var.mean()), float(pull.var.mean()), geo.energy, pull.energy))
+        assert float(pull.var.mean()) < float(geo.var.mean()), report[-1]
+        assert pull.energy < geo.energy, report[-1]
+        assert math.isclose(pull.energy, float(curve_energy(model, pull.latent)), rel_tol=1e-9)
+        for node, y in ((a, pull.mean[0]), (b, pull.mean[-1])):
+            poses = _class_poses(model, node)
+            centre = poses.mean(0)
+            spread = float((poses - centre).norm(dim=1).max())
+            assert float((y - centre).norm()) <= spread, (node, float((y - centre).norm()), spread)
+    print(f"\n{dim}-D pullback vs geodesic (pair, mean var geo/pull, energy geo/pull):", report)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dim", [2, 3])
+def test_mean_prediction_moves_outward(trained_models, dim):
+    """Started in the middle of a training trajectory whose second half moves outward (as the paper's
+    lateral-grasp example: the reach goes from the root near the origin out to its leaf), the mean
+    prediction moves outward too: its distance to the origin grows at every step."""
+    model = trained_models[dim]
+    M = model.manifold
+    r_of = lambda X: M.pointwise_dist(X, M.origin(X.shape[0]))  # noqa: E731
+    outward = [i for i, t in enumerate(model.latents)
+               if float(r_of(t)[-1] - r_of(t)[len(t) // 2]) > 0.3]
+    chosen = outward[:: max(1, len(outward) // 5)][:5]
+    assert len(chosen) >= 3, outward
+    report = []
+    for i in chosen:
+        traj = model.latents[i]
+        r_train = r_of(traj)
+        mo = model.generate("mean", traj[len(traj) // 2], steps=25)
+        r = r_of(mo.latent)
+        report.append((i, model.end_nodes[i], mo.latent.shape[0], float(r[0]), float(r[-1]), float(r_train[-1]),
+                       float((r[1:] - r[:-1]).min())))
+        assert mo.latent.shape[0] >= 10, report[-1]
+        assert (r[1:] - r[:-1] > -1e-3).all(), report[-1]
+        assert float(r[-1] - r[0]) > 0.5 * float(r_train[-1] - r_train[len(traj) // 2]), report[-1]
+    print(f"\n{dim}-D mean prediction (trajectory, class, points, r start, r end, r train end, min dr):", report)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dim", [2, 3])
+def test_conditional_reaches_goal_near_data(trained_models, dim):
+    model = trained_models[dim]
+    report = []
+    for a, b in FAR_PAIRS[:3]:
+        geo = model.generate("geodesic", a, b, steps=30)
+        cond = model.generate("conditional", a, b, steps=30)
+        report.append((a, b, _mean_nearest(model, geo.latent), _mean_nearest(model, cond.latent),
+                       float(geo.var.mean()), float(cond.var.mean())))
+        assert torch.equal(cond.latent[-1], model.class_point(b))
+        assert torch.equal(cond.latent[0], model.class_point(a))
+        assert _mean_nearest(model, cond.latent) < _mean_nearest(model, geo.latent), report[-1]
+    print(f"\n{dim}-D conditional (pair, nearest geo/cond, mean var geo/cond):", report)
