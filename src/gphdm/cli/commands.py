@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+from gphdm._files import atomic_write_text  # noqa: F401  (re-exported for compare)
 from gphdm.errors import GPHDMError
 
 #: Default budgets (iterations). One iteration of the 2-D GPHDM on the full built-in data (1,346 points)
@@ -79,28 +80,6 @@ def json_clean(obj):
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     return obj
-
-
-def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` through a temporary file and a rename, with the usual file mode."""
-    import tempfile
-
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
 
 
 def write_json(path, obj) -> Path:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import base64
 import datetime as _dt
 import html
-import os
-import tempfile
 from pathlib import Path
+
+from gphdm._files import atomic_write_text
 
 __all__ = ["Report", "data_uri"]
 
@@ -111,23 +111,8 @@ class Report:
                 f"<h1>{_esc(self.title)}</h1>\n{sub}\n{body}\n</body>\n</html>\n")
 
     def write(self, path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(self.html())
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; give it the usual mode
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
-        return path
+        """Write the page to ``path`` atomically."""
+        return atomic_write_text(path, self.html())
 
 
 def _inline(text) -> str:

@@ -14,41 +14,18 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from gphdm._files import atomic_write_bytes
 from gphdm.errors import GPHDMError
 
 __all__ = ["Motion", "SUFFIXES"]
 
 SUFFIXES = (".csv", ".npz")
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    if path.exists() and path.is_dir():
-        raise GPHDMError(f"cannot write {path}: it is a folder")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; give it the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def _suffix(path: Path) -> str:
@@ -138,7 +115,7 @@ class Motion:
         lat, mean, var = self.latent.numpy(), self.mean.numpy(), self.var.numpy()
         for i in range(len(self)):
             w.writerow([i, *map(repr, mean[i].tolist()), repr(float(var[i])), *map(repr, lat[i].tolist())])
-        _atomic_write(path, buf.getvalue().encode("utf-8"))
+        atomic_write_bytes(path, buf.getvalue().encode("utf-8"))
         return path
 
     def to_npz(self, path) -> Path:
@@ -148,7 +125,7 @@ class Motion:
                  joint_names=np.asarray(self.joint_names, dtype=np.str_), method=np.asarray(self.method, dtype=np.str_),
                  start=np.asarray(self.start, dtype=np.str_), goal=np.asarray(self.goal, dtype=np.str_),
                  energy=np.asarray(math.nan if self.energy is None else self.energy, dtype=np.float64))
-        _atomic_write(path, buf.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
         return path
 
     @classmethod

@@ -7,7 +7,6 @@ that importing or using :mod:`gphdm.plotting` never selects or touches a GUI bac
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,7 @@ from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from gphdm._files import atomic_open
 from gphdm.errors import GPHDMError
 
 __all__ = ["as_numpy", "class_colors", "new_figure", "save_figure", "SMALL", "TINY", "DPI"]
@@ -98,23 +98,8 @@ def save_figure(fig: Figure, path, dpi: int = DPI) -> Path:
     except OSError as exc:
         raise GPHDMError(f"{path}: cannot create folder {path.parent} ({exc.strerror})") from None
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        with atomic_open(path, "wb") as fh:
+            fig.savefig(fh, format=fmt, dpi=dpi, bbox_inches="tight", pad_inches=0.05)
     except OSError as exc:
         raise GPHDMError(f"{path}: cannot write in {path.parent} ({exc.strerror})") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format=fmt, dpi=dpi, bbox_inches="tight", pad_inches=0.05)
-        # mkstemp makes the file private (0600); give it the mode of the file it replaces, else 0644
-        try:
-            mode = path.stat().st_mode & 0o777
-        except OSError:
-            mode = 0o644
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
     return path
