@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     rows.append((f"one pullback step, {args.steps}-point path", _best_of(one_step, 10)))
 
     t = time.perf_counter()
-    pullback_geodesic(model, a, b, steps=args.steps, iterations=args.iterations)
+    pullback_geodesic(model, a, b, steps=args.steps, iterations=args.iterations, rtol=0)  # all steps
     total = time.perf_counter() - t
     rows.append((f"pullback geodesic, {args.iterations} steps (target < 30 s)", total))
 

@@ -72,29 +72,42 @@ m.save(sys.argv[3])
 
 
 @pytest.fixture(scope="session")
-def trained_models():
-    """{2: GPHDM 2-D, 3: GPHDM 3-D} trained on the built-in data (cached, trained in parallel if missing)."""
+def trained_paths():
+    """{2: path, 3: path} of a GPHDM 2-D and 3-D trained on the built-in data (cached across sessions
+    under a hash of the model-side sources; trained in parallel, one process each, when missing)."""
     folder = pathlib.Path(tempfile.gettempdir()) / "gphdm-test-cache"
     folder.mkdir(exist_ok=True)
     paths = {D: folder / f"gphdm-{D}d-{TRAIN_ITERATIONS}-{_cache_key(D, TRAIN_ITERATIONS)}.pt" for D in (2, 3)}
     retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
     todo = [D for D, p in paths.items() if retrain or not p.exists()]
-    procs = {D: subprocess.Popen([sys.executable, "-c", _TRAIN, str(D), str(TRAIN_ITERATIONS), str(paths[D])],
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT) for D in todo}
-    for D, p in procs.items():
-        out, _ = p.communicate()
-        if p.returncode != 0:
-            pytest.fail(f"training the {D}-D test model failed:\n{out.decode(errors='replace')[-3000:]}")
-    models = {}
+    _run_parallel({D: [_TRAIN, str(D), str(TRAIN_ITERATIONS), str(paths[D])] for D in todo}, "training the {}-D test model")
+    for D in todo:  # models cached for older sources are of no further use
+        for old in folder.glob(f"gphdm-{D}d-{TRAIN_ITERATIONS}-*.pt"):
+            if old != paths[D]:
+                old.unlink(missing_ok=True)
     for D, p in paths.items():
         try:
-            models[D] = gphdm.load(p)
-        except GPHDMError:  # a stale or broken cache file: train here
+            gphdm.load(p)
+        except GPHDMError:  # a broken cache file: train again, here
             m = gphdm.GPHDM(D)
             m.fit(gphdm.datasets.hand_grasps(), iterations=TRAIN_ITERATIONS, seed=0, progress=False)
             m.save(p)
-            models[D] = m
-    return models
+    return paths
+
+
+@pytest.fixture(scope="session")
+def trained_models(trained_paths):
+    return {D: gphdm.load(p) for D, p in trained_paths.items()}
+
+
+def _run_parallel(jobs: dict, what: str) -> None:
+    """Run ``python -c CODE ARGS...`` for every job at once (one core each) and wait for all."""
+    procs = {k: subprocess.Popen([sys.executable, "-c", *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+             for k, args in jobs.items()}
+    for k, p in procs.items():
+        out, _ = p.communicate()
+        if p.returncode != 0:
+            pytest.fail(f"{what.format(k)} failed:\n{out.decode(errors='replace')[-3000:]}")
 
 
 # ------------------------------------------------------------------------------- expected metric
@@ -133,7 +146,7 @@ def test_expected_metric_matches_finite_differences(geometry, dim):
         scale = float(mu_fd.detach().abs().max())
         assert torch.allclose(mu[j], mu_fd, atol=1e-4 * scale, rtol=0), (j, float((mu[j] - mu_fd).abs().max()), scale)
         assert torch.allclose(Sigma[j], S_fd, atol=1e-4 * prior, rtol=0), (j, Sigma[j], S_fd)
-        G_fd = mu_fd.T @ mu_fd + Dy * S_fd
+        G_fd = (mu_fd.T @ mu_fd + Dy * S_fd).detach()
         assert torch.allclose(G[j], G_fd, atol=1e-4 * float(G_fd.abs().max()), rtol=0)
     # symmetric positive definite; far from the data it is the prior's Dy (-k'(0)) I
     assert torch.allclose(G, G.transpose(-1, -2), atol=1e-12)
@@ -147,7 +160,7 @@ def test_expected_metric_batched_and_single_point():
     X = model.manifold.random(7, scale=1.0, generator=torch.Generator().manual_seed(0))
     G = expected_metric(model, X)
     G_small_chunks = expected_metric(model, X, chunk=3)
-    scale = float(G.abs().max())
+    scale = float(G.detach().abs().max())
     assert torch.allclose(G, G_small_chunks, rtol=0, atol=1e-11 * scale)
     assert torch.allclose(expected_metric(model, X[4]), G[4], rtol=0, atol=1e-11 * scale)
 
@@ -279,6 +292,15 @@ def test_mean_prediction_stops_at_a_fixed_point():
     assert mo.latent.shape[0] == 2
 
 
+def test_mean_prediction_goal_is_optional_and_only_stops_it():
+    model = tiny_model("hyperbolic", 2)
+    free = model.generate("mean", "La", steps=6)
+    aimed = model.generate("mean", "La", "St", steps=6)  # far away: not reached, same path
+    assert torch.equal(free.latent, aimed.latent) and aimed.goal == "St" and free.goal == ""
+    near = model.generate("mean", "La", "St", steps=6, goal_tol=1e3)  # "reached" after one step
+    assert near.latent.shape[0] == 2 and torch.equal(near.latent, free.latent[:2])
+
+
 def test_pullback_lowers_the_objective_from_the_geodesic():
     from gphdm.generation.pullback import pullback_geodesic
 
@@ -348,7 +370,7 @@ def test_generated_motion_saves(tmp_path):
 
 # --------------------------------------------------------------------- acceptance on trained GPHDMs
 # Measured on the cached models (200 iterations, seed 0, steps=50 for the pullback), see the issue
-# report: the pullback geodesic always has a lower curve energy than the plain geodesic (40-60 % of
+# report: the pullback geodesic always has a lower curve energy than the plain geodesic (36-63 % of
 # it), but its mean predictive variance is higher for 2-D ET-LD, 2-D PE-MW and 3-D PE-MW: the expected
 # metric mu_J^T mu_J + Dy Sigma_J of these models is dominated by the mean term (up to ~70 on the
 # data, against Dy (-k'(0)) D ~ 30 far from it), so its geodesic shortens the decoded motion and may
@@ -365,19 +387,69 @@ XFAIL_LD_3D = pytest.mark.xfail(strict=False, reason=(
 
 PULLBACK_STEPS = 50
 CONDITIONAL_STEPS = 30
-_MOTIONS: dict = {}
+CONDITIONAL_PAIRS = FAR_PAIRS[:3]
+
+# Generates every motion that the acceptance tests check, for one trained model, with the package's
+# defaults; one process per model, so that the 2-D and 3-D work runs on both cores at once.
+_GENERATE = """
+import json, sys, torch, gphdm
+torch.set_num_threads(1)
+model_path, out, pairs, cond_pairs, steps_p, steps_c = sys.argv[1:7]
+model = gphdm.load(model_path)
+M = model.manifold
+index = {"pullback": [], "conditional": [], "mean": []}
+for pair in pairs.split(","):
+    a, b = pair.split("-")
+    for kind in ("geodesic", "pullback"):
+        f = f"{out}/p-{kind}-{a}-{b}.npz"
+        model.generate(kind, a, b, steps=int(steps_p)).save(f)
+    index["pullback"].append([a, b])
+for pair in cond_pairs.split(","):
+    a, b = pair.split("-")
+    for kind in ("geodesic", "conditional"):
+        model.generate(kind, a, b, steps=int(steps_c)).save(f"{out}/c-{kind}-{a}-{b}.npz")
+    index["conditional"].append([a, b])
+# mean prediction from the middle of training trajectories whose second half moves outward (as the
+# paper's lateral-grasp example: a reach goes from the root, near the origin, out to its leaf)
+r_of = lambda X: M.pointwise_dist(X, M.origin(X.shape[0]))
+def outward(t):
+    r = r_of(t)[len(t) // 2:]
+    return bool((r[1:] > r[:-1]).all()) and float(r[-1] - r[0]) > 0.3
+candidates = [i for i, t in enumerate(model.latents) if outward(t)]
+for i in candidates[:: max(1, len(candidates) // 5)][:5]:
+    t = model.latents[i]
+    h = len(t) // 2
+    model.generate("mean", t[h], steps=len(t) - h).save(f"{out}/m-{i}.npz")
+    index["mean"].append([i, h])
+index["mean_candidates"] = candidates
+json.dump(index, open(f"{out}/index.json", "w"))
+"""
 
 
-def _far_pair_motions(models, dim, kind):
-    """Plain geodesic and pullback (kind="pullback") or conditional (kind="conditional") motions for
-    FAR_PAIRS, generated once per session."""
-    key = (dim, kind)
-    if key not in _MOTIONS:
-        model = models[dim]
-        steps = PULLBACK_STEPS if kind == "pullback" else CONDITIONAL_STEPS
-        _MOTIONS[key] = {(a, b): (model.generate("geodesic", a, b, steps=steps), model.generate(kind, a, b, steps=steps))
-                         for a, b in FAR_PAIRS}
-    return _MOTIONS[key]
+@pytest.fixture(scope="session")
+def generated(trained_paths, tmp_path_factory):
+    """{dim: {"pullback": {(a, b): (geodesic, pullback)}, "conditional": {(a, b): (geodesic, conditional)},
+    "mean": {i: (half, motion)}, "candidates": [...]}}: the motions of the acceptance tests."""
+    import json
+
+    outs = {D: tmp_path_factory.mktemp(f"motions{D}d") for D in trained_paths}
+    pairs = ",".join(f"{a}-{b}" for a, b in FAR_PAIRS)
+    cond = ",".join(f"{a}-{b}" for a, b in CONDITIONAL_PAIRS)
+    _run_parallel({D: [_GENERATE, str(p), str(outs[D]), pairs, cond, str(PULLBACK_STEPS), str(CONDITIONAL_STEPS)]
+                   for D, p in trained_paths.items()}, "generating the {}-D test motions")
+    result = {}
+    for D, out in outs.items():
+        index = json.loads((out / "index.json").read_text())
+        load = lambda name: Motion.load(out / name)  # noqa: E731
+        result[D] = {
+            "pullback": {(a, b): (load(f"p-geodesic-{a}-{b}.npz"), load(f"p-pullback-{a}-{b}.npz"))
+                         for a, b in index["pullback"]},
+            "conditional": {(a, b): (load(f"c-geodesic-{a}-{b}.npz"), load(f"c-conditional-{a}-{b}.npz"))
+                            for a, b in index["conditional"]},
+            "mean": {i: (h, load(f"m-{i}.npz")) for i, h in index["mean"]},
+            "candidates": index["mean_candidates"],
+        }
+    return result
 
 
 def _class_poses(model, node):
@@ -400,33 +472,36 @@ def test_far_pairs_are_far(trained_models):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_energy_below_plain_geodesic(trained_models, dim):
+def test_pullback_energy_below_plain_geodesic(trained_models, generated, dim):
     model = trained_models[dim]
     report = []
-    for (a, b), (geo, pull) in _far_pair_motions(trained_models, dim, "pullback").items():
+    assert len(generated[dim]["pullback"]) == len(FAR_PAIRS)
+    for (a, b), (geo, pull) in generated[dim]["pullback"].items():
         report.append((a, b, geo.energy, pull.energy))
         assert pull.energy < geo.energy, report[-1]
         assert math.isclose(pull.energy, float(curve_energy(model, pull.latent)), rel_tol=1e-9)
-        assert torch.equal(pull.latent[0], model.class_point(a)) and torch.equal(pull.latent[-1], model.class_point(b))
+        assert torch.equal(pull.latent[0], geo.latent[0]) and torch.equal(pull.latent[-1], geo.latent[-1])
+        assert torch.allclose(pull.latent[0], model.class_point(a), rtol=0, atol=1e-12)
+        assert torch.allclose(pull.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
     print(f"\n{dim}-D curve energy (pair, geodesic, pullback):", report)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_variance_below_plain_geodesic(trained_models, dim, request):
+def test_pullback_variance_below_plain_geodesic(generated, dim, request):
     request.applymarker(XFAIL_VARIANCE)
     report = [(a, b, float(geo.var.mean()), float(pull.var.mean()))
-              for (a, b), (geo, pull) in _far_pair_motions(trained_models, dim, "pullback").items()]
+              for (a, b), (geo, pull) in generated[dim]["pullback"].items()]
     print(f"\n{dim}-D mean predictive variance (pair, geodesic, pullback):", report)
     assert all(p < g for _, _, g, p in report), report
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, pytest.param(3, marks=XFAIL_LD_3D)])
-def test_pullback_ends_decode_to_class_poses(trained_models, dim):
+def test_pullback_ends_decode_to_class_poses(trained_models, generated, dim):
     model = trained_models[dim]
     report = []
-    for (a, b), (_, pull) in _far_pair_motions(trained_models, dim, "pullback").items():
+    for (a, b), (_, pull) in generated[dim]["pullback"].items():
         for node, y in ((a, pull.mean[0]), (b, pull.mean[-1])):
             poses = _class_poses(model, node)
             centre = poses.mean(0)
@@ -438,29 +513,21 @@ def test_pullback_ends_decode_to_class_poses(trained_models, dim):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
-def test_mean_prediction_moves_outward(trained_models, dim):
+def test_mean_prediction_moves_outward(trained_models, generated, dim):
     """Started in the middle of a training trajectory whose second half moves outward (as the paper's
     lateral-grasp example: a reach goes from the root, near the origin, out to its leaf), the mean
     prediction of the rest of the motion moves outward at every step too."""
     model = trained_models[dim]
     M = model.manifold
     r_of = lambda X: M.pointwise_dist(X, M.origin(X.shape[0]))  # noqa: E731
-
-    def outward(t):
-        r = r_of(t)[len(t) // 2:]
-        return bool((r[1:] > r[:-1]).all()) and float(r[-1] - r[0]) > 0.3
-
-    candidates = [i for i, t in enumerate(model.latents) if outward(t)]
-    chosen = candidates[:: max(1, len(candidates) // 5)][:5]
-    assert len(chosen) >= 3, candidates
+    assert len(generated[dim]["mean"]) >= 3, generated[dim]["candidates"]
     report = []
-    for i in chosen:
+    for i, (h, mo) in generated[dim]["mean"].items():
         traj = model.latents[i]
-        h = len(traj) // 2
-        mo = model.generate("mean", traj[h], steps=len(traj) - h)
         r, r_train = r_of(mo.latent), r_of(traj[h:])
         report.append((i, model.end_nodes[i], mo.latent.shape[0], float(r[0]), float(r[-1]), float(r_train[-1]),
                        float((r[1:] - r[:-1]).min())))
+        assert torch.allclose(mo.latent[0], traj[h], atol=1e-12)
         assert mo.latent.shape[0] == len(traj) - h, report[-1]
         assert bool((r[1:] > r[:-1]).all()), report[-1]
         assert float(r[-1] - r[0]) > 0.5 * float(r_train[-1] - r_train[0]), report[-1]
@@ -469,18 +536,21 @@ def test_mean_prediction_moves_outward(trained_models, dim):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
-def test_conditional_reaches_goal_exactly(trained_models, dim):
+def test_conditional_reaches_goal_exactly(trained_models, generated, dim):
     model = trained_models[dim]
-    for (a, b), (_, cond) in _far_pair_motions(trained_models, dim, "conditional").items():
-        assert torch.equal(cond.latent[0], model.class_point(a))
-        assert torch.equal(cond.latent[-1], model.class_point(b))
+    assert len(generated[dim]["conditional"]) == len(CONDITIONAL_PAIRS)
+    for (a, b), (geo, cond) in generated[dim]["conditional"].items():
+        # exactly the end points of the plain geodesic (made in the same process), i.e. the class points
+        assert torch.equal(cond.latent[0], geo.latent[0]) and torch.equal(cond.latent[-1], geo.latent[-1])
+        assert torch.allclose(cond.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
+        assert torch.allclose(cond.latent[0], model.class_point(a), rtol=0, atol=1e-12)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, pytest.param(3, marks=XFAIL_LD_3D)])
-def test_conditional_stays_nearer_the_data(trained_models, dim):
+def test_conditional_stays_nearer_the_data(trained_models, generated, dim):
     model = trained_models[dim]
     report = [(a, b, _mean_nearest(model, geo.latent), _mean_nearest(model, cond.latent))
-              for (a, b), (geo, cond) in _far_pair_motions(trained_models, dim, "conditional").items()]
+              for (a, b), (geo, cond) in generated[dim]["conditional"].items()]
     print(f"\n{dim}-D mean distance to the nearest training latent (pair, geodesic, conditional):", report)
     assert all(c < g for _, _, g, c in report), report

@@ -58,12 +58,7 @@ def _logdet(K: torch.Tensor, what: str) -> torch.Tensor:
 
 
 def _gram_pair(kernel, X: torch.Tensor, Z: torch.Tensor):
-    """(k(X, X), k(X, Z)) from one Gram call.
-
-    One call rather than two: the kernel's hand-written backward reads the size of its spline from the
-    kernel object's latest forward call, so two Gram matrices of different spans in one graph would
-    get mismatched spline gradients.
-    """
+    """(k(X, X), k(X, Z)) from one Gram call (one distance matrix, one spline, one backward)."""
     K = kernel(X, torch.cat([X, Z]))
     n = X.shape[0]
     Kxx = K[:, :n]

@@ -36,11 +36,11 @@ __all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy
 
 #: Default spline weight, relative to the metric scale: lam = DEFAULT_LAM * s with s the mean of
 #: trace(E[G]) / D over the initial (plain-geodesic) path, so that the default does not depend on the
-#: units of the data. A kink of size e at one point costs ~2 s e^2 in E and ~1.5 e^2 in E_spline: with
-#: 1.0 both terms weigh alike. The left-point energy alone lets the points bunch where the metric is
-#: small and jump over the rest (on the built-in GPHDMs, step lengths then vary 20-fold); with 1.0 they
-#: vary ~10-fold and the energy still drops to 40-60 % of the plain geodesic's (0.1: ~25-fold; 10:
-#: ~4-fold, but the energy then stays at 70-80 % of the geodesic's).
+#: units of the data. A kink of size e at one point costs ~2 s e^2 in E and ~1.5 e^2 in E_spline, so
+#: with 1.0 both terms weigh alike. The left-point energy alone lets the points bunch where the metric
+#: is small and jump over the rest. Measured on a built-in 2-D GPHDM (PE -> MW, 50 points), relative
+#: weights 0.1 / 1 / 10 give a longest-to-shortest step ratio of 23 / 9 / 4.6 and an energy of 60 % /
+#: 60 % / 73 % of the plain geodesic's; with 1.0 the test models' pullback energies are 36-63 % of it.
 DEFAULT_LAM = 1.0
 #: Default Riemannian Adam iterations (an upper bound: see ``rtol``) and learning rate (about the
 #: largest move of a point per step, in latent units).
@@ -120,10 +120,16 @@ def expected_metric(model, X, coeffs=None, chunk: int = 256) -> torch.Tensor:
     """The expected pullback metric E[G] = mu_J^T mu_J + Dy Sigma_J at points X [M, A] -> [M, D, D].
 
     In the local coordinates of each point (orthonormal basis V_x), batched, any latent dimension and
-    both geometries; differentiable in X. Large batches are processed ``chunk`` points at a time.
+    both geometries; differentiable in X when X requires grad (else computed without a graph). Large
+    batches are processed ``chunk`` points at a time.
     """
     if not torch.is_tensor(X) or not X.requires_grad:
-        X = model.check_latent_points(X, "X")
+        with torch.no_grad():
+            return _expected_metric(model, model.check_latent_points(X, "X"), coeffs, chunk)
+    return _expected_metric(model, X, coeffs, chunk)
+
+
+def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int) -> torch.Tensor:
     squeeze = X.dim() == 1
     X = X.reshape(-1, X.shape[-1])
     if coeffs is None:
@@ -144,13 +150,15 @@ def _local_velocities(manifold, path: torch.Tensor) -> torch.Tensor:
 
 def curve_energy(model, path, coeffs=None, per_segment: bool = False) -> torch.Tensor:
     """Discrete curve energy E = sum_i v~_i^T E[G](x_i) v~_i of a path [M, A] (paper eq. curve_energy)."""
-    if not torch.is_tensor(path) or not path.requires_grad:
+    grad = torch.is_tensor(path) and path.requires_grad
+    if not grad:
         path = model.check_latent_points(path, "path")
     if path.dim() != 2 or path.shape[0] < 2:
         raise GPHDMError(f"path must have shape [M >= 2, {model.manifold.ambient_dim}], got {tuple(path.shape)}")
-    v = _local_velocities(model.manifold, path)
-    G = expected_metric(model, path[:-1], coeffs)
-    e = torch.einsum("md,mde,me->m", v, G, v)
+    with torch.enable_grad() if grad else torch.no_grad():
+        v = _local_velocities(model.manifold, path)
+        G = expected_metric(model, path[:-1], coeffs)
+        e = torch.einsum("md,mde,me->m", v, G, v)
     return e if per_segment else e.sum()
 
 
