@@ -26,7 +26,6 @@ import geoopt
 import torch
 
 from gphdm.errors import GPHDMError, NumericalError
-from gphdm.manifolds import Lorentz
 from gphdm.models.dynamics import local_steps
 
 __all__ = ["conditional_path", "conditional_objective", "initial_path"]
@@ -163,7 +162,7 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     if free_idx.numel() == 0 or iterations == 0:
         value, parts = conditional_objective(model, X0, parts=True)
         return (X0, {"objective": float(value.detach()), "iterations": 0, **parts}) if return_info else X0
-    geo = geoopt.Lorentz() if isinstance(model.manifold, Lorentz) else geoopt.Euclidean(ndim=1)
+    geo = model.manifold.geoopt_manifold()
     param = geoopt.ManifoldParameter(X0[free_idx].clone(), manifold=geo)
     opt = geoopt.optim.RiemannianAdam([param], lr=float(lr))
     base = X0.clone()

@@ -29,7 +29,6 @@ import geoopt
 import torch
 
 from gphdm.errors import GPHDMError
-from gphdm.manifolds import Lorentz
 
 __all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "pullback_geodesic",
            "DEFAULT_LAM", "DEFAULT_ITERATIONS", "DEFAULT_LR"]
@@ -93,12 +92,7 @@ def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
         coeffs = _spline_coeffs(model, X, Xt)
     k, dk = _kernel_value_and_dq(model.kernel_y, q, coeffs)
     V = M.basis(X)  # [M, A, D]
-    if isinstance(M, Lorentz):
-        # dq/dx* = -G x_n, J = V^T (dk * dq/dx*)
-        GXt = Xt * M.metric_diag(Xt)
-        B = -torch.einsum("na,mad->mnd", GXt, V)
-    else:
-        B = torch.einsum("ma,mad->md", X, V)[:, None, :] - torch.einsum("na,mad->mnd", Xt, V)
+    B = torch.einsum("mna,mad->mnd", M.q_grad(X, Xt), V)  # J = V^T (dk * dq/dx*)
     return k, dk.unsqueeze(-1) * B
 
 
@@ -220,7 +214,7 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
                 "iterations": 0, "history": []}
         return (path0, info) if return_info else path0
 
-    geo = geoopt.Lorentz() if isinstance(M, Lorentz) else geoopt.Euclidean(ndim=1)
+    geo = M.geoopt_manifold()
     inner = geoopt.ManifoldParameter(path0[1:-1].clone(), manifold=geo)
     opt = geoopt.optim.RiemannianAdam([inner], lr=float(lr))
     a, b = path0[:1], path0[-1:]

@@ -30,12 +30,8 @@ def _positive(value, name: str) -> float:
 
 
 def radial(manifold: Manifold, q: torch.Tensor):
-    """(rho, dq/drho) from q: H^D: rho = log(1 + q + sinh rho), sinh rho = sqrt(q (q + 2)); R^D: sqrt(2q)."""
-    if isinstance(manifold, Lorentz):
-        w = torch.sqrt(q * (q + 2.0))
-        return torch.log1p(q + w), w
-    rho = torch.sqrt(2.0 * q)
-    return rho, rho
+    """(rho, dq/drho) from q (see :meth:`gphdm.manifolds.Manifold.radial`)."""
+    return manifold.radial(q)
 
 
 def log_kappa(kernel: "StationaryKernel", q: torch.Tensor, coeffs):

@@ -122,6 +122,18 @@ class Manifold(abc.ABC):
         """Gradients (g-weighted) of the pairwise q(x, z) with respect to x and z, by matrix products."""
 
     @abc.abstractmethod
+    def q_grad(self, x: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """Ambient gradients d q(x_m, z_n) / d x_m, [M, N, A] (q as in :meth:`half_chordal_sq_fast`)."""
+
+    @abc.abstractmethod
+    def radial(self, q: torch.Tensor):
+        """(rho, d q / d rho) as functions of q: the distance and the chain-rule factor of kernels."""
+
+    @abc.abstractmethod
+    def geoopt_manifold(self):
+        """The matching geoopt manifold, for Riemannian optimizers."""
+
+    @abc.abstractmethod
     def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
         """q as a function of the geodesic distance (inverse of :meth:`dist_from_half_chordal_sq`)."""
 

@@ -47,6 +47,20 @@ class Euclidean(Manifold):
         """q = |x - z|^2 / 2: dq/dx = x - z, dq/dz = z - x."""
         return g.sum(1, keepdim=True) * x - g @ z, g.sum(0)[:, None] * z - g.T @ x
 
+    def q_grad(self, x, z):
+        """q = |x - z|^2 / 2: dq/dx = x - z."""
+        return x.unsqueeze(1) - z.unsqueeze(0)
+
+    def radial(self, q):
+        """rho = sqrt(2 q), dq/drho = rho."""
+        rho = torch.sqrt(2.0 * q)
+        return rho, rho
+
+    def geoopt_manifold(self):
+        import geoopt
+
+        return geoopt.Euclidean(ndim=1)
+
     def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
         return 0.5 * rho * rho
 

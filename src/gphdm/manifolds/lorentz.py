@@ -76,6 +76,20 @@ class Lorentz(Manifold):
         gdiag = self.metric_diag(x)
         return -(g @ z) * gdiag, -(g.T @ x) * gdiag
 
+    def q_grad(self, x, z):
+        """q = -1 - <x, z>_L: dq/dx = -G z, the same for every x."""
+        return -(z * self.metric_diag(z)).unsqueeze(0).expand(x.shape[0], -1, -1)
+
+    def radial(self, q):
+        """rho = log(1 + q + sinh rho), dq/drho = sinh rho = sqrt(q (q + 2))."""
+        w = torch.sqrt(q * (q + 2.0))
+        return torch.log1p(q + w), w
+
+    def geoopt_manifold(self):
+        import geoopt
+
+        return geoopt.Lorentz()
+
     def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
         return 2.0 * torch.sinh(0.5 * rho) ** 2
 

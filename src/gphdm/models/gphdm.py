@@ -26,7 +26,7 @@ from torch import nn
 
 from gphdm.errors import GPHDMError
 from gphdm.kernels import make_kernel
-from gphdm.manifolds import Lorentz, make_manifold
+from gphdm.manifolds import make_manifold
 from gphdm.models import priors
 from gphdm.models.dynamics import dynamics_conditional, dynamics_log_prior, local_steps, step_indices
 from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood, with_noise
@@ -223,7 +223,7 @@ class GPHDM(nn.Module):
             self.register_buffer("bc_kernel", Kbc)
             self.bc_weights = nn.Parameter(W)
         else:
-            geo = geoopt.Lorentz() if isinstance(self.manifold, Lorentz) else geoopt.Euclidean(ndim=1)
+            geo = self.manifold.geoopt_manifold()
             self.latent = geoopt.ManifoldParameter(X0.clone(), manifold=geo)
 
     def _require_fitted(self):
