@@ -235,6 +235,23 @@ def test_back_constrained_latents(small):
     assert "latent" not in dict(m.named_parameters())
 
 
+@pytest.mark.parametrize("dynamics", [False, True])
+def test_back_constrained_training_is_stable_at_the_default_learning_rate(dynamics):
+    """With the raw RBF map (row sums of ~100 on 19 motions) one Adam step on the weights moved a latent
+    by ~100 lr and training diverged within 5 iterations; the scaled map moves it by about lr."""
+    ds = hand_grasps(per_grasp=1)
+    m = gphdm.GPHDM(2, dynamics=dynamics, back_constraints=True, dynamics_weight=12.0 if dynamics else 1.0)
+    m.setup(ds)
+    assert float(m.bc_kernel.sum(1).mean()) == pytest.approx(1.0, rel=1e-12)
+    X0 = m.latent_matrix().detach().clone()
+    m.fit(ds, iterations=12, seed=0, lr=0.05, progress=False)
+    objectives = [h["objective"] for h in m.history]
+    assert m.fitted_iterations == 12 and len(objectives) == 12
+    assert all(math.isfinite(v) for v in objectives) and objectives[-1] > objectives[0], objectives
+    moved = m.manifold.pointwise_dist(m.latent_matrix().detach(), X0)
+    assert float(moved.max()) < 12 * 0.05 * 3, float(moved.max())
+
+
 def test_static_poses_need_dynamics_off(small):
     poses = Dataset([t[-1:] for t in small.trajectories], small.end_nodes, small.end_nodes, small.taxonomy,
                     small.joint_names, min_length=1)

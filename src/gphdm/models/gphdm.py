@@ -47,6 +47,10 @@ def _check_positive(value, name, allow_zero=False):
     return v
 
 
+#: Ridge of the back-constraint weights' initial fit, relative to the scaled kernel map (row sums ~1).
+BC_RIDGE = 1e-4
+
+
 class GPHDM(nn.Module):
     """A Gaussian-process latent variable model with optional dynamics on a hyperbolic or flat latent space.
 
@@ -216,10 +220,15 @@ class GPHDM(nn.Module):
                 if ls is None:
                     ls = float(torch.sqrt(0.5 * d2[d2 > 0].median())) if (d2 > 0).any() else 1.0
                 self.bc_lengthscale = ls
+                # Scaled by its mean row sum: the same map with weights w * s, but one Adam step of size lr
+                # on the weights then moves a latent by at most ~lr (unscaled, by up to lr times the number
+                # of neighbours, and training diverges in a few iterations).
                 Kbc = torch.exp(-d2 / (2 * ls * ls))
+                Kbc = Kbc / Kbc.sum(1).mean()
                 o = self.manifold.origin(X0.shape[0], dtype=X0.dtype, device=X0.device)
                 target = self.manifold.to_local(o, self.manifold.log(o, X0))
-                W = torch.linalg.solve(Kbc + 1e-6 * torch.eye(Kbc.shape[0], dtype=Kbc.dtype, device=Kbc.device), target)
+                # ridge fit of the initial latents (the RBF Gram of ~1,000 poses is numerically singular)
+                W = torch.linalg.solve(Kbc + BC_RIDGE * torch.eye(Kbc.shape[0], dtype=Kbc.dtype, device=Kbc.device), target)
             self.register_buffer("bc_kernel", Kbc)
             self.bc_weights = nn.Parameter(W)
         else:
