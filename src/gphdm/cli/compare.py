@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import time
 
-from gphdm.cli.commands import Log, atomic_write_text, fit_model, output_folder, say, write_json
+from gphdm.cli.commands import Log, atomic_write_text, fit_model, fmt_pm, output_folder, say, write_json
 
 #: The paper's order within a dimension block.
 MODELS = (("GPLVM", "euclidean", False), ("GPDM", "euclidean", True),
@@ -42,13 +42,6 @@ def dynamics_weight(option, dynamics: bool, n_joints: int, latent_dim: int) -> f
     return float(option)
 
 
-def _pm(summary, scale) -> str:
-    m, s = summary.get("mean"), summary.get("std")
-    if m is None or s is None or not (math.isfinite(m) and math.isfinite(s)):
-        return "n/a"
-    return f"{m * scale:.2f} ± {s * scale:.2f}"
-
-
 def markdown_table(rows: list[dict], caption: str) -> str:
     """Table I as markdown: ``rows`` are evaluate() results plus 'name', 'geometry', 'latent_dim'."""
     lines = [caption, "", "| Model | " + " | ".join(h for _, h, _ in _METRICS) + " |",
@@ -58,17 +51,16 @@ def markdown_table(rows: list[dict], caption: str) -> str:
         block = [r for r in rows if r["latent_dim"] == D]
         if len(dims) > 1:
             lines.append(f"| *latent dimension {D}* | | | |")
-        best = {}
+        best = {}  # the printed mean of the lowest value (ties as printed are all bold)
         for key, _, scale in _METRICS:
-            vals = [round(r[key]["mean"] * scale, 2) for r in block
-                    if r[key].get("mean") is not None and math.isfinite(r[key]["mean"])]
-            best[key] = min(vals) if vals else None
+            finite = [r for r in block if r[key].get("mean") is not None and math.isfinite(r[key]["mean"])]
+            low = min(finite, key=lambda r: r[key]["mean"]) if finite else None
+            best[key] = None if low is None else fmt_pm(low[key], scale).split(" ± ")[0]
         for r in block:
             cells = []
             for key, _, scale in _METRICS:
-                text = _pm(r[key], scale)
-                m = r[key].get("mean")
-                if best[key] is not None and m is not None and math.isfinite(m) and round(m * scale, 2) == best[key]:
+                text = fmt_pm(r[key], scale)
+                if best[key] is not None and text.split(" ± ")[0] == best[key]:
                     text = f"**{text}**"
                 cells.append(text)
             lines.append(f"| {r['name']} {space_label(r['geometry'], D)} | " + " | ".join(cells) + " |")
@@ -109,8 +101,8 @@ def cmd_compare(args, signals) -> int:
                        dynamics_weight=beta2,
                        final_objective=model.history[-1]["objective"] if model.history else None)
             rows.append(res)
-            log(f"{name} {space_label(geometry, D, ascii=True)}: {seconds:.1f} s, stress {_pm(res['stress'], 1)}, "
-                f"MSJ x100 {_pm(res['msj'], 100)}, MSE x100 {_pm(res['mse'], 100)}; wrote {fname}")
+            log(f"{name} {space_label(geometry, D, ascii=True)}: {seconds:.1f} s, stress {fmt_pm(res['stress'], 1)}, "
+                f"MSJ x100 {fmt_pm(res['msj'], 100)}, MSE x100 {fmt_pm(res['mse'], 100)}; wrote {fname}")
             panels.append({"latents": model.latents, "geometry": geometry, "end_nodes": model.end_nodes,
                            "start_nodes": model.start_nodes,
                            "title": f"{name} {space_label(geometry, D, markdown=False)}"})
