@@ -2,20 +2,16 @@
 geodesics, recursive mean prediction, conditional optimization, Motion files and error cases.
 
 Fast tests use tiny models (one motion per grasp, a few training iterations). The ``slow`` tests use a
-GPHDM 2-D and 3-D trained on the built-in data; they are trained once (in parallel, one process per
-model) and cached in the system's temp folder under a key that hashes the package's model-side sources,
-so that a later session reuses them unless the model code changed (set GPHDM_TEST_RETRAIN=1 to force).
+GPHDM 2-D and 3-D trained on the built-in data (tests/trained.py: trained once per session, in parallel
+with the other test models, and cached across sessions unless the training code changed).
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
 import pathlib
 import subprocess
 import sys
-import tempfile
 
 import numpy as np
 import pytest
@@ -32,7 +28,6 @@ SRC = pathlib.Path(gphdm.__file__).resolve().parent
 
 # pairs of grasp classes far apart in the taxonomy tree (graph distance 6 to 10)
 FAR_PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("Qu", "TP")]
-TRAIN_ITERATIONS = 200
 
 
 # ------------------------------------------------------------------------------------------- fixtures
@@ -50,54 +45,25 @@ def tiny_model(geometry: str, dim: int, dynamics: bool = True):
     return _TINY[key]
 
 
-def _cache_key(dim: int, iterations: int) -> str:
-    h = hashlib.sha256()
-    for f in sorted(SRC.rglob("*.py")):
-        rel = f.relative_to(SRC).as_posix()
-        if rel.startswith(("generation/", "plotting/", "cli/", "metrics/")):
-            continue  # not used by training
-        h.update(rel.encode())
-        h.update(f.read_bytes())
-    h.update(f"{torch.__version__} D={dim} K={iterations} seed=0 hand_grasps()".encode())
-    return h.hexdigest()[:16]
-
-
-_TRAIN = """
-import sys, torch, gphdm, gphdm.datasets
-torch.set_num_threads(1)
-m = gphdm.GPHDM(int(sys.argv[1]))
-m.fit(gphdm.datasets.hand_grasps(), iterations=int(sys.argv[2]), seed=0, progress=False)
-m.save(sys.argv[3])
-"""
+# the GPHDMs of the acceptance tests (tests/trained.py), by latent dimension
+MODELS = {2: "gphdm-2d", 3: "gphdm-3d"}
+# for conditional optimization: the GPHDM's Markov prior gives its paths a direction (paper Sec. V-B and
+# its Fig. 6: the outward transition follows the training data, the reverse one avoids it), so the
+# paper trains that model with the reversed motions added; ours, one motion per grasp and its reverse
+REVERSED = {2: "gphdm-2d-reversed", 3: "gphdm-3d-reversed"}
+USES_MODELS = pytest.mark.trained(*MODELS.values(), *REVERSED.values())
 
 
 @pytest.fixture(scope="session")
-def trained_paths():
-    """{2: path, 3: path} of a GPHDM 2-D and 3-D trained on the built-in data (cached across sessions
-    under a hash of the model-side sources; trained in parallel, one process each, when missing)."""
-    folder = pathlib.Path(tempfile.gettempdir()) / "gphdm-test-cache"
-    folder.mkdir(exist_ok=True)
-    paths = {D: folder / f"gphdm-{D}d-{TRAIN_ITERATIONS}-{_cache_key(D, TRAIN_ITERATIONS)}.pt" for D in (2, 3)}
-    retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
-    todo = [D for D, p in paths.items() if retrain or not p.exists()]
-    _run_parallel({D: [_TRAIN, str(D), str(TRAIN_ITERATIONS), str(paths[D])] for D in todo}, "training the {}-D test model")
-    for D in todo:  # models cached for older sources are of no further use
-        for old in folder.glob(f"gphdm-{D}d-{TRAIN_ITERATIONS}-*.pt"):
-            if old != paths[D]:
-                old.unlink(missing_ok=True)
-    for D, p in paths.items():
-        try:
-            gphdm.load(p)
-        except GPHDMError:  # a broken cache file: train again, here
-            m = gphdm.GPHDM(D)
-            m.fit(gphdm.datasets.hand_grasps(), iterations=TRAIN_ITERATIONS, seed=0, progress=False)
-            m.save(p)
-    return paths
+def gphdms(trained_models):
+    """{2: model, 3: model}: GPHDMs trained on the built-in data (tests/trained.py)."""
+    return {D: trained_models[n] for D, n in MODELS.items()}
 
 
 @pytest.fixture(scope="session")
-def trained_models(trained_paths):
-    return {D: gphdm.load(p) for D, p in trained_paths.items()}
+def reversed_gphdms(trained_models):
+    """{2: model, 3: model}: GPHDMs trained on hand_grasps(per_grasp=1, reverse=True) (tests/trained.py)."""
+    return {D: trained_models[n] for D, n in REVERSED.items()}
 
 
 def _run_parallel(jobs: dict, what: str) -> None:
@@ -369,79 +335,69 @@ def test_generated_motion_saves(tmp_path):
 
 
 # --------------------------------------------------------------------- acceptance on trained GPHDMs
-# Measured on the cached models (200 iterations, seed 0, steps=50 for the pullback), see the issue
-# report: the pullback geodesic always has a lower curve energy than the plain geodesic (36-63 % of
-# it), but its mean predictive variance is higher for 2-D ET-LD, 2-D PE-MW and 3-D PE-MW: the expected
-# metric mu_J^T mu_J + Dy Sigma_J of these models is dominated by the mean term (up to ~70 on the
-# data, against Dy (-k'(0)) D ~ 30 far from it), so its geodesic shortens the decoded motion and may
-# cross regions of moderate variance. In 3-D the two LD motions end 0.58 apart in the latent space, so
-# the LD class point (their Frechet mean) lies in a gap and decodes 0.29 away from the LD poses
-# (spread 0.09). These are properties of the trained models, not of the generation code; the
-# assertions stay as specified and are marked xfail (not strict) where they were measured to fail.
-XFAIL_VARIANCE = pytest.mark.xfail(strict=False, reason=(
-    "measured: pullback mean variance above the plain geodesic's for 2-D ET-LD, PE-MW and 3-D PE-MW; the "
-    "expected metric of these models is dominated by its mean term (see the comment above)"))
-XFAIL_LD_3D = pytest.mark.xfail(strict=False, reason=(
-    "measured: in the 3-D model the two LD motions end 0.58 apart, their Frechet mean lies in a data gap "
-    "(decodes 0.29 from the LD poses, spread 0.09; conditional path ends there too)"))
-
+# The models are trained with the dynamics prior weighted by Dy/D (as the CLI's demo): with beta2 = 1
+# the likelihood of 24 joint columns outweighs the prior of D latent columns, the latent trajectories
+# become jagged and, measured on such models, the pullback geodesic's variance was above the plain
+# geodesic's for 3 of 10 pairs and a 3-D class point fell into a data gap.
 PULLBACK_STEPS = 50
 CONDITIONAL_STEPS = 30
-CONDITIONAL_PAIRS = FAR_PAIRS[:3]
+CONDITIONAL_PAIRS = FAR_PAIRS
 
-# Generates every motion that the acceptance tests check, for one trained model, with the package's
-# defaults; one process per model, so that the 2-D and 3-D work runs on both cores at once.
+# Generates the motions that the acceptance tests check, for one trained model, with the package's
+# defaults; one process per model, so that the work runs on both cores at once. ``parts`` chooses
+# "pullback" (with the plain geodesics), "conditional" (with the plain geodesics) and "mean".
 _GENERATE = """
 import json, sys, torch, gphdm
 torch.set_num_threads(1)
-model_path, out, pairs, cond_pairs, steps_p, steps_c = sys.argv[1:7]
+model_path, out, parts, pairs, cond_pairs, steps_p, steps_c = sys.argv[1:8]
+parts = parts.split(",")
 model = gphdm.load(model_path)
 M = model.manifold
-index = {"pullback": [], "conditional": [], "mean": []}
-for pair in pairs.split(","):
-    a, b = pair.split("-")
-    for kind in ("geodesic", "pullback"):
-        f = f"{out}/p-{kind}-{a}-{b}.npz"
-        model.generate(kind, a, b, steps=int(steps_p)).save(f)
-    index["pullback"].append([a, b])
-for pair in cond_pairs.split(","):
-    a, b = pair.split("-")
-    for kind in ("geodesic", "conditional"):
-        model.generate(kind, a, b, steps=int(steps_c)).save(f"{out}/c-{kind}-{a}-{b}.npz")
-    index["conditional"].append([a, b])
-# mean prediction from the middle of training trajectories whose second half moves outward (as the
-# paper's lateral-grasp example: a reach goes from the root, near the origin, out to its leaf)
-r_of = lambda X: M.pointwise_dist(X, M.origin(X.shape[0]))
-def outward(t):
-    r = r_of(t)[len(t) // 2:]
-    return bool((r[1:] > r[:-1]).all()) and float(r[-1] - r[0]) > 0.3
-candidates = [i for i, t in enumerate(model.latents) if outward(t)]
-for i in candidates[:: max(1, len(candidates) // 5)][:5]:
-    t = model.latents[i]
-    h = len(t) // 2
-    model.generate("mean", t[h], steps=len(t) - h).save(f"{out}/m-{i}.npz")
-    index["mean"].append([i, h])
-index["mean_candidates"] = candidates
+index = {"pullback": [], "conditional": [], "mean": [], "mean_candidates": []}
+if "pullback" in parts:
+    for pair in pairs.split(","):
+        a, b = pair.split("-")
+        for kind in ("geodesic", "pullback"):
+            model.generate(kind, a, b, steps=int(steps_p)).save(f"{out}/p-{kind}-{a}-{b}.npz")
+        index["pullback"].append([a, b])
+if "conditional" in parts:
+    for pair in cond_pairs.split(","):
+        a, b = pair.split("-")
+        for kind in ("geodesic", "conditional"):
+            model.generate(kind, a, b, steps=int(steps_c)).save(f"{out}/c-{kind}-{a}-{b}.npz")
+        index["conditional"].append([a, b])
+if "mean" in parts:
+    # mean prediction from the middle of training trajectories whose second half moves outward (as the
+    # paper's lateral-grasp example: a reach goes from the root, near the origin, out to its leaf)
+    r_of = lambda X: M.pointwise_dist(X, M.origin(X.shape[0]))
+    def outward(t):
+        r = r_of(t)[len(t) // 2:]
+        return bool((r[1:] > r[:-1]).all()) and float(r[-1] - r[0]) > 0.3
+    candidates = [i for i, t in enumerate(model.latents) if outward(t)]
+    for i in candidates[:: max(1, len(candidates) // 5)][:5]:
+        t = model.latents[i]
+        h = len(t) // 2
+        model.generate("mean", t[h], steps=len(t) - h).save(f"{out}/m-{i}.npz")
+        index["mean"].append([i, h])
+    index["mean_candidates"] = candidates
 json.dump(index, open(f"{out}/index.json", "w"))
 """
 
 
-@pytest.fixture(scope="session")
-def generated(trained_paths, tmp_path_factory):
-    """{dim: {"pullback": {(a, b): (geodesic, pullback)}, "conditional": {(a, b): (geodesic, conditional)},
-    "mean": {i: (half, motion)}, "candidates": [...]}}: the motions of the acceptance tests."""
+def _generate_all(jobs: dict, tmp_path_factory) -> dict:
+    """Run _GENERATE for {key: (model path, parts)} in parallel and load what it wrote."""
     import json
 
-    outs = {D: tmp_path_factory.mktemp(f"motions{D}d") for D in trained_paths}
+    outs = {k: tmp_path_factory.mktemp(f"motions-{k}") for k in jobs}
     pairs = ",".join(f"{a}-{b}" for a, b in FAR_PAIRS)
     cond = ",".join(f"{a}-{b}" for a, b in CONDITIONAL_PAIRS)
-    _run_parallel({D: [_GENERATE, str(p), str(outs[D]), pairs, cond, str(PULLBACK_STEPS), str(CONDITIONAL_STEPS)]
-                   for D, p in trained_paths.items()}, "generating the {}-D test motions")
+    _run_parallel({k: [_GENERATE, str(path), str(outs[k]), parts, pairs, cond, str(PULLBACK_STEPS),
+                       str(CONDITIONAL_STEPS)] for k, (path, parts) in jobs.items()}, "generating the {} test motions")
     result = {}
-    for D, out in outs.items():
+    for k, out in outs.items():
         index = json.loads((out / "index.json").read_text())
         load = lambda name: Motion.load(out / name)  # noqa: E731
-        result[D] = {
+        result[k] = {
             "pullback": {(a, b): (load(f"p-geodesic-{a}-{b}.npz"), load(f"p-pullback-{a}-{b}.npz"))
                          for a, b in index["pullback"]},
             "conditional": {(a, b): (load(f"c-geodesic-{a}-{b}.npz"), load(f"c-conditional-{a}-{b}.npz"))
@@ -450,6 +406,17 @@ def generated(trained_paths, tmp_path_factory):
             "candidates": index["mean_candidates"],
         }
     return result
+
+
+@pytest.fixture(scope="session")
+def generated(trained_paths, tmp_path_factory):
+    """{dim: {"pullback": {(a, b): (geodesic, pullback)}, "mean": {i: (half, motion)}, "candidates": [...]}}
+    from the GPHDMs, and {dim: {"conditional": {(a, b): (geodesic, conditional)}}} under ("reversed", dim)
+    from the GPHDMs trained with the reversed motions: the motions of the acceptance tests."""
+    jobs = {D: (trained_paths[n], "pullback,mean") for D, n in MODELS.items()}
+    jobs.update({f"reversed-{D}d": (trained_paths[n], "conditional") for D, n in REVERSED.items()})
+    out = _generate_all(jobs, tmp_path_factory)
+    return {(("reversed", int(k.split("-")[1][0])) if isinstance(k, str) else k): v for k, v in out.items()}
 
 
 def _class_poses(model, node):
@@ -465,15 +432,17 @@ def _mean_nearest(model, path):
 
 
 @pytest.mark.slow
-def test_far_pairs_are_far(trained_models):
-    tax = trained_models[2].dataset.taxonomy
+@USES_MODELS
+def test_far_pairs_are_far(gphdms):
+    tax = gphdms[2].dataset.taxonomy
     assert all(tax.distance(a, b) >= 7 for a, b in FAR_PAIRS)
 
 
 @pytest.mark.slow
+@USES_MODELS
 @pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_energy_below_plain_geodesic(trained_models, generated, dim):
-    model = trained_models[dim]
+def test_pullback_energy_below_plain_geodesic(gphdms, generated, dim):
+    model = gphdms[dim]
     report = []
     assert len(generated[dim]["pullback"]) == len(FAR_PAIRS)
     for (a, b), (geo, pull) in generated[dim]["pullback"].items():
@@ -487,9 +456,9 @@ def test_pullback_energy_below_plain_geodesic(trained_models, generated, dim):
 
 
 @pytest.mark.slow
+@USES_MODELS
 @pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_variance_below_plain_geodesic(generated, dim, request):
-    request.applymarker(XFAIL_VARIANCE)
+def test_pullback_variance_below_plain_geodesic(generated, dim):
     report = [(a, b, float(geo.var.mean()), float(pull.var.mean()))
               for (a, b), (geo, pull) in generated[dim]["pullback"].items()]
     print(f"\n{dim}-D mean predictive variance (pair, geodesic, pullback):", report)
@@ -497,9 +466,10 @@ def test_pullback_variance_below_plain_geodesic(generated, dim, request):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=XFAIL_LD_3D)])
-def test_pullback_ends_decode_to_class_poses(trained_models, generated, dim):
-    model = trained_models[dim]
+@USES_MODELS
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pullback_ends_decode_to_class_poses(gphdms, generated, dim):
+    model = gphdms[dim]
     report = []
     for (a, b), (_, pull) in generated[dim]["pullback"].items():
         for node, y in ((a, pull.mean[0]), (b, pull.mean[-1])):
@@ -512,12 +482,13 @@ def test_pullback_ends_decode_to_class_poses(trained_models, generated, dim):
 
 
 @pytest.mark.slow
+@USES_MODELS
 @pytest.mark.parametrize("dim", [2, 3])
-def test_mean_prediction_moves_outward(trained_models, generated, dim):
+def test_mean_prediction_moves_outward(gphdms, generated, dim):
     """Started in the middle of a training trajectory whose second half moves outward (as the paper's
     lateral-grasp example: a reach goes from the root, near the origin, out to its leaf), the mean
     prediction of the rest of the motion moves outward at every step too."""
-    model = trained_models[dim]
+    model = gphdms[dim]
     M = model.manifold
     r_of = lambda X: M.pointwise_dist(X, M.origin(X.shape[0]))  # noqa: E731
     assert len(generated[dim]["mean"]) >= 3, generated[dim]["candidates"]
@@ -535,11 +506,12 @@ def test_mean_prediction_moves_outward(trained_models, generated, dim):
 
 
 @pytest.mark.slow
+@USES_MODELS
 @pytest.mark.parametrize("dim", [2, 3])
-def test_conditional_reaches_goal_exactly(trained_models, generated, dim):
-    model = trained_models[dim]
-    assert len(generated[dim]["conditional"]) == len(CONDITIONAL_PAIRS)
-    for (a, b), (geo, cond) in generated[dim]["conditional"].items():
+def test_conditional_reaches_goal_exactly(reversed_gphdms, generated, dim):
+    model = reversed_gphdms[dim]
+    assert len(generated[("reversed", dim)]["conditional"]) == len(CONDITIONAL_PAIRS)
+    for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items():
         # exactly the end points of the plain geodesic (made in the same process), i.e. the class points
         assert torch.equal(cond.latent[0], geo.latent[0]) and torch.equal(cond.latent[-1], geo.latent[-1])
         assert torch.allclose(cond.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
@@ -547,10 +519,11 @@ def test_conditional_reaches_goal_exactly(trained_models, generated, dim):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("dim", [2, pytest.param(3, marks=XFAIL_LD_3D)])
-def test_conditional_stays_nearer_the_data(trained_models, generated, dim):
-    model = trained_models[dim]
+@USES_MODELS
+@pytest.mark.parametrize("dim", [2, 3])
+def test_conditional_stays_nearer_the_data(reversed_gphdms, generated, dim):
+    model = reversed_gphdms[dim]
     report = [(a, b, _mean_nearest(model, geo.latent), _mean_nearest(model, cond.latent))
-              for (a, b), (geo, cond) in generated[dim]["conditional"].items()]
+              for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items()]
     print(f"\n{dim}-D mean distance to the nearest training latent (pair, geodesic, conditional):", report)
     assert all(c < g for _, _, g, c in report), report

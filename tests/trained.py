@@ -1,0 +1,122 @@
+"""Models trained on the built-in data for the slow tests, shared between test modules.
+
+A test asks for models with ``@pytest.mark.trained("name", ...)`` and the ``trained_models`` fixture
+(conftest.py); the session trains every model that the selected tests need once, two processes at a
+time (one core each, longest first), and caches the files in the system's temp folder under a key that
+hashes the package's model-side sources, the torch version and the model's recipe, so that a later
+session reuses them unless the training code changed (set GPHDM_TEST_RETRAIN=1 to force).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import torch
+
+import gphdm
+
+SRC = pathlib.Path(gphdm.__file__).resolve().parent
+JOINTS = 24  # of the built-in data
+# The budget of every test model: what the suite can afford on 2 cores (the seven models train in about
+# 4 minutes). The generation and Table I criteria were also measured to hold at 100 iterations, except
+# the MSE one (see tests/test_fidelity.py).
+ITERATIONS = 60
+
+
+def _recipe(latent_dim: int, geometry: str, dynamics: bool, **data) -> dict:
+    """Same budget and seed for every model; the dynamics prior weighted by Dy/D ('balanced', as the
+    CLI's demo and compare), the latent prior of the models without dynamics by 1; ``data``: keyword
+    arguments of gphdm.datasets.hand_grasps (default: the built-in dataset itself)."""
+    return {"latent_dim": latent_dim, "geometry": geometry, "dynamics": dynamics,
+            "dynamics_weight": JOINTS / latent_dim if dynamics else 1.0,
+            "iterations": ITERATIONS, "seed": 0, "data": data}
+
+
+RECIPES = {
+    "gphdm-2d": _recipe(2, "hyperbolic", True),
+    "gphdm-3d": _recipe(3, "hyperbolic", True),
+    "gphlvm-2d": _recipe(2, "hyperbolic", False),
+    "gpdm-2d": _recipe(2, "euclidean", True),
+    "gplvm-2d": _recipe(2, "euclidean", False),
+    # with the reversed motions (grasp back to rest), as the paper's Sec. V-B, one motion per grasp
+    "gphdm-2d-reversed": _recipe(2, "hyperbolic", True, per_grasp=1, reverse=True),
+    "gphdm-3d-reversed": _recipe(3, "hyperbolic", True, per_grasp=1, reverse=True),
+}
+# rough single-core cost, to start the longest fits first
+_COST = {"hyperbolic": 3.0, "euclidean": 1.0}
+
+_TRAIN = """
+import json, sys, torch, gphdm, gphdm.datasets
+torch.set_num_threads(1)
+r = json.loads(sys.argv[1])
+m = gphdm.GPHDM(r["latent_dim"], geometry=r["geometry"], dynamics=r["dynamics"], dynamics_weight=r["dynamics_weight"])
+m.fit(gphdm.datasets.hand_grasps(**r["data"]), iterations=r["iterations"], seed=r["seed"], progress=False)
+m.save(sys.argv[2])
+"""
+
+
+def cache_key(recipe: dict) -> str:
+    h = hashlib.sha256()
+    for f in sorted(SRC.rglob("*.py")):
+        rel = f.relative_to(SRC).as_posix()
+        if rel.startswith(("generation/", "plotting/", "cli/", "metrics/")):
+            continue  # not used by training
+        h.update(rel.encode())
+        h.update(f.read_bytes())
+    h.update(f"{torch.__version__} {json.dumps(recipe, sort_keys=True)}".encode())
+    return h.hexdigest()[:16]
+
+
+def ensure(names, workers: int = 2) -> dict:
+    """{name: path} of the trained models, training the missing ones (``workers`` processes at once)."""
+    unknown = sorted(set(names) - set(RECIPES))
+    if unknown:
+        raise KeyError(f"no recipe for the test model(s) {unknown}; known: {sorted(RECIPES)}")
+    folder = pathlib.Path(tempfile.gettempdir()) / "gphdm-test-cache"
+    folder.mkdir(exist_ok=True)
+    paths = {n: folder / f"{n}-{cache_key(RECIPES[n])}.pt" for n in names}
+    retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
+    todo = sorted((n for n, p in paths.items() if retrain or not _loads(p)),
+                  key=lambda n: -_COST[RECIPES[n]["geometry"]] * RECIPES[n]["latent_dim"])
+    running: dict = {}
+    failures = []
+    while todo or running:
+        while todo and len(running) < workers:
+            n = todo.pop(0)
+            tmp = paths[n].with_suffix(".part")
+            running[n] = (subprocess.Popen([sys.executable, "-c", _TRAIN, json.dumps(RECIPES[n]), str(tmp)],
+                                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT), tmp)
+        for n, (p, tmp) in list(running.items()):
+            if p.poll() is None:
+                continue
+            out = p.stdout.read().decode(errors="replace")
+            del running[n]
+            if p.returncode != 0:
+                failures.append(f"training the test model {n} failed:\n{out[-3000:]}")
+            else:
+                os.replace(tmp, paths[n])
+                for old in folder.glob(f"{n}-*.pt"):  # files of older sources are of no further use
+                    key = old.stem[len(n) + 1:]
+                    if old != paths[n] and len(key) == 16 and all(c in "0123456789abcdef" for c in key):
+                        old.unlink(missing_ok=True)
+        time.sleep(0.2)
+    if failures:
+        raise RuntimeError("\n".join(failures))
+    return paths
+
+
+def _loads(path: pathlib.Path) -> bool:
+    if not path.exists():
+        return False
+    try:
+        gphdm.load(path)
+        return True
+    except gphdm.GPHDMError:  # a broken cache file: train again
+        return False
