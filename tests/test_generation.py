@@ -354,18 +354,14 @@ parts = parts.split(",")
 model = gphdm.load(model_path)
 M = model.manifold
 index = {"pullback": [], "conditional": [], "mean": [], "mean_candidates": []}
-if "pullback" in parts:
-    for pair in pairs.split(","):
+for method, prefix, pair_list, steps in (("pullback", "p", pairs, steps_p), ("conditional", "c", cond_pairs, steps_c)):
+    if method not in parts:
+        continue
+    for pair in pair_list.split(","):  # each with the plain geodesic between the same class points
         a, b = pair.split("-")
-        for kind in ("geodesic", "pullback"):
-            model.generate(kind, a, b, steps=int(steps_p)).save(f"{out}/p-{kind}-{a}-{b}.npz")
-        index["pullback"].append([a, b])
-if "conditional" in parts:
-    for pair in cond_pairs.split(","):
-        a, b = pair.split("-")
-        for kind in ("geodesic", "conditional"):
-            model.generate(kind, a, b, steps=int(steps_c)).save(f"{out}/c-{kind}-{a}-{b}.npz")
-        index["conditional"].append([a, b])
+        for kind in ("geodesic", method):
+            model.generate(kind, a, b, steps=int(steps)).save(f"{out}/{prefix}-{kind}-{a}-{b}.npz")
+        index[method].append([a, b])
 if "mean" in parts:
     # mean prediction from the middle of training trajectories whose second half moves outward (as the
     # paper's lateral-grasp example: a reach goes from the root, near the origin, out to its leaf)
