@@ -101,7 +101,7 @@ def test_dynamics_prior_matches_loop(small, geometry):
     from gphdm.models.dynamics import dynamics_log_prior
 
     terms = dynamics_log_prior(M, k, m.noise_x, X, m.step_src, m.step_dst, m.step_first)
-    ours = float(terms["first"] + terms["gp"] + terms["volume"])
+    ours = float((terms["first"] + terms["gp"] + terms["volume"]).detach())
     assert abs(ours - ref) < 1e-8 * abs(ref)
 
 
