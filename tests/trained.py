@@ -91,12 +91,15 @@ def ensure(names, workers: int = 2) -> dict:
         while todo and len(running) < workers:
             n = todo.pop(0)
             tmp = paths[n].with_suffix(".part")
+            log = tempfile.TemporaryFile()  # not a pipe: a chatty process must not block on a full one
             running[n] = (subprocess.Popen([sys.executable, "-c", _TRAIN, json.dumps(RECIPES[n]), str(tmp)],
-                                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT), tmp)
-        for n, (p, tmp) in list(running.items()):
+                                           stdout=log, stderr=subprocess.STDOUT), tmp, log)
+        for n, (p, tmp, log) in list(running.items()):
             if p.poll() is None:
                 continue
-            out = p.stdout.read().decode(errors="replace")
+            log.seek(0)
+            out = log.read().decode(errors="replace")
+            log.close()
             del running[n]
             if p.returncode != 0:
                 failures.append(f"training the test model {n} failed:\n{out[-3000:]}")
