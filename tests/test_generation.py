@@ -9,7 +9,6 @@ with the other test models, and cached across sessions unless the training code 
 from __future__ import annotations
 
 import math
-import pathlib
 import subprocess
 import sys
 
@@ -23,8 +22,6 @@ from gphdm.errors import GPHDMError
 from gphdm.generation import Motion, curve_energy, expected_metric, generate
 from gphdm.generation.endpoints import class_point, class_points, resolve_point
 from gphdm.generation.pullback import jacobian_moments, spline_energy
-
-SRC = pathlib.Path(gphdm.__file__).resolve().parent
 
 # pairs of grasp classes far apart in the taxonomy tree (graph distance 6 to 10)
 FAR_PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("Qu", "TP")]
