@@ -13,6 +13,7 @@ import trained
 from gphdm.metrics import evaluate
 
 MODELS = {"GPLVM": "gplvm-2d", "GPDM": "gpdm-2d", "GPHLVM": "gphlvm-2d", "GPHDM": "gphdm-2d"}
+pytestmark = [pytest.mark.slow, pytest.mark.trained(*MODELS.values())]
 
 
 @pytest.fixture(scope="module")
@@ -25,8 +26,6 @@ def table(trained_models):
     return out
 
 
-@pytest.mark.slow
-@pytest.mark.trained(*MODELS.values())
 def test_models_are_what_their_names_say(trained_models):
     for name, key in MODELS.items():
         m = trained_models[key]
@@ -34,23 +33,17 @@ def test_models_are_what_their_names_say(trained_models):
         assert m.fitted_iterations == trained.ITERATIONS
 
 
-@pytest.mark.slow
-@pytest.mark.trained(*MODELS.values())
 def test_hyperbolic_models_keep_the_tree_better(table):
     s = {k: v["stress"] for k, v in table.items()}
     assert s["GPHLVM"] < s["GPLVM"], s
     assert s["GPHDM"] < s["GPDM"], s
 
 
-@pytest.mark.slow
-@pytest.mark.trained(*MODELS.values())
 def test_dynamics_make_latent_trajectories_ten_times_smoother(table):
     j = {k: v["msj"] for k, v in table.items()}
     assert max(j["GPDM"], j["GPHDM"]) * 10 <= min(j["GPLVM"], j["GPHLVM"]), j
 
 
-@pytest.mark.slow
-@pytest.mark.trained(*MODELS.values())
 def test_dynamics_cost_little_reconstruction_accuracy(table):
     e = {k: v["mse"] for k, v in table.items()}
     assert e["GPHDM"] <= 3 * e["GPHLVM"], e

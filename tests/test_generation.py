@@ -48,7 +48,8 @@ MODELS = {2: "gphdm-2d", 3: "gphdm-3d"}
 # its Fig. 6: the outward transition follows the training data, the reverse one avoids it), so the
 # paper trains that model with the reversed motions added; ours, one motion per grasp and its reverse
 REVERSED = {2: "gphdm-2d-reversed", 3: "gphdm-3d-reversed"}
-USES_MODELS = pytest.mark.trained(*MODELS.values(), *REVERSED.values())
+# the acceptance tests: slow, and they use these models
+ACCEPTANCE = [pytest.mark.slow, pytest.mark.trained(*MODELS.values(), *REVERSED.values())]
 
 
 @pytest.fixture(scope="session")
@@ -412,6 +413,20 @@ def generated(trained_paths, tmp_path_factory):
     return {(("reversed", int(k.split("-")[1][0])) if isinstance(k, str) else k): v for k, v in out.items()}
 
 
+def acceptance(test):
+    for mark in reversed(ACCEPTANCE):
+        test = mark(test)
+    return test
+
+
+def _assert_ends_at_class_points(model, path, geo, a, b):
+    """``path`` starts and ends exactly where the plain geodesic ``geo`` (made in the same process) does,
+    i.e. at the class points of ``a`` and ``b``."""
+    assert torch.equal(path.latent[0], geo.latent[0]) and torch.equal(path.latent[-1], geo.latent[-1])
+    assert torch.allclose(path.latent[0], model.class_point(a), rtol=0, atol=1e-12)
+    assert torch.allclose(path.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
+
+
 def _class_poses(model, node):
     """The training poses of a class: the first sample of motions starting there, the last of those ending."""
     poses = [t[0] for t, s in zip(model.dataset.trajectories, model.start_nodes) if s == node]
@@ -424,15 +439,13 @@ def _mean_nearest(model, path):
     return float(model.manifold.dist(path[1:-1], model.latent_matrix().detach()).min(1).values.mean())
 
 
-@pytest.mark.slow
-@USES_MODELS
+@acceptance
 def test_far_pairs_are_far(gphdms):
     tax = gphdms[2].dataset.taxonomy
     assert all(tax.distance(a, b) >= 7 for a, b in FAR_PAIRS)
 
 
-@pytest.mark.slow
-@USES_MODELS
+@acceptance
 @pytest.mark.parametrize("dim", [2, 3])
 def test_pullback_energy_below_plain_geodesic(gphdms, generated, dim):
     model = gphdms[dim]
@@ -442,14 +455,11 @@ def test_pullback_energy_below_plain_geodesic(gphdms, generated, dim):
         report.append((a, b, geo.energy, pull.energy))
         assert pull.energy < geo.energy, report[-1]
         assert math.isclose(pull.energy, float(curve_energy(model, pull.latent)), rel_tol=1e-9)
-        assert torch.equal(pull.latent[0], geo.latent[0]) and torch.equal(pull.latent[-1], geo.latent[-1])
-        assert torch.allclose(pull.latent[0], model.class_point(a), rtol=0, atol=1e-12)
-        assert torch.allclose(pull.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
+        _assert_ends_at_class_points(model, pull, geo, a, b)
     print(f"\n{dim}-D curve energy (pair, geodesic, pullback):", report)
 
 
-@pytest.mark.slow
-@USES_MODELS
+@acceptance
 @pytest.mark.parametrize("dim", [2, 3])
 def test_pullback_variance_below_plain_geodesic(generated, dim):
     report = [(a, b, float(geo.var.mean()), float(pull.var.mean()))
@@ -458,8 +468,7 @@ def test_pullback_variance_below_plain_geodesic(generated, dim):
     assert all(p < g for _, _, g, p in report), report
 
 
-@pytest.mark.slow
-@USES_MODELS
+@acceptance
 @pytest.mark.parametrize("dim", [2, 3])
 def test_pullback_ends_decode_to_class_poses(gphdms, generated, dim):
     model = gphdms[dim]
@@ -474,8 +483,7 @@ def test_pullback_ends_decode_to_class_poses(gphdms, generated, dim):
     assert all(d <= s for _, d, s in report), report
 
 
-@pytest.mark.slow
-@USES_MODELS
+@acceptance
 @pytest.mark.parametrize("dim", [2, 3])
 def test_mean_prediction_moves_outward(gphdms, generated, dim):
     """Started in the middle of a training trajectory whose second half moves outward (as the paper's
@@ -498,21 +506,16 @@ def test_mean_prediction_moves_outward(gphdms, generated, dim):
     print(f"\n{dim}-D mean prediction (trajectory, class, points, r start, r end, r train end, min dr):", report)
 
 
-@pytest.mark.slow
-@USES_MODELS
+@acceptance
 @pytest.mark.parametrize("dim", [2, 3])
 def test_conditional_reaches_goal_exactly(reversed_gphdms, generated, dim):
     model = reversed_gphdms[dim]
     assert len(generated[("reversed", dim)]["conditional"]) == len(CONDITIONAL_PAIRS)
     for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items():
-        # exactly the end points of the plain geodesic (made in the same process), i.e. the class points
-        assert torch.equal(cond.latent[0], geo.latent[0]) and torch.equal(cond.latent[-1], geo.latent[-1])
-        assert torch.allclose(cond.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
-        assert torch.allclose(cond.latent[0], model.class_point(a), rtol=0, atol=1e-12)
+        _assert_ends_at_class_points(model, cond, geo, a, b)
 
 
-@pytest.mark.slow
-@USES_MODELS
+@acceptance
 @pytest.mark.parametrize("dim", [2, 3])
 def test_conditional_stays_nearer_the_data(reversed_gphdms, generated, dim):
     model = reversed_gphdms[dim]

@@ -66,34 +66,27 @@ class _Parser(argparse.ArgumentParser):
 
 
 # ---------------------------------------------------------------------------------- argument types
-def positive_int(text: str) -> int:
+def _int(text: str, low: int, what: str, why: str = "") -> int:
+    """An integer >= ``low``; errors say it must be ``what`` (plus ``why`` when it is out of range)."""
     try:
         v = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+    if v < low:
+        raise argparse.ArgumentTypeError(f"must be {what}{why}, got {text!r}")
     return v
+
+
+def positive_int(text: str) -> int:
+    return _int(text, 1, "a positive integer")
 
 
 def nonnegative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return v
+    return _int(text, 0, "a non-negative integer")
 
 
 def steps_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 2, got {text!r}") from None
-    if v < 2:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 2 (a path has a start and a goal), got {text!r}")
-    return v
+    return _int(text, 2, "an integer >= 2", " (a path has a start and a goal)")
 
 
 def _float(text: str, what: str, allow_zero: bool) -> float:

@@ -81,8 +81,7 @@ def conditional_objective(model, X: torch.Tensor, parts: bool = False):
     Kss, kx = _gram_pair(model.kernel_x, Xin, cache["X_in"])  # [M-1, M-1], [M-1, S]
     noise = model.noise_x.detach()
     dyn = X.new_zeros(())
-    for d, Ld in enumerate(cache["dyn_L"]):
-        alpha = torch.cholesky_solve(cache["steps"][:, d:d + 1], Ld)
+    for d, (Ld, alpha) in enumerate(zip(cache["dyn_L"], cache["dyn_alpha"])):
         mean = (kx @ alpha)[:, 0]
         w = torch.linalg.solve_triangular(Ld, kx.T, upper=False)
         cov = Kss - w.T @ w + noise[d] * eye(Xin.shape[0])

@@ -47,16 +47,16 @@ def dynamics_log_prior(manifold: Manifold, kernel, noise: torch.Tensor, X: torch
     return {"first": standard_wrapped_log_prob(manifold, X[first]).sum(), "gp": gp, "volume": volume}
 
 
-def dynamics_conditional(manifold, kernel, noise, X_in, steps, factors, x_star: torch.Tensor):
+def dynamics_conditional(kernel, noise, X_in, factors, alphas, x_star: torch.Tensor):
     """Mean m~* [M, D] and variances [M, D] of the next local step at points x_star [M, A].
 
-    ``factors`` are the Cholesky factors of K_X + sigma_{x,d}^2 I, one per latent dimension
-    (paper eq. hyperbolic-mean-prediction: m~* = L* X~, Sigma~* = k** - L* k*).
+    ``factors`` are the Cholesky factors L_d of K_X + sigma_{x,d}^2 I and ``alphas`` the weights
+    (K_X + sigma_{x,d}^2 I)^-1 X~_d, one per latent dimension (paper eq. hyperbolic-mean-prediction:
+    m~* = L* X~, Sigma~* = k** - L* k*).
     """
     ks = kernel(x_star, X_in)  # [M, S]
     means, variances = [], []
-    for d, L in enumerate(factors):
-        alpha = torch.cholesky_solve(steps[:, d : d + 1], L)
+    for d, (L, alpha) in enumerate(zip(factors, alphas)):
         means.append((ks @ alpha)[:, 0])
         v = torch.linalg.solve_triangular(L, ks.T, upper=False)
         variances.append((kernel.diag(x_star) - (v * v).sum(0)).clamp_min(0.0) + noise[d])

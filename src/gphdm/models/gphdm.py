@@ -320,6 +320,8 @@ class GPHDM(nn.Module):
                     cache["X_in"], cache["steps"] = X_in, steps
                     cache["dyn_L"] = [cholesky_with_jitter(with_noise(Kx, self.noise_x[d]), "dynamics kernel matrix")[0]
                                       for d in range(self.latent_dim)]
+                    # the weights (K_X + sigma_{x,d}^2 I)^-1 X~_d of the conditional means, once
+                    cache["dyn_alpha"] = [torch.cholesky_solve(steps[:, d : d + 1], L) for d, L in enumerate(cache["dyn_L"])]
             self._cache = cache
         return self._cache
 
@@ -362,8 +364,8 @@ class GPHDM(nn.Module):
         x = x.reshape(-1, x.shape[-1])
         ctx = torch.enable_grad() if differentiable else torch.no_grad()
         with ctx:
-            return dynamics_conditional(self.manifold, self.kernel_x, self.noise_x, cache["X_in"], cache["steps"],
-                                        cache["dyn_L"], x)
+            return dynamics_conditional(self.kernel_x, self.noise_x, cache["X_in"], cache["dyn_L"],
+                                        cache["dyn_alpha"], x)
 
     # -- generation --------------------------------------------------------------------------------
     def class_point(self, node: str) -> torch.Tensor:
