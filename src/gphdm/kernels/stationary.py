@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from gphdm.errors import GPHDMError
+from gphdm.kernels import _fused
 from gphdm.kernels.profiles import HeatProfile, RBFProfile
 from gphdm.manifolds import Euclidean, Lorentz, Manifold
 
@@ -50,13 +51,18 @@ class _Gram(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, X, Z, log_outputscale, lengthscale, coeffs, kernel):
-        with torch.no_grad():
-            q = kernel.manifold.half_chordal_sq(X, Z)
-            logk, dlogk, rho = log_kappa(kernel, q, coeffs)
-            K = torch.exp(logk + log_outputscale)
         ctx.kernel = kernel
         ctx.has_coeffs = coeffs is not None
         ctx.n_coeffs = 0 if coeffs is None else coeffs.shape[0]
+        ctx.fused = use_fused(X)
+        ctx.symmetric = Z is X
+        with torch.no_grad():
+            if ctx.fused:
+                K, dlogk, rho = _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs)
+            else:
+                q = kernel.manifold.half_chordal_sq(X, Z)
+                logk, dlogk, rho = log_kappa(kernel, q, coeffs)
+                K = torch.exp(logk + log_outputscale)
         ctx.save_for_backward(X, Z, K, dlogk, rho, lengthscale)
         return K
 
@@ -64,27 +70,102 @@ class _Gram(torch.autograd.Function):
     def backward(ctx, g):
         X, Z, K, dlogk, rho, l = ctx.saved_tensors
         kernel = ctx.kernel
-        gK = g * K
-        gq = gK * dlogk
-        gX, gZ = kernel.manifold.half_chordal_sq_vjp(gq, X, Z)
-        g_logsigma = gK.sum()
-        g_l = (gK * rho * rho).sum() / l**3  # d/dl of -rho^2 / (2 l^2)
         g_coeffs = None
-        if ctx.has_coeffs:
-            n = ctx.n_coeffs
-            h = kernel.profile.h
-            x = (rho / h).reshape(-1)
-            j = x.floor().clamp(0, n - 1)
-            s = torch.minimum(x - j, torch.ones_like(x))
-            w = gK.reshape(-1)
-            jl = j.long()
-            ncol = kernel.profile.n_coefficients
-            g_coeffs = torch.zeros(n, ncol, dtype=K.dtype, device=K.device)
-            p = torch.ones_like(s)
-            for col in range(ncol):
-                g_coeffs[:, col].index_add_(0, jl, w * p)
-                p = p * s
+        if ctx.fused:
+            if ctx.symmetric and not g.is_contiguous() and g.T.is_contiguous():
+                # K(X, X) is symmetric: the loop on g^T yields gq^T, and the gradients with respect to
+                # X and Z (the same tensor, summed by autograd) only swap
+                g = g.T
+            gq, g_logsigma, g_rho2, g_coeffs = _fused_backward(kernel, g, K, dlogk, rho, ctx.n_coeffs)
+            g_l = g_rho2 / l**3
+        else:
+            gK = g * K
+            gq = gK * dlogk
+            g_logsigma = gK.sum()
+            g_l = (gK * rho * rho).sum() / l**3  # d/dl of -rho^2 / (2 l^2)
+            if ctx.has_coeffs:
+                g_coeffs = _spline_coefficient_grad(kernel.profile, gK, rho, ctx.n_coeffs)
+        gX, gZ = kernel.manifold.half_chordal_sq_vjp(gq, X, Z)
+        if not ctx.has_coeffs:
+            g_coeffs = None
         return gX, gZ, g_logsigma, g_l, g_coeffs, None
+
+
+def _spline_coefficient_grad(profile, gK, rho, n):
+    """d/d coeffs of sum(gK * r(rho)): a weighted histogram of gK * s^c over the spline's intervals."""
+    x = (rho / profile.h).reshape(-1)
+    j = x.floor().clamp(0, n - 1)
+    s = torch.minimum(x - j, torch.ones_like(x))
+    w = gK.reshape(-1)
+    jl = j.long()
+    g_coeffs = torch.zeros(n, profile.n_coefficients, dtype=gK.dtype, device=gK.device)
+    p = torch.ones_like(s)
+    for col in range(profile.n_coefficients):
+        g_coeffs[:, col].index_add_(0, jl, w * p)
+        p = p * s
+    return g_coeffs
+
+
+#: Use the one-pass numba loops for Gram matrices on the CPU (False: the torch reference path everywhere).
+FUSED = True
+
+
+def use_fused(X: torch.Tensor) -> bool:
+    """Whether the one-pass CPU path computes this Gram matrix (CPU float64 tensors, numba present)."""
+    return FUSED and _fused.AVAILABLE and X.device.type == "cpu" and X.dtype == torch.float64
+
+
+def _residual_kind(profile) -> int:
+    if getattr(profile, "closed_form", False):
+        return _fused.H3 if getattr(profile, "dim", None) == 3 and isinstance(profile, HeatProfile) else _fused.ZERO
+    return _fused.SPLINE
+
+
+def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
+    import numpy as np
+
+    geometry = _fused.LORENTZ if isinstance(kernel.manifold, Lorentz) else _fused.EUCLIDEAN
+    Xn = X.detach().contiguous().numpy()
+    Zn = Z.detach().contiguous().numpy()
+    N, M = Xn.shape[0], Zn.shape[0]
+    K = torch.empty(N, M, dtype=torch.float64)
+    dlogk = torch.empty(N, M, dtype=torch.float64)
+    rho = torch.empty(N, M, dtype=torch.float64)
+    l = float(lengthscale)
+    C = np.zeros((1, 6)) if coeffs is None else coeffs.detach().contiguous().numpy()
+    h = float(getattr(kernel.profile, "h", 1.0))
+    dlogk0 = float(kernel.profile.dlogk_dq_at_zero(lengthscale.detach()).reshape(-1)[0])
+    Kn, dn, rn = K.numpy(), dlogk.numpy(), rho.numpy()
+    args = (geometry, 1e-7, _residual_kind(kernel.profile), C, h, 1.0 / (l * l), float(log_outputscale), dlogk0)
+    sym = Z is X
+    _fused.in_row_blocks(N, lambda a, b: _fused.gram_forward(Xn, Zn, a, sym, *args, Kn[a:b], dn[a:b], rn[a:b]), triangular=sym)
+    if sym:
+        for A in (Kn, dn, rn):
+            _fused.mirror_upper(A)
+    return K, dlogk, rho
+
+
+def _fused_backward(kernel, g, K, dlogk, rho, n_coeffs):
+    import numpy as np
+
+    G = g.detach().contiguous()
+    gq = torch.empty_like(K)
+    kind = _residual_kind(kernel.profile)
+    gC = torch.zeros(max(n_coeffs, 1), 6, dtype=torch.float64)
+    h = float(getattr(kernel.profile, "h", 1.0))
+    Gn, Kn, dn, rn, gqn = G.numpy(), K.numpy(), dlogk.numpy(), rho.numpy(), gq.numpy()
+    nc = max(n_coeffs, 1)
+
+    def block(a, b):
+        gC = np.zeros((nc, 6))
+        sums = _fused.gram_backward(Gn[a:b], Kn[a:b], dn[a:b], rn[a:b], kind, nc, h, gqn[a:b], gC)
+        return sums[0], sums[1], gC
+
+    parts = _fused.in_row_blocks(K.shape[0], block)
+    g_logsigma = torch.tensor(sum(p[0] for p in parts), dtype=torch.float64)
+    g_rho2 = torch.tensor(sum(p[1] for p in parts), dtype=torch.float64)
+    gC = torch.from_numpy(sum(p[2] for p in parts))
+    return gq, g_logsigma, g_rho2, (gC[:n_coeffs] if n_coeffs else None)
 
 
 class StationaryKernel(nn.Module):
