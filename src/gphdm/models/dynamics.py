@@ -14,7 +14,7 @@ import torch
 
 from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.manifolds import Manifold
-from gphdm.models.gp import gaussian_log_likelihood, with_noise
+from gphdm.models.gp import gaussian_log_likelihood
 
 
 def step_indices(lengths: list[int]):
@@ -40,9 +40,7 @@ def dynamics_log_prior(manifold: Manifold, kernel, noise: torch.Tensor, X: torch
     X_in, X_out = X[src], X[dst]
     steps = local_steps(manifold, X_in, X_out)
     K = kernel(X_in)
-    gp = X.new_zeros(())
-    for d in range(manifold.dim):
-        gp = gp + gaussian_log_likelihood(with_noise(K, noise[d]), steps[:, d : d + 1], "dynamics kernel matrix")
+    gp = gaussian_log_likelihood(K, steps, "dynamics kernel matrix", noise=noise)
     volume = manifold.volume_log_ratio(steps.norm(dim=-1)).sum()
     return {"first": standard_wrapped_log_prob(manifold, X[first]).sum(), "gp": gp, "volume": volume}
 

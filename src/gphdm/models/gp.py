@@ -3,11 +3,14 @@
 log N(Y; 0, K) = -1/2 [Dy log|K| + tr(K^-1 Y Y^T) + N Dy log 2 pi] over the Dy columns of Y.
 The gradient dK = 1/2 (alpha alpha^T - Dy K^-1), alpha = K^-1 Y, comes from one Cholesky factor and
 one Cholesky inverse: about three forward factorizations in all, where autograd through
-``torch.linalg.cholesky`` costs about eight.
+``torch.linalg.cholesky`` costs about eight. The noise variance is added inside (no extra N x N
+copy in the autograd graph), one factorization per distinct noise (the dynamics prior has one
+per latent dimension).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import torch
@@ -17,51 +20,142 @@ from gphdm.errors import NumericalError
 JITTERS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 
 
+class JitterRecord:
+    """What :func:`cholesky_with_jitter` had to add while a :func:`record_jitter` block was open."""
+
+    def __init__(self):
+        self.count = 0
+        self.max = 0.0
+        self.where: set[str] = set()
+
+    def note(self, jitter: float, what: str) -> None:
+        self.count += 1
+        self.max = max(self.max, float(jitter))
+        self.where.add(what)
+
+
+_RECORDS: list[JitterRecord] = []
+
+
+@contextlib.contextmanager
+def record_jitter():
+    """Collect every jitter added to a kernel matrix inside the block (training, prediction)."""
+    rec = JitterRecord()
+    _RECORDS.append(rec)
+    try:
+        yield rec
+    finally:
+        _RECORDS.remove(rec)
+
+
+def _finite(A: torch.Tensor) -> bool:
+    """No NaN or inf in A (one reduction: a non-finite entry makes the sum non-finite)."""
+    return bool(torch.isfinite(A.sum()))
+
+
 def cholesky_with_jitter(K: torch.Tensor, what: str = "kernel matrix"):
     """Lower Cholesky factor of K, adding escalating jitter (relative to the mean diagonal) on failure.
 
-    Returns (L, jitter). Raises :class:`NumericalError` naming ``what`` if even 1e-2 fails or K has
-    non-finite entries (never a silent NaN).
+    Returns (L, jitter). A jitter is reported to every open :func:`record_jitter` block (never silent).
+    Raises :class:`NumericalError` naming ``what`` if even 1e-2 fails or K has non-finite entries.
     """
-    if not torch.isfinite(K).all():
+    if not _finite(K):
         raise NumericalError(f"{what} has non-finite entries (NaN or inf): the parameters diverged")
-    scale = K.detach().diagonal().mean().abs().clamp_min(1e-300)
+    L, info = torch.linalg.cholesky_ex(K)
+    if int(info) == 0:
+        return L, 0.0
+    return _with_jitter(K, K.detach().diagonal(), what)
+
+
+def _with_jitter(K, diag, what):
+    scale = diag.mean().abs().clamp_min(1e-300)
     eye = torch.eye(K.shape[-1], dtype=K.dtype, device=K.device)
-    for rel in JITTERS:
-        jitter = rel * scale
-        L, info = torch.linalg.cholesky_ex(K + jitter * eye if rel else K)
+    for rel in JITTERS[1:]:
+        jitter = float(rel * scale)
+        L, info = torch.linalg.cholesky_ex(K + jitter * eye)
         if int(info) == 0:
-            return L, float(jitter)
+            for rec in _RECORDS:
+                rec.note(jitter, what)
+            return L, jitter
     raise NumericalError(f"Cholesky factorization of the {what} failed even with jitter {JITTERS[-1]:g} x mean diagonal")
 
 
+def _factor_with_noise(K: torch.Tensor, noise: torch.Tensor, what: str):
+    """Cholesky factor of K + noise I in one fresh buffer (K itself untouched)."""
+    if not _finite(K):
+        raise NumericalError(f"{what} has non-finite entries (NaN or inf): the parameters diverged")
+    A = K.detach().clone()
+    A.diagonal().add_(noise.detach())
+    info = torch.empty((), dtype=torch.int32, device=K.device)
+    L, info = torch.linalg.cholesky_ex(A, out=(A, info))
+    if int(info) == 0:
+        return L, 0.0
+    B = K.detach().clone()
+    B.diagonal().add_(noise.detach())
+    return _with_jitter(B, B.diagonal().clone(), what)
+
+
+def _noise_groups(noise: torch.Tensor, n_columns: int):
+    """Columns that share one noise variance: [(variance, column slice)]."""
+    if noise.dim() == 0:
+        return [(noise, slice(0, n_columns))]
+    return [(noise[d], slice(d, d + 1)) for d in range(n_columns)]
+
+
 class _GaussianLogLik(torch.autograd.Function):
+    """sum over columns of log N(Y[:, c]; 0, K + s_c I), one factorization per distinct noise s_c."""
+
     @staticmethod
-    def forward(ctx, K, Y, what):
-        L, _ = cholesky_with_jitter(K, what)
-        alpha = torch.cholesky_solve(Y, L)
+    def forward(ctx, K, Y, noise, what):
         N, D = Y.shape
-        logdet = 2.0 * torch.log(torch.diagonal(L)).sum()
-        value = -0.5 * (D * logdet + (Y * alpha).sum() + N * D * math.log(2.0 * math.pi))
-        ctx.save_for_backward(L, alpha)
+        value = -0.5 * N * D * math.log(2.0 * math.pi)
+        factors = []
+        for s, cols in _noise_groups(noise, D):
+            L, _ = _factor_with_noise(K, s, what)
+            Yc = Y[:, cols]
+            alpha = torch.cholesky_solve(Yc, L)
+            logdet = 2.0 * torch.log(torch.diagonal(L)).sum()
+            value = value - 0.5 * (Yc.shape[1] * logdet + (Yc * alpha).sum())
+            factors.append((L, alpha))
+        ctx.factors = factors
+        ctx.noise_shape = noise.shape
         ctx.D = D
-        return value
+        return torch.as_tensor(value, dtype=K.dtype, device=K.device)
 
     @staticmethod
     def backward(ctx, g):
-        L, alpha = ctx.saved_tensors
-        gK = gY = None
-        if ctx.needs_input_grad[0]:
-            Kinv = torch.cholesky_inverse(L)
-            gK = (0.5 * g) * (alpha @ alpha.T - ctx.D * Kinv)
+        """dK = 1/2 sum_c (alpha_c alpha_c^T - K_c^-1), from one Cholesky inverse per factorization."""
+        gK = gY = gnoise = None
+        factors = ctx.factors
+        if ctx.needs_input_grad[0] or ctx.needs_input_grad[2]:
+            gnoise = []
+            for L, alpha in factors:
+                part = torch.cholesky_inverse(L, out=L)  # L is not needed again: invert in place
+                part.mul_(-0.5 * alpha.shape[1])
+                part.addmm_(alpha, alpha.T, alpha=0.5)
+                gnoise.append(part.diagonal().sum())
+                if gK is None:
+                    gK = part
+                else:
+                    gK.add_(part)
+            gK.mul_(g)
+            gnoise = g * torch.stack(gnoise).reshape(ctx.noise_shape) if len(gnoise) > 1 else (g * gnoise[0]).reshape(ctx.noise_shape)
         if ctx.needs_input_grad[1]:
-            gY = -g * alpha
-        return gK, gY, None
+            gY = -g * torch.cat([alpha for _, alpha in factors], dim=1)
+        ctx.factors = None
+        return gK, gY, gnoise, None
 
 
-def gaussian_log_likelihood(K: torch.Tensor, Y: torch.Tensor, what: str = "kernel matrix") -> torch.Tensor:
-    """sum_d log N(Y[:, d]; 0, K) for K [N, N] (noise included) and Y [N, Dy]; differentiable in both."""
-    return _GaussianLogLik.apply(K, Y, what)
+def gaussian_log_likelihood(K: torch.Tensor, Y: torch.Tensor, what: str = "kernel matrix",
+                            noise: torch.Tensor | None = None) -> torch.Tensor:
+    """sum_d log N(Y[:, d]; 0, K + noise_d I) for K [N, N] and Y [N, Dy]; differentiable in all three.
+
+    ``noise`` is one variance shared by every column (a 0-d tensor; one factorization), one per column
+    ([Dy]; one factorization each), or None when K already holds the noise.
+    """
+    if noise is None:
+        noise = torch.zeros((), dtype=K.dtype, device=K.device)
+    return _GaussianLogLik.apply(K, Y, noise, what)
 
 
 def with_noise(K: torch.Tensor, variance: torch.Tensor) -> torch.Tensor:
