@@ -47,6 +47,14 @@ def _check_positive(value, name, allow_zero=False):
     return v
 
 
+#: Noise floors, relative to the variance of each GP's targets (the data for the likelihood, the latent
+#: steps at initialization for the dynamics prior): sigma^2 = floor + exp(raw). GPyTorch's Gaussian
+#: likelihood, which the paper's authors' code builds on, constrains the noise variance to >= 1e-4 on
+#: (standardized) targets; this is the same bound, free of the data's units. Without it the dynamics
+#: noise of a free-latent GPHDM falls without limit (1e-8 of the step variance after 2,000 L-BFGS
+#: iterations on the built-in data, the objective still rising) and the MAP objective has no maximum.
+NOISE_FLOOR = 1e-4
+
 #: Ridge of the back-constraint weights' initial fit, relative to the scaled kernel map (row sums ~1).
 BC_RIDGE = 1e-4
 
@@ -64,7 +72,10 @@ class GPHDM(nn.Module):
     back_constraints : bool
         Latents as a kernel map of the data, x_t = Exp_mu0((0, sum_m w_m k(y_t, y_m))) (eq. backconstraints).
     likelihood_weight, dynamics_weight, stress_weight : float
-        beta1, beta2, beta3 of eq. gphdm-loss. ``stress_weight=None`` means 60 N (the ratio 5500 / 94 of
+        beta1, beta2, beta3 of eq. gphdm-loss. ``dynamics_weight="balanced"`` (the default) is Dy/D for a
+        model with dynamics (the likelihood's Dy joint columns against the prior's D latent columns, as
+        the balanced GPDM of Urtasun et al. 2006) and 1 without; it is resolved when data are attached
+        (``model.resolved_dynamics_weight``). The paper's literal beta2 = 1 is ``dynamics_weight=1``. ``stress_weight=None`` means 60 N (the ratio 5500 / 94 of
         the authors' GPHLVM experiment, per sample).
     graph_radius : float or None
         Rescale the taxonomy distances so that the largest equals this (None keeps them).
@@ -72,7 +83,7 @@ class GPHDM(nn.Module):
     """
 
     def __init__(self, latent_dim: int, geometry: str = "hyperbolic", dynamics: bool = True,
-                 back_constraints: bool = False, likelihood_weight: float = 1.0, dynamics_weight: float = 1.0,
+                 back_constraints: bool = False, likelihood_weight: float = 1.0, dynamics_weight="balanced",
                  stress_weight: float | None = None, graph_radius: float | None = 5.0,
                  back_constraint_lengthscale: float | None = None, device="cpu"):
         super().__init__()
@@ -82,7 +93,8 @@ class GPHDM(nn.Module):
             "latent_dim": int(latent_dim), "geometry": str(geometry), "dynamics": bool(dynamics),
             "back_constraints": bool(back_constraints),
             "likelihood_weight": _check_positive(likelihood_weight, "likelihood_weight", allow_zero=True),
-            "dynamics_weight": _check_positive(dynamics_weight, "dynamics_weight", allow_zero=True),
+            "dynamics_weight": "balanced" if isinstance(dynamics_weight, str) and dynamics_weight.strip().lower() == "balanced"
+            else _check_positive(dynamics_weight, "dynamics_weight (a number or 'balanced')", allow_zero=True),
             "stress_weight": None if stress_weight is None else _check_positive(stress_weight, "stress_weight", allow_zero=True),
             "graph_radius": None if graph_radius is None else _check_positive(graph_radius, "graph_radius"),
             "back_constraint_lengthscale": None if back_constraint_lengthscale is None
@@ -98,6 +110,10 @@ class GPHDM(nn.Module):
         self.dataset = None
         self.fitted_iterations = 0
         self.history: list[dict] = []
+        self.prior_locs: dict = {}
+        self.prediction_jitter = 0.0
+        self.fit_info: dict | None = None  # the training record of the last fit (gphdm.training.fit)
+        self.optimizer_state: dict | None = None
         self._cache = None
         self.to(self.device)
 
@@ -149,18 +165,22 @@ class GPHDM(nn.Module):
         var_y = float(self.Y.var(0).mean()) if N > 1 else 1.0
         self.kernel_y.outputscale = var_y
         self.kernel_y.lengthscale = 1.0
+        floor_y = NOISE_FLOOR * var_y
         with torch.no_grad():
-            self.raw_noise_y.fill_(math.log(1e-2 * var_y))
-        self.prior_locs = {"outputscale_y": math.log(var_y), "noise_y": math.log(1e-2 * var_y)}
+            self.raw_noise_y.fill_(math.log(1e-2 * var_y - floor_y))
+        self.prior_locs = {"outputscale_y": math.log(var_y), "noise_y": math.log(1e-2 * var_y - floor_y),
+                           "noise_floor_y": floor_y}
         if self.dynamics:
             with torch.no_grad():
                 steps = local_steps(self.manifold, X0[src], X0[dst])
                 var_x = float((steps * steps).mean()) + 1e-12
             self.kernel_x.outputscale = var_x
             self.kernel_x.lengthscale = 1.0
+            floor_x = NOISE_FLOOR * var_x
             with torch.no_grad():
-                self.raw_noise_x.fill_(math.log(0.1 * var_x))
-            self.prior_locs.update(outputscale_x=math.log(var_x), noise_x=math.log(0.1 * var_x))
+                self.raw_noise_x.fill_(math.log(0.1 * var_x - floor_x))
+            self.prior_locs.update(outputscale_x=math.log(var_x), noise_x=math.log(0.1 * var_x - floor_x),
+                                   noise_floor_x=floor_x)
         self.stress_weight = self.config["stress_weight"] if self.config["stress_weight"] is not None else 60.0 * N
         self._cache = None
         return self
@@ -178,6 +198,10 @@ class GPHDM(nn.Module):
         dev, f64 = self.device, torch.float64
         self.dataset = dataset
         self.lengths = lengths
+        beta2 = self.config["dynamics_weight"]
+        if beta2 == "balanced":
+            beta2 = float(dataset.dim) / self.latent_dim if self.dynamics else 1.0
+        self.resolved_dynamics_weight = float(beta2)
         self.start_nodes, self.end_nodes = list(dataset.start_nodes), list(dataset.end_nodes)
         Yraw = torch.cat([torch.as_tensor(t, dtype=f64) for t in dataset.trajectories]).to(dev)
         self.register_buffer("y_mean", Yraw.mean(0))
@@ -210,8 +234,6 @@ class GPHDM(nn.Module):
         return priors.LogNormalPrior(self.prior_locs["noise_x"], 2.0)
 
     def _init_latent_parameters(self, X0: torch.Tensor) -> None:
-        import geoopt
-
         if self.config["back_constraints"]:
             Yc = self.Y
             with torch.no_grad():
@@ -232,8 +254,10 @@ class GPHDM(nn.Module):
             self.register_buffer("bc_kernel", Kbc)
             self.bc_weights = nn.Parameter(W)
         else:
-            geo = self.manifold.geoopt_manifold()
-            self.latent = geoopt.ManifoldParameter(X0.clone(), manifold=geo)
+            # the exponential chart at the origin, x = Exp_mu0(V_mu0 v): a global diffeomorphism of H^D
+            # (the identity on R^D), so the latents are unconstrained and plain quasi-Newton applies
+            o = self.manifold.origin(X0.shape[0], dtype=X0.dtype, device=X0.device)
+            self.latent_coords = nn.Parameter(self.manifold.to_local(o, self.manifold.log(o, X0)).detach().clone())
 
     def _require_fitted(self):
         if self.dataset is None:
@@ -243,11 +267,14 @@ class GPHDM(nn.Module):
     def latent_matrix(self) -> torch.Tensor:
         """The stacked latent points X [N, A] (a function of the weights when back-constrained)."""
         self._require_fitted()
-        if self.config["back_constraints"]:
-            xc = self.bc_kernel @ self.bc_weights
-            o = self.manifold.origin(xc.shape[0], dtype=xc.dtype, device=xc.device)
-            return self.manifold.exp(o, self.manifold.from_local(o, xc))
-        return self.latent
+        v = self.bc_kernel @ self.bc_weights if self.config["back_constraints"] else self.latent_coords
+        o = self.manifold.origin(v.shape[0], dtype=v.dtype, device=v.device)
+        return self.manifold.exp(o, self.manifold.from_local(o, v))
+
+    @property
+    def latent(self) -> torch.Tensor:
+        """The stacked latent points X [N, A], detached (see :meth:`latent_matrix`)."""
+        return self.latent_matrix().detach()
 
     @property
     def latents(self) -> list[torch.Tensor]:
@@ -257,21 +284,25 @@ class GPHDM(nn.Module):
 
     @property
     def noise_y(self) -> torch.Tensor:
-        return self.raw_noise_y.exp()
+        """sigma_y^2 = floor + exp(raw) (see NOISE_FLOOR)."""
+        return self.prior_locs.get("noise_floor_y", 0.0) + self.raw_noise_y.exp()
 
     @property
     def noise_x(self) -> torch.Tensor:
-        return self.raw_noise_x.exp()
+        """sigma_{x,d}^2 = floor + exp(raw_d) (see NOISE_FLOOR)."""
+        return self.prior_locs.get("noise_floor_x", 0.0) + self.raw_noise_x.exp()
 
     # -- objective ----------------------------------------------------------------------------------
-    def objective_terms(self) -> dict:
-        """Every term of the MAP objective (unweighted) and 'objective', the weighted total / N."""
-        X = self.latent_matrix()
+    def objective_terms(self, X: torch.Tensor | None = None) -> dict:
+        """Every term of the MAP objective (unweighted) and 'objective', the weighted total / N.
+
+        ``X`` replaces the model's own latent points (an optimizer that works on the points directly).
+        """
+        X = self.latent_matrix() if X is None else X
         N = X.shape[0]
         c = self.config
         terms = {}
-        Ky = with_noise(self.kernel_y(X), self.noise_y)
-        terms["loglik"] = gaussian_log_likelihood(Ky, self.Y, "likelihood kernel matrix")
+        terms["loglik"] = gaussian_log_likelihood(self.kernel_y(X), self.Y, "likelihood kernel matrix", noise=self.noise_y)
         if self.dynamics:
             dyn = dynamics_log_prior(self.manifold, self.kernel_x, self.noise_x, X, self.step_src, self.step_dst, self.step_first)
             terms["log_prior_x"] = dyn["first"] + dyn["gp"] + dyn["volume"]
@@ -284,7 +315,7 @@ class GPHDM(nn.Module):
             lp = lp + priors.LENGTHSCALE.log_prob(self.kernel_x.raw_lengthscale) + self.prior_outputscale_x.log_prob(
                 self.kernel_x.raw_outputscale) + self.prior_noise_x.log_prob(self.raw_noise_x)
         terms["log_prior_theta"] = lp
-        total = (c["likelihood_weight"] * terms["loglik"] + c["dynamics_weight"] * terms["log_prior_x"]
+        total = (c["likelihood_weight"] * terms["loglik"] + self.resolved_dynamics_weight * terms["log_prior_x"]
                  - self.stress_weight * terms["stress"] + lp)
         terms["objective"] = total / N
         return terms
@@ -294,11 +325,14 @@ class GPHDM(nn.Module):
         return -self.objective_terms()["objective"]
 
     # -- training ----------------------------------------------------------------------------------
-    def fit(self, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 0.05, **kwargs) -> "GPHDM":
-        """MAP training with Riemannian Adam; see :func:`gphdm.training.fit` for every option."""
+    def fit(self, dataset=None, max_iterations: int | None = None, seed: int = 0, **kwargs) -> "GPHDM":
+        """MAP training to convergence (L-BFGS); ``model.fit_info`` says how it ended.
+
+        See :func:`gphdm.training.fit` for the stopping rule and every option.
+        """
         from gphdm.training import fit
 
-        return fit(self, dataset, iterations=iterations, seed=seed, lr=lr, **kwargs)
+        return fit(self, dataset, max_iterations=max_iterations, seed=seed, **kwargs)
 
     # -- prediction --------------------------------------------------------------------------------
     def invalidate(self) -> None:
@@ -309,7 +343,9 @@ class GPHDM(nn.Module):
         """Cholesky factors and weights of the trained GPs, computed once (no grad)."""
         self._require_fitted()
         if self._cache is None:
-            with torch.no_grad():
+            from gphdm.models.gp import record_jitter
+
+            with torch.no_grad(), record_jitter() as jitter:
                 X = self.latent_matrix().detach().clone()
                 L, _ = cholesky_with_jitter(with_noise(self.kernel_y(X), self.noise_y), "likelihood kernel matrix")
                 cache = {"X": X, "L": L, "alpha": torch.cholesky_solve(self.Y, L)}
@@ -322,6 +358,8 @@ class GPHDM(nn.Module):
                                       for d in range(self.latent_dim)]
                     # the weights (K_X + sigma_{x,d}^2 I)^-1 X~_d of the conditional means, once
                     cache["dyn_alpha"] = [torch.cholesky_solve(steps[:, d : d + 1], L) for d, L in enumerate(cache["dyn_L"])]
+            # jitter the prediction's factorizations needed (0 when none): the CLI reports it
+            self.prediction_jitter = jitter.max
             self._cache = cache
         return self._cache
 

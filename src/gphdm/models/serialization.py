@@ -19,7 +19,9 @@ from gphdm.errors import GPHDMError, ModelFileError
 
 FORMAT = "gphdm-model"
 CHECKPOINT = "gphdm-checkpoint"
-VERSION = 1
+#: 2: free latents stored in the exponential chart at the origin ("latent_coords"), the training
+#: record ("fit_info") and an L-BFGS optimizer state in checkpoints. Version 1 files are converted.
+VERSION = 2
 
 
 def _payload(model, kind: str) -> dict:
@@ -36,6 +38,7 @@ def _payload(model, kind: str) -> dict:
         "dataset_name": getattr(ds, "name", "dataset"),
         "taxonomy_edges": [list(e) for e in ds.taxonomy.edges],
         "fitted_iterations": int(model.fitted_iterations),
+        "fit_info": getattr(model, "fit_info", None),
         "stress_weight": float(model.stress_weight),
         "prior_locs": model.prior_locs,
         "bc_lengthscale": getattr(model, "bc_lengthscale", None),
@@ -59,11 +62,10 @@ def save(model, path) -> Path:
     return Path(path)
 
 
-def save_checkpoint(model, optimizer, path, lr: float) -> Path:
-    """A training checkpoint: the model plus optimizer state and learning rate."""
+def save_payload(model, path, extra: dict) -> Path:
+    """A checkpoint-kind file: the model plus ``extra`` entries (plain containers of tensors and numbers)."""
     payload = _payload(model, CHECKPOINT)
-    payload["optimizer"] = optimizer.state_dict()
-    payload["lr"] = float(lr)
+    payload.update(extra)
     atomic_write_bytes(path, _serialize(payload))
     return Path(path)
 
@@ -104,6 +106,7 @@ def _build(payload, path):
     from gphdm.taxonomy import Taxonomy
 
     meta = payload["meta"]
+    version = payload["version"]
     try:
         cfg = meta["config"]
         model = GPHDM(**cfg)
@@ -127,17 +130,19 @@ def _build(payload, path):
             model.config = dict(cfg, back_constraint_lengthscale=float(meta["bc_lengthscale"]))
         model._init_latent_parameters(placeholder)
         model.config = cfg
-        model.load_state_dict(payload["state"], strict=True)
+        state = dict(payload["state"])
+        if version < 2 and "latent" in state:  # version 1 kept the points themselves
+            X = state.pop("latent").to(torch.float64)
+            o = model.manifold.origin(X.shape[0])
+            state["latent_coords"] = model.manifold.to_local(o, model.manifold.log(o, X))
+        model.load_state_dict(state, strict=True)
+        model.fit_info = meta.get("fit_info")
         model.fitted_iterations = int(meta["fitted_iterations"])
         model.history = json.loads(payload.get("history", "[]"))
     except ModelFileError:
         raise
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise ModelFileError(f"{path}: inconsistent model file ({type(exc).__name__}: {str(exc)[:200]})") from None
-    if model.geometry == "hyperbolic" and not model.config["back_constraints"]:
-        viol = model.manifold.constraint_violation(model.latent.detach()).max()
-        if not torch.isfinite(viol) or viol > 1e-6:
-            raise ModelFileError(f"{path}: the stored latent points are off the hyperbolic manifold (corrupt file)")
     for name, p in model.named_parameters():
         if not torch.isfinite(p).all():
             raise ModelFileError(f"{path}: parameter {name} has non-finite values (corrupt file)")
@@ -150,19 +155,7 @@ def load(path):
     return _build(payload, path)
 
 
-def load_checkpoint(model, path):
-    """Restore ``model`` in place from a checkpoint; returns (optimizer state, learning rate)."""
-    payload = _read(path, (CHECKPOINT,))
-    loaded = _build(payload, path)
-    if loaded.config != model.config:
-        raise GPHDMError(f"{path} holds a {loaded.name} with configuration {loaded.config}, not this model's {model.config}")
-    model.attach(loaded.dataset)
-    model.prior_locs = loaded.prior_locs
-    model.stress_weight = loaded.stress_weight
-    if model.config["back_constraints"]:
-        model.bc_lengthscale = loaded.bc_lengthscale
-    model._init_latent_parameters(loaded.manifold.origin(loaded.n_points))
-    model.load_state_dict(loaded.state_dict(), strict=True)
-    model.fitted_iterations = loaded.fitted_iterations
-    model.history = loaded.history
-    return payload["optimizer"], float(payload["lr"])
+def read_payload(path, kinds=(CHECKPOINT,)):
+    """(model, payload) of a model or checkpoint file (the payload's extra entries for the caller)."""
+    payload = _read(path, kinds)
+    return _build(payload, path), payload

@@ -1,163 +1,245 @@
-"""MAP training with Riemannian Adam (geoopt), progress bar, atomic checkpoints and resume (SPEC Sec. 4).
+"""MAP training to convergence: L-BFGS on the unconstrained parameters, a stopping rule, a training record.
 
-A non-finite objective or gradient rolls the parameters and optimizer back to the last finite step and
-halves the learning rate; after ``max_rollbacks`` in a row training stops with a
-:class:`~gphdm.errors.NumericalError` that says so. Ctrl-C (KeyboardInterrupt) writes the last good
-checkpoint (if a checkpoint path is given) and re-raises. Resuming restores parameters, optimizer
-state, learning rate and iteration count, so a resumed run ends with the same parameters as an
-uninterrupted one with the same seed.
+The optimizer is :class:`gphdm.training.lbfgs.LBFGS` (history 20, strong-Wolfe line search) on every
+trainable parameter at once: the latents in the exponential chart at the origin (or the
+back-constraints' weights), and the log-hyperparameters. It minimizes the negated objective of
+paper eq. (16) (``model.loss()``).
+
+Stopping rule (``fit_info["stop_reason"]`` says which one ended the fit):
+
+- converged: the objective's relative change over the last ``window`` iterations,
+  |f_k - f_{k-window}| / max(|f_k|, 1), is at most ``ftol`` (default: less than 0.01 % in 50
+  iterations), or the largest entry of its gradient is at most ``gtol``;
+- not converged: ``max_iterations`` (total, resumed runs included) reached, or the line search found
+  no better point even along the steepest direction (the objective is then flat to rounding at
+  the current point, or not smooth there).
+
+Nothing is silent. ``model.fit_info`` records ``converged``, ``iterations``, ``stop_reason``,
+``seconds`` (wall time, resumed runs added), ``evaluations``, ``rollbacks`` (times the curvature
+memory was discarded and the search restarted along the gradient after a failed line search),
+``lr_cuts`` (trial steps halved because the objective was not finite there), ``max_jitter`` and
+``jitter_count`` (Cholesky jitter added to any kernel matrix). Ctrl-C (KeyboardInterrupt) writes the
+last accepted point as a checkpoint (when a checkpoint path is given) and re-raises; resuming
+restores the optimizer's whole state, so a resumed fit ends bitwise equal to an uninterrupted one.
 """
 
 from __future__ import annotations
 
-import copy
 import math
+import time
 
-import geoopt
 import torch
 from tqdm.auto import tqdm
 
 from gphdm.errors import GPHDMError, NumericalError
+from gphdm.models.gp import record_jitter
+from gphdm.training.lbfgs import LBFGS
+
+#: The one default cap on iterations, for fit() and every command of the CLI.
+DEFAULT_MAX_ITERATIONS = 1000
+#: Convergence tolerances (see the module docstring). The GP latent-variable objectives are badly
+#: conditioned (free latents creep towards interpolating the data, the dynamics prior is stiff once its
+#: noise is small): L-BFGS and torch.optim.LBFGS alike gain ~1e-5 relative per iteration for thousands of
+#: iterations on a 183-point GPLVM, so a per-iteration test at scipy's 2.2e-9 would never stop.
+FTOL = 1e-4
+WINDOW = 50
+GTOL = 1e-6
+HISTORY = 20
 
 
-def _check_iterations(iterations):
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        raise GPHDMError(f"iterations must be a positive integer, got {iterations!r}")
+def _check_count(value, name, allow_zero=False):
+    if isinstance(value, bool) or not isinstance(value, int) or value < (0 if allow_zero else 1):
+        raise GPHDMError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} integer, got {value!r}")
+    return value
 
 
-def _check_lr(lr):
+def _check_tolerance(value, name):
     try:
-        v = float(lr)
+        v = float(value)
     except (TypeError, ValueError):
-        raise GPHDMError(f"lr (learning rate) must be a positive number, got {lr!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise GPHDMError(f"lr (learning rate) must be a positive finite number, got {lr!r}")
+        raise GPHDMError(f"{name} must be a non-negative number, got {value!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise GPHDMError(f"{name} must be a non-negative finite number, got {value!r}")
     return v
 
 
-def _snapshot(model, optimizer):
-    """The trainable state only (parameters and optimizer moments), not the data buffers."""
-    return {n: p.detach().clone() for n, p in model.named_parameters()}, copy.deepcopy(optimizer.state_dict())
+def trainable(model) -> list[tuple[str, torch.nn.Parameter]]:
+    """The parameters fit() optimizes, in a fixed order."""
+    return [(n, p) for n, p in model.named_parameters() if p.requires_grad]
 
 
-def _load_optimizer_state(optimizer, state) -> None:
-    """Load optimizer state, keeping geoopt's integer step counts integers (torch's loader may turn
-    them into float32 tensors, whose bias corrections differ from an uninterrupted run's in the 7th digit)."""
-    optimizer.load_state_dict(state)
-    for st in optimizer.state.values():
-        if "step" in st and torch.is_tensor(st["step"]):
-            st["step"] = int(st["step"].item())
+def flat_parameters(model) -> torch.Tensor:
+    return torch.cat([p.detach().reshape(-1) for _, p in trainable(model)])
 
 
-def _restore(model, optimizer, snapshot):
-    params = dict(model.named_parameters())
+def set_flat_parameters(model, x: torch.Tensor) -> None:
     with torch.no_grad():
-        for n, v in snapshot[0].items():
-            params[n].copy_(v)
-    _load_optimizer_state(optimizer, copy.deepcopy(snapshot[1]))
+        i = 0
+        for _, p in trainable(model):
+            n = p.numel()
+            p.copy_(x[i : i + n].view_as(p))
+            i += n
+    model.invalidate()
 
 
-def fit(model, dataset=None, iterations: int = 1000, seed: int = 0, lr: float = 0.05, progress: bool | None = None,
-        checkpoint_path=None, checkpoint_every: int | None = None, resume: bool = False, max_rollbacks: int = 8,
-        callback=None):
-    """Fit ``model`` to ``dataset`` by maximizing its MAP objective for ``iterations`` steps in total.
+def make_closure(model):
+    """closure(x) -> (loss, flat gradient, objective terms) at parameters x; (inf, None, None) if not finite."""
+    params = [p for _, p in trainable(model)]
+
+    def closure(x):
+        set_flat_parameters(model, x)
+        for p in params:
+            p.grad = None
+        try:
+            terms = model.objective_terms()
+            loss = -terms["objective"]
+            if not bool(torch.isfinite(loss)):
+                return math.inf, None, None
+            loss.backward()
+        except NumericalError:
+            return math.inf, None, None
+        g = torch.cat([(p.grad if p.grad is not None else torch.zeros_like(p)).reshape(-1) for p in params])
+        return float(loss.detach()), g, {k: float(v.detach()) for k, v in terms.items()}
+
+    return closure
+
+
+def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *, iterations: int | None = None,
+        ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, progress: bool | None = None,
+        checkpoint_path=None, checkpoint_every: int | None = None, resume: bool = False, callback=None):
+    """Fit ``model`` to ``dataset`` by maximizing its MAP objective until convergence.
 
     Parameters
     ----------
-    dataset : a :class:`gphdm.datasets.Dataset` (not needed when resuming or continuing a fit)
-    iterations : total number of optimizer steps (a resumed fit runs only the missing ones)
+    dataset : a :class:`gphdm.datasets.Dataset`; None continues the model's current fit (or resumes)
+    max_iterations : cap on the total number of L-BFGS iterations (default ``DEFAULT_MAX_ITERATIONS``);
+        ``iterations=`` is accepted as the same cap
     seed : seeds the initialization (the optimization itself is deterministic)
-    lr : Riemannian Adam learning rate
-    progress : show a tqdm bar with the loss terms (default: when stderr is a terminal)
+    ftol, gtol, window : the stopping rule (module docstring); 0 turns a tolerance off
+    progress : show a tqdm bar with the objective (default: when stderr is a terminal)
     checkpoint_path, checkpoint_every : write a checkpoint every K iterations (atomic) and at the end
     resume : continue from ``checkpoint_path``
-    callback : called as callback(iteration, terms) after every step
+    callback : called as callback(iteration, record) after every iteration
     """
-    from gphdm.models.serialization import load_checkpoint, save_checkpoint
+    from gphdm.training.checkpoints import load_checkpoint, save_checkpoint
 
-    _check_iterations(iterations)
-    lr = _check_lr(lr)
-    if checkpoint_every is not None and (isinstance(checkpoint_every, bool) or not isinstance(checkpoint_every, int) or checkpoint_every < 1):
-        raise GPHDMError(f"checkpoint_every must be a positive integer, got {checkpoint_every!r}")
-    if checkpoint_every is not None and checkpoint_path is None:
-        raise GPHDMError("checkpoint_every needs a checkpoint_path")
+    if iterations is not None and max_iterations is not None and iterations != max_iterations:
+        raise GPHDMError(f"give max_iterations or iterations, not both ({max_iterations} and {iterations})")
+    cap = max_iterations if max_iterations is not None else iterations
+    cap = DEFAULT_MAX_ITERATIONS if cap is None else _check_count(cap, "max_iterations")
+    ftol, gtol = _check_tolerance(ftol, "ftol"), _check_tolerance(gtol, "gtol")
+    window = _check_count(window, "window")
+    if checkpoint_every is not None:
+        _check_count(checkpoint_every, "checkpoint_every")
+        if checkpoint_path is None:
+            raise GPHDMError("checkpoint_every needs a checkpoint_path")
     torch.manual_seed(int(seed))
-    opt_state = None
+    optimizer = LBFGS(history=HISTORY)
+    record = {"converged": False, "iterations": 0, "stop_reason": "", "seconds": 0.0, "evaluations": 0,
+              "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0}
     if resume:
         if checkpoint_path is None:
             raise GPHDMError("resume=True needs a checkpoint_path")
-        opt_state, lr = load_checkpoint(model, checkpoint_path)
+        opt_state, saved_record = load_checkpoint(model, checkpoint_path)
+        optimizer.load_state_dict(opt_state)
+        record.update(saved_record)
     elif dataset is not None:
         model.setup(dataset, seed=seed)
         model.fitted_iterations = 0
         model.history = []
     elif model.dataset is None:
         raise GPHDMError("fit needs a dataset (or resume=True with a checkpoint)")
-    optimizer = geoopt.optim.RiemannianAdam([p for p in model.parameters() if p.requires_grad], lr=lr)
-    if opt_state is not None:
-        _load_optimizer_state(optimizer, opt_state)
-        for g in optimizer.param_groups:
-            g["lr"] = lr
-    start = model.fitted_iterations
+    else:  # continue the current fit, with the optimizer state it ended with when there is one
+        if getattr(model, "optimizer_state", None) is not None:
+            optimizer.load_state_dict(model.optimizer_state)
+        record.update({k: v for k, v in (model.fit_info or {}).items() if k in record})
+    closure = make_closure(model)
+    started = time.perf_counter()
+    seconds_before = float(record["seconds"])
     if progress is None:
         import sys
 
         progress = sys.stderr.isatty()
-    bar = tqdm(total=iterations, initial=start, disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
-               dynamic_ncols=True, leave=False)
-    good, good_it = _snapshot(model, optimizer), start
-    rollbacks = 0
-    it = start
-    try:
-        while it < iterations:
-            optimizer.zero_grad(set_to_none=True)
-            try:
-                terms = model.objective_terms()
-                loss = -terms["objective"]
-                finite = bool(torch.isfinite(loss))
-                if finite:
-                    loss.backward()
-                    finite = all(p.grad is None or bool(torch.isfinite(p.grad).all()) for p in model.parameters())
-            except NumericalError:
-                finite = False
-            if not finite:
-                rollbacks += 1
-                if rollbacks > max_rollbacks:
-                    raise NumericalError(
-                        f"training of {model.name} diverged at iteration {it}: the objective stayed non-finite "
-                        f"after {max_rollbacks} rollbacks (learning rate now {lr:.3g})"
-                    )
-                _restore(model, optimizer, good)
-                lr *= 0.5
-                for g in optimizer.param_groups:
-                    g["lr"] = lr
-                continue
-            optimizer.step()
-            it += 1
-            model.fitted_iterations = it
-            rollbacks = 0
-            record = {k: float(v.detach()) for k, v in terms.items()}
-            model.history.append({"iteration": it, **record})
-            good, good_it = _snapshot(model, optimizer), it
-            model.invalidate()  # predictions inside a callback see the new parameters
-            if progress and (it % 5 == 0 or it == iterations):
-                bar.set_postfix(loss=f"{-record['objective']:.4g}", loglik=f"{record['loglik']:.4g}",
-                                prior=f"{record['log_prior_x']:.4g}", stress=f"{record['stress']:.3g}")
-            bar.update(1)
-            if callback is not None:
-                callback(it, record)
-            if checkpoint_every and it % checkpoint_every == 0 and it < iterations:
-                save_checkpoint(model, optimizer, checkpoint_path, lr)
-    except KeyboardInterrupt:
-        if checkpoint_path is not None:
-            _restore(model, optimizer, good)
-            model.fitted_iterations = good_it
-            model.history = [h for h in model.history if h["iteration"] <= good_it]
-            save_checkpoint(model, optimizer, checkpoint_path, lr)
-        raise
-    finally:
-        bar.close()
-        model.invalidate()
+    with record_jitter() as jitter:
+        if not optimizer.state:
+            f, g, terms = closure(flat_parameters(model))
+            if g is None:
+                raise NumericalError(f"the objective of {model.name} is not finite at the initial point")
+            optimizer.initialize(flat_parameters(model), f, g)
+            optimizer.extra = terms
+        st = optimizer.state
+        it = model.fitted_iterations
+        bar = tqdm(total=cap, initial=min(it, cap), disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
+                   dynamic_ncols=True, leave=False)
+        stop, converged = "", False
+        try:
+            while True:
+                gmax = float(st["g"].abs().max()) if st["g"].numel() else 0.0
+                if gtol > 0 and gmax <= gtol:
+                    stop, converged = f"converged: largest gradient entry {gmax:.2g} <= gtol {gtol:g}", True
+                    break
+                change = _window_change(model.history, it, window)
+                if ftol > 0 and change is not None and change <= ftol:
+                    stop, converged = (f"converged: the objective changed by {change:.2g} (relative) in the last "
+                                       f"{window} iterations, <= ftol {ftol:g}"), True
+                    break
+                if it >= cap:
+                    stop = f"max_iterations {cap} reached before convergence"
+                    break
+                result = optimizer.step(closure)
+                if not result.ok:
+                    set_flat_parameters(model, st["x"])
+                    stop = f"stopped: {result.message} (largest gradient entry {gmax:.2g})"
+                    break
+                set_flat_parameters(model, st["x"])
+                it += 1
+                model.fitted_iterations = it
+                rec = {"iteration": it, **optimizer.extra, "evaluations": st["evaluations"],
+                       "gradient_max": float(st["g"].abs().max()), "step": st["last_step"]}
+                model.history.append(rec)
+                if progress:
+                    bar.set_postfix(objective=f"{rec['objective']:.6g}", grad=f"{rec['gradient_max']:.1e}")
+                bar.update(1)
+                if callback is not None:
+                    callback(it, rec)
+                if checkpoint_every and it % checkpoint_every == 0 and it < cap:
+                    _update_record(record, model, optimizer, jitter, seconds_before, started, False, "in progress")
+                    save_checkpoint(model, checkpoint_path, optimizer.state_dict(), record)
+        except KeyboardInterrupt:
+            set_flat_parameters(model, st["x"])
+            _update_record(record, model, optimizer, jitter, seconds_before, started, False, "interrupted")
+            if checkpoint_path is not None:
+                save_checkpoint(model, checkpoint_path, optimizer.state_dict(), record)
+            raise
+        finally:
+            bar.close()
+            model.invalidate()
+        _update_record(record, model, optimizer, jitter, seconds_before, started, converged, stop)
+    model.optimizer_state = optimizer.state_dict()
     if checkpoint_path is not None:
-        save_checkpoint(model, optimizer, checkpoint_path, lr)
+        save_checkpoint(model, checkpoint_path, model.optimizer_state, record)
     return model
+
+
+def _window_change(history, it, window):
+    """|f_it - f_{it-window}| / max(|f_it|, 1) from the training history (None before ``window`` iterations)."""
+    if not history or history[-1]["iteration"] != it:
+        return None
+    k = len(history) - 1 - window
+    if k < 0 or history[k]["iteration"] != it - window:
+        return None
+    now, then = history[-1]["objective"], history[k]["objective"]
+    return abs(now - then) / max(abs(now), 1.0)
+
+
+def _update_record(record, model, optimizer, jitter, seconds_before, started, converged, stop) -> None:
+    st = optimizer.state
+    record.update(converged=bool(converged), iterations=int(model.fitted_iterations), stop_reason=stop,
+                  seconds=seconds_before + (time.perf_counter() - started), evaluations=int(st["evaluations"]),
+                  rollbacks=int(st["restarts"]), lr_cuts=int(st["nonfinite_trials"]),
+                  final_objective=-float(st["f"]), gradient_max=float(st["g"].abs().max()) if st["g"].numel() else 0.0,
+                  optimizer=f"L-BFGS (history {optimizer.history}, strong Wolfe line search)")
+    record["max_jitter"] = max(float(record.get("max_jitter", 0.0)), jitter.max)
+    record["jitter_count"] = int(record.get("jitter_count", 0)) + jitter.count
+    jitter.count, jitter.max = 0, 0.0  # counted into the record once
+    model.fit_info = dict(record)
