@@ -17,12 +17,10 @@ from pathlib import Path
 from gphdm._files import atomic_write_text  # noqa: F401  (re-exported for compare)
 from gphdm.errors import GPHDMError
 
-#: Default budgets (iterations). One iteration of the 2-D GPHDM on the full built-in data (1,346 points)
-#: takes about 0.5-0.9 s on two CPU cores; the demo's default is sized to stay under 10 minutes.
-DEMO_ITERATIONS = 300
+from gphdm.training.fit import DEFAULT_MAX_ITERATIONS  # noqa: E402
+
+#: Every command trains to convergence, capped by the one default of fit(); --quick caps lower.
 DEMO_QUICK_ITERATIONS = 60
-TRAIN_ITERATIONS = 500
-COMPARE_ITERATIONS = 300
 
 #: Set by :func:`gphdm.cli.main.main` when it chose one thread for a busy machine (shown in the log).
 THREADS_NOTE = ""
@@ -125,24 +123,49 @@ def load_model(path):
     return gphdm.load(p)
 
 
-def fit_model(model, dataset, iterations, seed, lr, log, signals=None, checkpoint_path=None,
+def fit_model(model, dataset, iterations, seed, log, signals=None, checkpoint_path=None,
               checkpoint_every=None, resume=False):
-    """``model.fit`` with a tqdm bar when stderr is a terminal, else a log line every tenth of the budget.
+    """``model.fit`` to convergence (capped by ``iterations``), with a tqdm bar when stderr is a terminal,
+    else a log line every 25 iterations; then one line saying how training ended (and one per event
+    that changed the course of the optimizer, if any).
 
     With ``signals`` (a :class:`gphdm.cli.main.Signals`), an interrupt is delivered between iterations.
     """
     tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    every = max(1, iterations // 10)
 
     def callback(it, rec):
-        if not tty and (it % every == 0 or it == iterations):
-            log(f"  iteration {it}/{iterations}: objective {rec['objective']:.6g} (log-likelihood "
-                f"{rec['loglik']:.6g}, log p(X) {rec['log_prior_x']:.6g}, stress {rec['stress']:.4g})")
+        if not tty and (it % 25 == 0 or it == iterations):
+            log(f"  iteration {it}: objective {rec['objective']:.6g} (higher is better; log-likelihood "
+                f"{rec['loglik']:.6g}, log p(X) {rec['log_prior_x']:.6g}, stress {rec['stress']:.4g}), "
+                f"largest gradient entry {rec['gradient_max']:.2g}")
         if signals is not None:
             signals.poll()
 
-    return model.fit(dataset, iterations=iterations, seed=seed, lr=lr, progress=tty, callback=callback,
-                     checkpoint_path=checkpoint_path, checkpoint_every=checkpoint_every, resume=resume)
+    model.fit(dataset, max_iterations=iterations, seed=seed, progress=tty, callback=callback,
+              checkpoint_path=checkpoint_path, checkpoint_every=checkpoint_every, resume=resume)
+    for line in training_report(model):
+        log(line)
+    return model
+
+
+def training_report(model) -> list[str]:
+    """How the last fit ended, in one line, then one 'note:' line per silent-looking event (none if none)."""
+    info = model.fit_info or {}
+    if not info:
+        return ["no training record in this model (written by an older gphdm)"]
+    head = "converged" if info.get("converged") else "NOT converged"
+    lines = [f"{head} after {info.get('iterations')} iterations ({info.get('evaluations')} evaluations, "
+             f"{info.get('seconds', 0.0):.1f} s), objective {info.get('final_objective', float('nan')):.6g}: "
+             f"{info.get('stop_reason')}"]
+    if info.get("rollbacks"):
+        lines.append(f"note: the line search failed {info['rollbacks']} time(s); the optimizer discarded its curvature "
+                     "memory and restarted along the gradient")
+    if info.get("lr_cuts"):
+        lines.append(f"note: {info['lr_cuts']} trial step(s) had a non-finite objective and were halved")
+    if info.get("jitter_count"):
+        lines.append(f"note: Cholesky jitter was added {info['jitter_count']} time(s) during training "
+                     f"(largest {info['max_jitter']:.2g})")
+    return lines
 
 
 def fmt_pm(summary: dict, scale: float = 1.0, digits: int = 2) -> str:
@@ -348,17 +371,17 @@ def cmd_train(args, signals) -> int:
             latent_dim=args.latent_dim or 2, geometry=args.geometry or "hyperbolic",
             dynamics=not args.no_dynamics, back_constraints=bool(args.back_constraints),
             likelihood_weight=1.0 if args.likelihood_weight is None else args.likelihood_weight,
-            dynamics_weight=1.0 if args.dynamics_weight is None else args.dynamics_weight,
+            dynamics_weight="balanced" if args.dynamics_weight is None else args.dynamics_weight,
             stress_weight=args.stress_weight, graph_radius=5.0 if args.graph_radius is None else args.graph_radius)
         log(f"data {dataset.name}: {len(dataset)} trajectories, {dataset.n_points} samples of {dataset.dim} joints")
-        log(f"training {model.name} ({model.geometry}, D={model.latent_dim}) for {args.iterations} iterations, "
-            f"seed {args.seed}, lr {args.lr:g}; checkpoint {ckpt}")
+        log(f"training {model.name} ({model.geometry}, D={model.latent_dim}) to convergence (at most "
+            f"{args.iterations} iterations), seed {args.seed}; checkpoint {ckpt}")
     if THREADS_NOTE:
         log(f"note: {THREADS_NOTE}")
     before = _stamp(ckpt)
     signals.defer = True
     try:
-        fit_model(model, dataset, args.iterations, args.seed, args.lr, log, signals=signals, checkpoint_path=ckpt,
+        fit_model(model, dataset, args.iterations, args.seed, log, signals=signals, checkpoint_path=ckpt,
                   checkpoint_every=args.checkpoint_every or None, resume=args.resume)
     except KeyboardInterrupt:
         signals.defer = False
@@ -404,11 +427,16 @@ def cmd_evaluate(args, signals) -> int:
     res = evaluate(model)
     if args.json:
         info = {"file": str(args.model), "fitted_iterations": model.fitted_iterations, "n_points": model.n_points,
-                "n_trajectories": len(model.lengths)}
+                "n_trajectories": len(model.lengths), "training": model.fit_info,
+                "prediction_jitter": model.prediction_jitter}
         print(json.dumps(json_clean({**res, **info}), indent=2, allow_nan=False))
         return 0
     print(f"{model_label(model)} ({model.geometry}), {model.fitted_iterations} iterations, {model.n_points} samples "
           f"in {len(model.lengths)} trajectories: {args.model}")
+    for line in training_report(model):
+        print(f"  training: {line}")
+    if model.prediction_jitter:
+        print(f"  note: prediction needed Cholesky jitter {model.prediction_jitter:.2g}")
     rows = [["metric", "mean", "std", "n"]] + metrics_rows(res)
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     for k, r in enumerate(rows):
@@ -436,6 +464,8 @@ def cmd_generate(args, signals) -> int:
     motion = model.generate(args.method, start, goal=goal, steps=args.steps)
     motion.save(out)
     s = motion_summary(model, motion)
+    if model.prediction_jitter:
+        log(f"note: the model's kernel matrices needed Cholesky jitter {model.prediction_jitter:.2g} for prediction")
     log("done")
     print(f"wrote {out}: {s['points']} points of {len(motion.joint_names)} joints, latent path length "
           f"{s['latent_length']:.3f}, predictive std mean {s['std_mean']:.4f} / max {s['std_max']:.4f}")
@@ -511,7 +541,7 @@ def cmd_demo(args, signals) -> int:
     from gphdm.plotting import plot_filmstrip, plot_joint, plot_path, save_figure
 
     log = Log("demo")
-    iterations = args.iterations or (DEMO_QUICK_ITERATIONS if args.quick else DEMO_ITERATIONS)
+    iterations = args.iterations or (DEMO_QUICK_ITERATIONS if args.quick else DEFAULT_MAX_ITERATIONS)
     per_grasp = 1 if args.quick else 2
     timings = {}
 
@@ -531,12 +561,13 @@ def cmd_demo(args, signals) -> int:
         f"{dataset.n_points} samples of {dataset.dim} joints")
 
     # train -----------------------------------------------------------------------------------------
-    beta2 = dataset.dim / 2.0 if args.dynamics_weight == "balanced" else float(args.dynamics_weight)
-    model = gphdm.GPHDM(2, geometry="hyperbolic", dynamics=True, dynamics_weight=beta2)
-    log(f"training {model.name} (hyperbolic, D=2, dynamics weight {beta2:g}) for {iterations} iterations, "
-        f"seed {args.seed}")
+    model = gphdm.GPHDM(2, geometry="hyperbolic", dynamics=True, dynamics_weight=args.dynamics_weight)
+    model.attach(dataset)
+    beta2 = model.resolved_dynamics_weight
+    log(f"training {model.name} (hyperbolic, D=2, dynamics weight {beta2:g}) to convergence (at most {iterations} "
+        f"iterations), seed {args.seed}")
     t = time.perf_counter()
-    fit_model(model, dataset, iterations, args.seed, 0.05, log)
+    fit_model(model, dataset, iterations, args.seed, log)
     timings["train_s"] = time.perf_counter() - t
     model.save(out / "model.pt")
     last = model.history[-1]
@@ -622,7 +653,7 @@ def cmd_demo(args, signals) -> int:
 
     # metrics.json + report --------------------------------------------------------------------------
     timings["total_s"] = log.elapsed
-    info = {"iterations": iterations, "seed": args.seed, "lr": 0.05, "quick": bool(args.quick),
+    info = {"max_iterations": iterations, **(model.fit_info or {}), "seed": args.seed, "quick": bool(args.quick),
             "dynamics_weight": beta2, "stress_weight": float(model.stress_weight),
             "graph_radius": model.config["graph_radius"],
             "dataset": dataset.name, "n_points": dataset.n_points, "n_trajectories": len(dataset),

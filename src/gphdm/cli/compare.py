@@ -82,7 +82,7 @@ def cmd_compare(args, signals) -> int:
     if commands.THREADS_NOTE:
         log(f"note: {commands.THREADS_NOTE}")
     log(f"data {dataset.name}: {len(dataset)} trajectories, {dataset.n_points} samples of {dataset.dim} joints; "
-        f"{4 * len(dims)} models, {args.iterations} iterations each, seed {args.seed}"
+        f"{4 * len(dims)} models, each to convergence (at most {args.iterations} iterations), seed {args.seed}"
         + (", back-constrained" if args.back_constraints else ""))
     rows, panels = [], []
     for D in dims:
@@ -92,13 +92,14 @@ def cmd_compare(args, signals) -> int:
                                 dynamics_weight=beta2)
             log(f"training {name} {space_label(geometry, D, ascii=True)}")
             t = time.perf_counter()
-            fit_model(model, dataset, args.iterations, args.seed, args.lr, log)
+            fit_model(model, dataset, args.iterations, args.seed, log)
             seconds = time.perf_counter() - t
             fname = f"{name.lower()}_d{D}.pt"
             model.save(out / fname)
             res = evaluate(model)
             res.update(name=name, file=fname, train_seconds=seconds, iterations=model.fitted_iterations,
-                       dynamics_weight=beta2,
+                       dynamics_weight=beta2, converged=bool(model.fit_info["converged"]),
+                       stop_reason=model.fit_info["stop_reason"],
                        final_objective=model.history[-1]["objective"] if model.history else None)
             rows.append(res)
             log(f"{name} {space_label(geometry, D, ascii=True)}: {seconds:.1f} s, stress {fmt_pm(res['stress'], 1)}, "
@@ -107,18 +108,19 @@ def cmd_compare(args, signals) -> int:
                            "start_nodes": model.start_nodes,
                            "title": f"{name} {space_label(geometry, D, markdown=False)}"})
     caption = (f"Table I on {dataset.name} ({len(dataset)} trajectories, {dataset.n_points} samples): mean ± std "
-               f"over anchored point pairs (stress), trajectories (MSJ) and trajectories (MSE); {args.iterations} "
-               f"iterations, seed {args.seed}, lr {args.lr:g}" + (", back-constrained" if args.back_constraints else "")
+               f"over anchored point pairs (stress), trajectories (MSJ) and trajectories (MSE); trained to "
+               f"convergence ({sum(r['converged'] for r in rows)} of {len(rows)} converged within {args.iterations} "
+               f"iterations), seed {args.seed}" + (", back-constrained" if args.back_constraints else "")
                + (", dynamics prior weighted by Dy/D ('balanced')" if args.dynamics_weight == "balanced"
                   else f", beta2 = {args.dynamics_weight:g}")
                + ". Bold: the lowest mean in each latent dimension.")
     atomic_write_text(out / "table.md", markdown_table(rows, caption))
     write_json(out / "table.json", {"dataset": dataset.name, "n_points": dataset.n_points,
                                     "n_trajectories": len(dataset), "iterations": args.iterations,
-                                    "seed": args.seed, "lr": args.lr, "back_constraints": bool(args.back_constraints),
+                                    "seed": args.seed, "max_iterations": args.iterations, "back_constraints": bool(args.back_constraints),
                                     "dynamics_weight": args.dynamics_weight,
                                     "latent_dims": dims, "models": rows})
-    fig = plot_latent_grid(panels, ncols=4, title=f"Latent spaces on {dataset.name}, {args.iterations} iterations")
+    fig = plot_latent_grid(panels, ncols=4, title=f"Latent spaces on {dataset.name}, trained to convergence")
     save_figure(fig, out / "models.png")
     save_figure(fig, out / "models.pdf")
     log("wrote table.md, table.json, models.png, models.pdf")

@@ -163,7 +163,7 @@ def _debug_option(p, top: bool):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gphdm.cli.commands import DEMO_ITERATIONS, DEMO_QUICK_ITERATIONS, TRAIN_ITERATIONS, COMPARE_ITERATIONS
+    from gphdm.cli.commands import DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS
 
     parser = _Parser(
         prog=PROG, formatter_class=_Formatter, epilog=_EPILOG,
@@ -192,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"a small budget for a first look (one motion per grasp, {DEMO_QUICK_ITERATIONS} iterations; "
                         "well under 2 minutes)")
     p.add_argument("--iterations", type=positive_int, default=None, metavar="N",
-                   help=f"training iterations (default {DEMO_ITERATIONS}, or {DEMO_QUICK_ITERATIONS} with --quick)")
+                   help=f"cap on training iterations; training stops earlier when converged (default "
+                        f"{DEFAULT_MAX_ITERATIONS}, or {DEMO_QUICK_ITERATIONS} with --quick)")
     p.add_argument("--seed", type=nonnegative_int, default=0, metavar="S",
                    help="seed of the built-in data and of the initialization (default 0)")
     p.add_argument("--start", default="La", metavar="CLASS",
@@ -223,12 +224,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (e.g. model.pt)")
     _model_options(p, fresh_defaults=False)
     t = p.add_argument_group("training")
-    t.add_argument("--iterations", type=positive_int, default=TRAIN_ITERATIONS, metavar="N",
-                   help=f"total Riemannian Adam steps (default {TRAIN_ITERATIONS}); with --resume, the total "
-                        "including those already done")
+    t.add_argument("--iterations", type=positive_int, default=DEFAULT_MAX_ITERATIONS, metavar="N",
+                   help=f"cap on the L-BFGS iterations; training stops earlier when converged (default "
+                        f"{DEFAULT_MAX_ITERATIONS}); with --resume, the total including those already done")
     t.add_argument("--seed", type=nonnegative_int, default=0, metavar="S",
                    help="seed of the initialization (default 0)")
-    t.add_argument("--lr", type=positive_float, default=0.05, metavar="LR", help="learning rate (default 0.05)")
     t.add_argument("--checkpoint-every", type=nonnegative_int, default=50, metavar="K",
                    help="write MODEL.ckpt every K iterations (default 50; 0: only at the end and on interrupt)")
     t.add_argument("--resume", action="store_true",
@@ -290,10 +290,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", default="builtin", metavar="SOURCE", help="data (default builtin; see below)")
     p.add_argument("--latent-dims", type=positive_int, nargs="+", default=[2, 3], metavar="D",
                    help="latent dimensions (default 2 3)")
-    p.add_argument("--iterations", type=positive_int, default=COMPARE_ITERATIONS, metavar="N",
-                   help=f"training iterations of every model (default {COMPARE_ITERATIONS})")
+    p.add_argument("--iterations", type=positive_int, default=DEFAULT_MAX_ITERATIONS, metavar="N",
+                   help=f"cap on the training iterations of every model, each trained to convergence (default "
+                        f"{DEFAULT_MAX_ITERATIONS})")
     p.add_argument("--seed", type=nonnegative_int, default=0, metavar="S", help="seed (default 0)")
-    p.add_argument("--lr", type=positive_float, default=0.05, metavar="LR", help="learning rate (default 0.05)")
     p.add_argument("--back-constraints", action="store_true",
                    help="back-constrained models, as in the paper's Table I (default off)")
     p.add_argument("--dynamics-weight", type=weight_or_balanced, default="balanced", metavar="B2",
