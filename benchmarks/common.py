@@ -400,7 +400,6 @@ ITERATION_GROUPS = (
     ("GP solves, backward (Cholesky inverse: _GaussianLogLikBackward)", ("_GaussianLogLikBackward",)),
     ("kernel Gram matrices, forward (_Gram)", ("_Gram",)),
     ("kernel Gram matrices, backward (_GramBackward)", ("_GramBackward",)),
-    ("optimizer step (RiemannianAdam.step)", ("Optimizer.step#RiemannianAdam.step",)),
 )
 
 

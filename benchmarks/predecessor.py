@@ -1,7 +1,7 @@
 """The predecessor experiment (GPHLVM on the 94 recorded grasp poses) against the paper code's figures.
 
 ``GPHDM(D, dynamics=False, stress_weight=5500 (D = 2) or 6000 (D = 3), graph_radius=5.0)`` fitted
-with lr 0.05 for 1,000 iterations (``--iterations``) on ``gphdm.datasets.static_poses`` of the
+to convergence (L-BFGS, at most 1,000 iterations: ``--iterations``) on ``gphdm.datasets.static_poses`` of the
 shared data (``../shared/data/hand_grasps/``: 94 poses, each anchored at its grasp class), for
 D = 2 and 3: seconds per iteration (the fit loop's wall time / iterations, set-up apart), peak
 memory of the fit, and the final stress and MSE (``gphdm.metrics.evaluate``: means).
@@ -38,25 +38,24 @@ def fit_one(dataset, D: int, iterations: int, device, bare_repeats: int = 20) ->
     common.sync(device)
     t1 = time.perf_counter()
     c1 = time.process_time()
-    mem = common.peak_memory(lambda: model.fit(None, iterations=iterations, seed=0, lr=0.05, progress=False),
-                             device)
+    mem = common.peak_memory(lambda: model.fit(None, max_iterations=iterations, seed=0, progress=False), device)
     common.sync(device)
     t2 = time.perf_counter()
-    cpu_per_it = (time.process_time() - c1) / iterations
+    done = model.fit_info["iterations"]
+    cpu_per_it = (time.process_time() - c1) / done
     m = evaluate(model)
-    # the same iteration outside fit() (no rollback snapshots, history, finiteness checks): fit's bookkeeping
+    # one evaluation outside fit() (no line search, history, finiteness checks): fit's bookkeeping
     import copy
 
-    import geoopt
-    from training import iteration_fn
+    from training import evaluation_fn
 
     probe = copy.deepcopy(model)
-    opt = geoopt.optim.RiemannianAdam([p for p in probe.parameters() if p.requires_grad], lr=0.05)
-    step = iteration_fn(probe, opt)
+    step = evaluation_fn(probe)
     bare = common.time_median(step, repeats=bare_repeats, warmup=2, device=device)["median"]
     headers, rows, _ = common.iteration_breakdown(step, device)
     top = common.profile_table(step, rows=10)
-    return {"top": top, "cpu_per_it": cpu_per_it, "setup": t1 - t0, "loop": t2 - t1, "per_it": (t2 - t1) / iterations,
+    return {"top": top, "cpu_per_it": cpu_per_it, "setup": t1 - t0, "loop": t2 - t1, "per_it": (t2 - t1) / done,
+            "iterations": done, "evaluations": model.fit_info["evaluations"], "converged": model.fit_info["converged"],
             "mem": mem, "bare": bare,
             "breakdown": (headers, rows),
             "stress": m["stress"]["mean"], "mse": m["mse"]["mean"], "msj": m["msj"]["mean"], "n": model.n_points}
@@ -70,13 +69,15 @@ def run(args) -> list[common.Report]:
     dataset = static_poses(folder / "grasp_dataset.npz", folder / "hand_grasps_closure.csv")
     iterations = args.iterations or (20 if args.quick else 1000)
     rep = common.Report(f"Predecessor: GPHLVM on the {len(dataset.trajectories)} recorded grasp poses, "
-                        f"{iterations} iterations")
+                        f"trained to convergence (at most {iterations} iterations)")
     rows, res = [], {}
     for D in (2, 3):
         r = fit_one(dataset, D, iterations, device, bare_repeats=3 if args.quick else 20)
         res[D] = r
         p = PAPER[D]
-        rows.append([f"{D}-D, this project", f"{common.fmt_s(r['per_it'])} (CPU {common.fmt_s(r['cpu_per_it'])})",
+        rows.append([f"{D}-D, this project ({r['iterations']} iterations, {r['evaluations']} evaluations, "
+                     f"{'converged' if r['converged'] else 'not converged'})",
+                     f"{common.fmt_s(r['per_it'])} (CPU {common.fmt_s(r['cpu_per_it'])})",
                      f"{common.fmt_x(p['s_per_it'] / r['per_it'])} (CPU {common.fmt_x(p['s_per_it'] / r['cpu_per_it'])})",
                      f"{common.fmt_bytes(r['mem']['peak_bytes'])} ({r['mem']['kind']}; "
                      f"+{common.fmt_bytes(r['mem']['delta_bytes'])})",
@@ -85,27 +86,28 @@ def run(args) -> list[common.Report]:
                      f"{p['mse']:.3g}", ""])
     rep.table(["model", "time / iteration", "speed-up vs paper code", "peak memory (fit)", "final stress (mean)",
                "final MSE (mean)", "set-up"], rows,
-              caption=(f"stress_weight 5500 (2-D) / 6000 (3-D), graph_radius 5, lr 0.05, seed 0; time per iteration "
-                       f"= the fit loop's wall time / {iterations} (set-up apart; in brackets its process CPU time, which with "
+              caption=(f"stress_weight 5500 (2-D) / 6000 (3-D), graph_radius 5, seed 0; time per iteration "
+                       f"= the fit loop's wall time / its iterations (set-up apart; in brackets its process CPU time, which with "
                        f"--threads 1 does not grow with the machine's load). Peak memory: the process's peak "
                        "during the fit (and its rise over the resident set before)."))
     rep.table(["model", "fit() time / iteration", "bare iteration (median)", "fit() bookkeeping share"],
               [[f"{D}-D", common.fmt_s(res[D]["per_it"]), common.fmt_s(res[D]["bare"]),
                 f"{100 * max(res[D]['per_it'] - res[D]['bare'], 0) / res[D]['per_it']:.0f}%"] for D in (2, 3)],
-              caption="The fit loop against the bare iteration (objective, backward, RiemannianAdam step) on a copy of "
-                      "the trained model; the difference is fit()'s per-step bookkeeping (snapshots for rollback, "
-                      "history, finiteness checks).")
+              caption="The fit loop's time per L-BFGS iteration against one bare evaluation (objective + gradient) "
+                      "on a copy of the trained model; the difference is the line search's extra evaluations and "
+                      "fit()'s bookkeeping (history, finiteness checks).")
     for D in (2, 3):
         rep.table(*res[D]["breakdown"], caption=f"Where a bare {D}-D iteration goes (torch.profiler):")
     rep.table(*res[2]["top"], caption="The ops with the most self time in a bare 2-D iteration (torch.profiler):")
-    if iterations < 1000:
-        rep.add(f"Only {iterations} iterations (not the paper's 1,000): stress and MSE are not comparable.")
+    if iterations < 1000 and not all(res[D]["converged"] for D in (2, 3)):
+        rep.add(f"Capped at {iterations} iterations before convergence: stress and MSE are not comparable.")
     sp = PAPER[2]["s_per_it"] / res[2]["per_it"]
     rep.target("2-D >= 100x faster per iteration than the paper code", common.fmt_x(sp), sp >= 100)
+    rep.target("2-D <= 20 ms per iteration", common.fmt_s(res[2]["per_it"]), res[2]["per_it"] <= 0.020)
     for D in (2, 3):
         ok_s = res[D]["stress"] <= PAPER[D]["stress"]
         ok_m = res[D]["mse"] <= PAPER[D]["mse"]
-        full = iterations >= 1000
+        full = iterations >= 1000 or res[D]["converged"]
         rep.target(f"{D}-D stress no worse than {PAPER[D]['stress']}", f"{res[D]['stress']:.4g}", ok_s if full else None)
         rep.target(f"{D}-D MSE no worse than {PAPER[D]['mse']}", f"{res[D]['mse']:.3g}", ok_m if full else None)
     return [rep]
@@ -113,7 +115,7 @@ def run(args) -> list[common.Report]:
 
 def parser():
     p = common.base_parser(__doc__.splitlines()[0])
-    p.add_argument("--iterations", type=int, default=None, help="fit iterations (default 1000; 20 with --quick)")
+    p.add_argument("--iterations", type=int, default=None, help="cap on the fit's iterations (default 1000; 20 with --quick)")
     return p
 
 

@@ -31,8 +31,8 @@ def module_argv(name: str, args) -> list[str]:
         argv += ["--threads", str(args.threads)]
     if args.repeats is not None:
         argv += ["--repeats", str(args.repeats)]
-    if name == "training" and args.fit_iterations:
-        argv += ["--fit-iterations", str(args.fit_iterations)]
+    if name == "training":
+        argv += ["--max-iterations", str(args.fit_iterations)] if args.fit_iterations else ["--no-fit"]
     return argv
 
 
@@ -56,7 +56,8 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--repeats", type=int, default=None)
-    p.add_argument("--fit-iterations", type=int, default=0, help="passed to training.py (default 0: no fit)")
+    p.add_argument("--fit-iterations", type=int, default=0, help="training.py's fits to convergence, capped at this many iterations (default 0: no fits; "
+                        "they take tens of minutes)")
     p.add_argument("--only", nargs="+", choices=BENCHMARKS, default=None)
     p.add_argument("--out", default=None, help="also write the report (markdown) to this file")
     args = p.parse_args(argv)

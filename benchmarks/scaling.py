@@ -30,11 +30,27 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
-from training import cholesky_fn, iteration_fn, make_model  # noqa: E402
+from training import evaluation_fn, make_model  # noqa: E402
 
 FULL_SIZES = (325, 650, 1300, 2600, 5200)
 QUICK_SIZES = (120, 240)
 BIG_N = 3000  # above: one timed call of each (they take minutes)
+
+
+def cholesky_backward_fn(n: int, device, seed: int = 0):
+    """Cholesky of an n x n SPD matrix plus its backward (torch autograd), a fixed random cotangent."""
+    import torch
+
+    g = torch.Generator(device=device).manual_seed(seed)
+    B = torch.randn(n, n, generator=g, dtype=torch.float64, device=device)
+    A = (B @ B.T / n + torch.eye(n, dtype=torch.float64, device=device)).requires_grad_(True)
+    G = torch.randn(n, n, generator=g, dtype=torch.float64, device=device).tril()
+
+    def f():
+        A.grad = None
+        (torch.linalg.cholesky(A) * G).sum().backward()
+        return A.grad
+    return f
 
 
 def reps_for(n: int, args) -> int:
@@ -64,9 +80,9 @@ def run(args) -> list[common.Report]:
         dataset = common.hand_grasps_n(n_target)
         N = common.n_points(dataset)
         for D in dims:
-            model, opt, setup_s = make_model(dataset, D, device)
-            it = iteration_fn(model, opt)
-            ch = cholesky_fn(N, device)
+            model, setup_s = make_model(dataset, D, device)
+            it = evaluation_fn(model)
+            ch = cholesky_backward_fn(N, device)
             r = reps_for(N, args)
             if N <= BIG_N or r > 1:
                 mem = common.peak_memory(it, device)  # also the iteration's warm-up call
@@ -88,7 +104,7 @@ def run(args) -> list[common.Report]:
             if n_target == sizes[0]:
                 headers, rows, other = common.iteration_breakdown(it, device)
                 overhead[D] = (headers, rows, other)
-            del model, opt, it, ch
+            del model, it, ch
             print(f"[scaling] N={N} H^{D}: iteration {common.fmt_s(res['it'])}, Cholesky floor "
                   f"{common.fmt_s(res['chol'])}, ratio {res['ratio']:.3g}", file=sys.stderr, flush=True)
     rows = []
@@ -101,7 +117,7 @@ def run(args) -> list[common.Report]:
     rep.table(["model", "N", "trajectories", "iteration (wall)", "Cholesky + backward (wall)", "ratio (wall)",
                "iteration (CPU)", "Cholesky + backward (CPU)", "ratio (CPU)",
                f"peak memory of an iteration ({results[dims[0]][0]['mem']['kind']}; rise)", "repeats"], rows,
-              caption="Iteration: objective + backward + RiemannianAdam step; floor: Cholesky of an N x N SPD matrix "
+              caption="Iteration: one objective + gradient (an L-BFGS evaluation); floor: Cholesky of an N x N SPD matrix "
                       "+ its torch autograd backward, interleaved with it. Medians; ratios are medians of paired "
                       "ratios. CPU: the process's CPU time, which with one thread (--threads 1) is the work itself "
                       "and does not grow with the machine's load as the wall time does.")

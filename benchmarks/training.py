@@ -1,14 +1,19 @@
-"""Cost of one GPHDM training iteration against the Cholesky floor (issue 'The four models').
+"""Training: the iteration against its linear-algebra floor, and fits to convergence against fixed-step Adam.
 
-On the built-in dataset (``gphdm.datasets.hand_grasps()``, 38 motions, 1,346 points), an H^2 GPHDM
-(``GPHDM(2)``, set up with seed 0): the time of one full training iteration (objective, backward,
-geoopt RiemannianAdam step, as in ``gphdm.training.fit``) divided by the time of one Cholesky
-factorization of a 1,300 x 1,300 SPD matrix plus its backward (torch autograd), both measured
-interleaved in the same run (median of paired ratios). Target <= 4. A profile of one iteration
-shows where the time goes. Optionally (``--fit-iterations K``) the wall time of a K-iteration
-``model.fit`` (set-up included, reported apart), with the metrics of the result.
+1. On the built-in dataset (``hand_grasps()``, N ~ 1,300 points), an H^2 GPHDM (``GPHDM(2)``, set up
+   with seed 0): one objective + gradient (what each L-BFGS evaluation costs, as in ``fit``), the
+   model's linear-algebra floor (the factorizations it needs, timed alone on SPD matrices of the same
+   sizes: for the likelihood one Cholesky, one solve with the Dy columns and one Cholesky inverse of
+   N x N; for the dynamics prior the same once per latent dimension on the S x S matrix of the
+   steps' inputs; plain ``torch.linalg.cholesky`` / ``cholesky_solve`` / ``cholesky_inverse``), and one
+   plain Cholesky of N x N. Interleaved round-robin, medians after a warm-up. Target: iteration /
+   floor <= 1.5. A profile of the iteration shows where the time goes.
+2. With ``--fit`` (the default unless ``--quick``): the 2-D and 3-D GPHDM and the 2-D GPHLVM fitted to
+   convergence (``model.fit``, default stopping rule and cap), then the same initial model trained
+   by the former optimizer, fixed-step Riemannian Adam (geoopt, lr 0.05, on the latent points), for 5x
+   the iterations L-BFGS used: the converged objective must be at least as high (within 1e-4 relative).
 
-    python benchmarks/training.py [--device cpu] [--repeats 7] [--fit-iterations 1000] [--quick]
+    python benchmarks/training.py [--threads 1] [--repeats 7] [--per-grasp 2] [--max-iterations N] [--quick]
 """
 
 from __future__ import annotations
@@ -24,108 +29,161 @@ import common  # noqa: E402
 
 
 def make_model(dataset, latent_dim: int, device, seed: int = 0, **kw):
-    """(model, optimizer, setup seconds): a set-up GPHDM and the optimizer that fit() would build."""
-    import geoopt
+    """(model, set-up seconds): a GPHDM set up on ``dataset`` as fit() would."""
     from gphdm import GPHDM
 
     model = GPHDM(latent_dim, device=device, **kw)
     t = time.perf_counter()
     model.setup(dataset, seed=seed)
     common.sync(device)
-    setup_s = time.perf_counter() - t
-    opt = geoopt.optim.RiemannianAdam([p for p in model.parameters() if p.requires_grad], lr=0.05)
-    return model, opt, setup_s
+    return model, time.perf_counter() - t
 
 
-def iteration_fn(model, optimizer):
-    """One training iteration: objective, backward, Riemannian Adam step (fit()'s core)."""
-    def step():
-        optimizer.zero_grad(set_to_none=True)
+def evaluation_fn(model):
+    """One objective + gradient of every trainable parameter (one L-BFGS evaluation in fit())."""
+    params = [p for p in model.parameters() if p.requires_grad]
+
+    def ev():
+        for p in params:
+            p.grad = None
         loss = model.loss()
         loss.backward()
-        optimizer.step()
+        model.invalidate()
         return loss
-    return step
+    return ev
 
 
-def cholesky_fn(n: int, device, seed: int = 0):
-    """Cholesky of an n x n SPD matrix plus its backward (torch autograd), a fixed random cotangent."""
+def _spd(n: int, device, seed: int):
     g = torch.Generator(device=device).manual_seed(seed)
     B = torch.randn(n, n, generator=g, dtype=torch.float64, device=device)
-    A = B @ B.T / n + torch.eye(n, dtype=torch.float64, device=device)
-    G = torch.randn(n, n, generator=g, dtype=torch.float64, device=device).tril()
-    Ar = A.clone().requires_grad_(True)
+    return B @ B.T / n + torch.eye(n, dtype=torch.float64, device=device)
 
-    def f():
-        Ar.grad = None
-        L = torch.linalg.cholesky(Ar)
-        (L * G).sum().backward()
-        return Ar.grad
-    return f
+
+def floor_fn(model, device):
+    """The model's factorizations alone: Cholesky + solve + Cholesky inverse per GP matrix it factors."""
+    N, Dy = model.Y.shape
+    mats = [(_spd(N, device, 0), torch.randn(N, Dy, dtype=torch.float64, device=device))]
+    if model.dynamics:
+        S = int(model.step_src.shape[0])
+        Kx = _spd(S, device, 1)
+        mats += [(Kx, torch.randn(S, 1, dtype=torch.float64, device=device)) for _ in range(model.latent_dim)]
+
+    def floor():
+        for K, Y in mats:
+            L = torch.linalg.cholesky(K)
+            torch.cholesky_solve(Y, L)
+            torch.cholesky_inverse(L)
+    return floor
+
+
+def cholesky_fn(n: int, device):
+    A = _spd(n, device, 2)
+    return lambda: torch.linalg.cholesky(A)
+
+
+def iteration_report(args, device, dataset) -> common.Report:
+    from gphdm import GPHDM
+
+    reps = common.repeats(args, full=7, quick=1)
+    model = GPHDM(2, device=device)
+    model.setup(dataset, seed=0)
+    N = model.n_points
+    ev = evaluation_fn(model)
+    t = common.interleaved({"iteration": ev, "floor": floor_fn(model, device), "cholesky": cholesky_fn(N, device)},
+                           repeats=reps, warmup=1, device=device)
+    r_floor = common.paired_ratio(t["iteration"], t["floor"])
+    r_chol = common.paired_ratio(t["iteration"], t["cholesky"])
+    S = int(model.step_src.shape[0])
+    rep = common.Report(f"Training: one GPHDM(2) objective + gradient on the built-in data (N = {N}) vs its "
+                        "linear-algebra floor")
+    row = lambda name, s: [name, common.fmt_s(s["median"]), common.fmt_s(s["min"]), common.fmt_s(s["max"])]
+    rep.table(["measured", "median", "min", "max"],
+              [row("one objective + gradient (an L-BFGS evaluation)", t["iteration"]),
+               row(f"linear-algebra floor: Cholesky + solve + inverse of {N} x {N}, and {model.latent_dim} x of "
+                   f"{S} x {S}", t["floor"]),
+               row(f"one plain Cholesky of {N} x {N}", t["cholesky"]),
+               ["ratio iteration / floor (median of paired ratios)", common.fmt_x(r_floor), "", ""],
+               ["ratio iteration / one Cholesky", common.fmt_x(r_chol), "", ""]],
+              caption=f"{len(dataset.trajectories)} trajectories, Dy = {model.Y.shape[1]}; median of {reps} "
+                      "interleaved repeats after one warm-up.")
+    headers, rows, _ = common.iteration_breakdown(ev, device)
+    rep.table(headers, rows, caption="Where one evaluation goes (torch.profiler):")
+    rep.target("iteration / linear-algebra floor <= 1.5", common.fmt_x(r_floor), r_floor <= 1.5)
+    return rep
+
+
+def adam_objective(model0, iterations: int, lr: float = 0.05) -> float:
+    """The former optimizer: fixed-step Riemannian Adam on the latent points and the log-hyperparameters."""
+    import copy
+
+    import geoopt
+
+    model = copy.deepcopy(model0)
+    X = geoopt.ManifoldParameter(model.latent_matrix().detach().clone(), manifold=model.manifold.geoopt_manifold())
+    hyper = [p for n, p in model.named_parameters() if p.requires_grad and n != "latent_coords"]
+    opt = geoopt.optim.RiemannianAdam([X, *hyper], lr=lr)
+    best = -float("inf")
+    for _ in range(iterations):
+        opt.zero_grad(set_to_none=True)
+        terms = model.objective_terms(X)
+        (-terms["objective"]).backward()
+        opt.step()
+        best = max(best, float(terms["objective"].detach()))
+    with torch.no_grad():
+        final = float(model.objective_terms(X)["objective"])
+    return final, best
+
+
+def fit_report(args, device, dataset) -> common.Report:
+    import copy
+
+    from gphdm import GPHDM
+    from gphdm.metrics import evaluate
+
+    rep = common.Report(f"Training to convergence on {dataset.name} ({common.n_points(dataset)} points), and the "
+                        "former fixed-step Riemannian Adam with 5x the iterations")
+    rows, ok_all = [], True
+    for name, D, dyn in (("GPHDM", 2, True), ("GPHDM", 3, True), ("GPHLVM", 2, False)):
+        model = GPHDM(D, dynamics=dyn, device=device)
+        model.setup(dataset, seed=0)
+        start = copy.deepcopy(model)
+        model.fit(None, max_iterations=args.max_iterations, progress=False)
+        info = model.fit_info
+        m = evaluate(model)
+        t = time.perf_counter()
+        adam_final, adam_best = adam_objective(start, 5 * info["iterations"])
+        adam_s = time.perf_counter() - t
+        ok = info["final_objective"] >= adam_final - 1e-4 * abs(adam_final)
+        ok_all &= ok
+        rows.append([f"{name} {D}-D", "yes" if info["converged"] else "no", info["iterations"], info["evaluations"],
+                     common.fmt_s(info["seconds"]), f"{info['final_objective']:.6g}", f"{m['stress']['mean']:.4g}",
+                     f"{100 * m['msj']['mean']:.3g}", f"{100 * m['mse']['mean']:.3g}",
+                     f"{adam_final:.6g} (best {adam_best:.6g}, {common.fmt_s(adam_s)})"])
+        rep.add(f"{name} {D}-D stopped: {info['stop_reason']}")
+    rep.table(["model", "converged", "iterations", "evaluations", "wall time", "objective", "stress", "MSJ x100",
+               "MSE x100", "Adam, 5x the iterations: objective"], rows,
+              caption="L-BFGS (history 20, strong Wolfe) from the stress initialization, seed 0, default stopping rule "
+                      f"(cap {args.max_iterations or 'default'}); Adam from the same initial model.")
+    rep.target("converged objective >= Adam's after 5x the iterations (1e-4 relative)", "see table", ok_all)
+    return rep
 
 
 def run(args) -> list[common.Report]:
     device = common.setup_run(args)
     from gphdm.datasets import hand_grasps
 
-    reps = common.repeats(args, full=7, quick=1)
-    dataset = common.hand_grasps_n(200) if args.quick else hand_grasps(seed=0)
-    N = common.n_points(dataset)
-    chol_n = N if args.quick else args.chol_n
-    model, opt, setup_s = make_model(dataset, 2, device)
-    it = iteration_fn(model, opt)
-    ch = cholesky_fn(chol_n, device)
-    t = common.interleaved({"iteration": it, "cholesky": ch}, repeats=reps, warmup=1, device=device)
-    ratio = common.paired_ratio(t["iteration"], t["cholesky"])
-    mem = common.peak_memory(it, device)
-    rep = common.Report(f"Training: one GPHDM(2) iteration on the built-in data (N = {N}) vs the Cholesky floor")
-    rep.table(["measured", "median", "min", "max"],
-              [["one training iteration (objective + backward + RiemannianAdam step)",
-                common.fmt_s(t["iteration"]["median"]), common.fmt_s(t["iteration"]["min"]),
-                common.fmt_s(t["iteration"]["max"])],
-               [f"Cholesky {chol_n} x {chol_n} + backward (torch autograd)", common.fmt_s(t["cholesky"]["median"]),
-                common.fmt_s(t["cholesky"]["min"]), common.fmt_s(t["cholesky"]["max"])],
-               ["ratio iteration / Cholesky (median of paired ratios)", common.fmt_x(ratio), "", ""]],
-              caption=f"{len(dataset.trajectories)} trajectories, {N} points, Dy = {model.Y.shape[1]}; "
-                      f"median of {reps} interleaved repeats; set-up (initialization) took {common.fmt_s(setup_s)}; "
-                      f"peak memory of one iteration: {common.fmt_bytes(mem['peak_bytes'])} {mem['kind']} "
-                      f"(+{common.fmt_bytes(mem['delta_bytes'])} over the resident set before it).")
-    headers, rows, _ = common.iteration_breakdown(it, device)
-    rep.table(headers, rows, caption="Where one iteration goes (torch.profiler; the likelihood has one N x N "
-                                     "GP, the dynamics prior D = 2 GPs on the N - 38 steps sharing one Gram matrix):")
-    rep.target("iteration / (Cholesky + backward) <= 4", common.fmt_x(ratio), ratio <= 4.0)
-    if args.fit_iterations:
-        rep.add(_fit(dataset, device, args.fit_iterations))
-    return [rep]
-
-
-def _fit(dataset, device, iterations: int) -> str:
-    from gphdm import GPHDM
-    from gphdm.metrics import evaluate
-
-    model = GPHDM(2, device=device)
-    t0 = time.perf_counter()
-    model.setup(dataset, seed=0)
-    t1 = time.perf_counter()
-    c1 = time.process_time()
-    model.fit(None, iterations=iterations, seed=0, lr=0.05, progress=False)  # continues from the set-up model
-    common.sync(device)
-    t2 = time.perf_counter()
-    cpu = time.process_time() - c1
-    m = evaluate(model)
-    return common.markdown_table(
-        ["fit", "set-up", "iterations", "total wall", "per iteration (wall)", "per iteration (CPU)", "final stress",
-         "MSJ", "MSE"],
-        [["GPHDM(2).fit, lr 0.05, seed 0", common.fmt_s(t1 - t0), f"{iterations}", common.fmt_s(t2 - t0),
-          common.fmt_s((t2 - t1) / iterations), common.fmt_s(cpu / iterations), f"{m['stress']['mean']:.4g}",
-          f"{m['msj']['mean']:.3g}", f"{m['mse']['mean']:.3g}"]])
+    dataset = common.hand_grasps_n(200) if args.quick else hand_grasps(seed=0, per_grasp=args.per_grasp)
+    reports = [iteration_report(args, device, dataset)]
+    if args.fit and not args.quick:
+        reports.append(fit_report(args, device, dataset))
+    return reports
 
 
 def parser():
     p = common.base_parser(__doc__.splitlines()[0])
-    p.add_argument("--chol-n", type=int, default=1300, help="size of the Cholesky floor's matrix (default 1300)")
-    p.add_argument("--fit-iterations", type=int, default=0,
-                   help="also time a fit of this many iterations (default 0: skip; the issue's figure is 1000)")
+    p.add_argument("--per-grasp", type=int, default=2, help="motions per grasp of the built-in data (default 2)")
+    p.add_argument("--max-iterations", type=int, default=None, help="cap of the fits (default: fit()'s own)")
+    p.add_argument("--no-fit", dest="fit", action="store_false", help="only the iteration against its floor")
     return p
 
 

@@ -19,7 +19,7 @@ SMOKE_ARGS = {
     "kernels": ["--n", "40", "--repeats", "1", "--quick"],
     "kernel_accuracy": ["--n", "30", "--repeats", "1", "--quick", "--mc-features", "50", "--gk-features", "20"],
     "gpy_parity": ["--n", "40", "--repeats", "1", "--quick"],
-    "training": ["--quick", "--repeats", "1", "--fit-iterations", "2"],
+    "training": ["--quick", "--repeats", "1"],
     "predecessor": ["--quick", "--iterations", "3"],
     "scaling": ["--quick", "--sizes", "40", "80", "--dims", "2", "--repeats", "1"],
 }

@@ -122,7 +122,7 @@ BAD = {
     "train negative iterations": ["train", "--out", "{tmp}/m.pt", "--iterations", "-5"],
     "train text iterations": ["train", "--out", "{tmp}/m.pt", "--iterations", "many"],
     "train bad latent dim": ["train", "--out", "{tmp}/m.pt", "--latent-dim", "0"],
-    "train bad lr": ["train", "--out", "{tmp}/m.pt", "--lr", "-1"],
+    "train lr (no learning rate any more)": ["train", "--out", "{tmp}/m.pt", "--lr", "0.1"],
     "train bad geometry": ["train", "--out", "{tmp}/m.pt", "--geometry", "spherical"],
     "demo zero iterations": ["demo", "--out", "{tmp}/d", "--iterations", "0"],
     "compare zero dims": ["compare", "--out", "{tmp}/c", "--latent-dims", "0"],

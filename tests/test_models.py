@@ -29,9 +29,7 @@ def _model(small, geometry="hyperbolic", dynamics=True, D=2, **kw):
     # move away from the initialization's symmetric state a little
     with torch.no_grad():
         if not m.config["back_constraints"]:
-            X = m.latent.detach()
-            U = m.manifold.from_local(X, 0.05 * torch.randn(X.shape[0], D, dtype=F64))
-            m.latent.copy_(m.manifold.exp(X, U))
+            m.latent_coords.add_(0.05 * torch.randn(m.latent_coords.shape, dtype=F64))
     return m
 
 
@@ -232,24 +230,24 @@ def test_back_constrained_latents(small):
     X = m.latent_matrix()
     assert m.manifold.constraint_violation(X.detach()).max() < 1e-10
     assert {n for n, _ in m.named_parameters()} >= {"bc_weights"}
-    assert "latent" not in dict(m.named_parameters())
+    assert "latent_coords" not in dict(m.named_parameters())
 
 
 @pytest.mark.parametrize("dynamics", [False, True])
-def test_back_constrained_training_is_stable_at_the_default_learning_rate(dynamics):
-    """With the raw RBF map (row sums of ~100 on 19 motions) one Adam step on the weights moved a latent
-    by ~100 lr and training diverged within 5 iterations; the scaled map moves it by about lr."""
+def test_back_constrained_training_rises_monotonically(dynamics):
+    """The back-constraint map is scaled by its mean row sum (the raw RBF map, row sums of ~100 on 19
+    motions, made the first steps move latents by ~100x the step and training diverged); L-BFGS's line
+    search then makes every iteration an ascent."""
     ds = hand_grasps(per_grasp=1)
-    m = gphdm.GPHDM(2, dynamics=dynamics, back_constraints=True, dynamics_weight=12.0 if dynamics else 1.0)
+    m = gphdm.GPHDM(2, dynamics=dynamics, back_constraints=True)
     m.setup(ds)
     assert float(m.bc_kernel.sum(1).mean()) == pytest.approx(1.0, rel=1e-12)
-    X0 = m.latent_matrix().detach().clone()
-    m.fit(ds, iterations=12, seed=0, lr=0.05, progress=False)
+    m.fit(ds, iterations=12, seed=0, progress=False)
     objectives = [h["objective"] for h in m.history]
     assert m.fitted_iterations == 12 and len(objectives) == 12
-    assert all(math.isfinite(v) for v in objectives) and objectives[-1] > objectives[0], objectives
-    moved = m.manifold.pointwise_dist(m.latent_matrix().detach(), X0)
-    assert float(moved.max()) < 12 * 0.05 * 3, float(moved.max())
+    assert all(math.isfinite(v) for v in objectives)
+    assert all(b >= a for a, b in zip(objectives, objectives[1:])), objectives
+    assert m.fit_info["lr_cuts"] == 0 and m.fit_info["rollbacks"] == 0
 
 
 def test_static_poses_need_dynamics_off(small):

@@ -84,8 +84,11 @@ CASES = [
     ("graph-radius", lambda s, m: gphdm.GPHDM(2, graph_radius=0), GPHDMError, "graph_radius"),
     ("iterations-0", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=0), GPHDMError, "iterations"),
     ("iterations-negative", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=-4), GPHDMError, "iterations"),
-    ("lr-0", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, lr=0), GPHDMError, "lr"),
-    ("lr-nan", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, lr=float("nan")), GPHDMError, "lr"),
+    ("max-iterations-float", lambda s, m: gphdm.GPHDM(2).fit(s, max_iterations=2.5), GPHDMError, "max_iterations"),
+    ("cap-given-twice", lambda s, m: gphdm.GPHDM(2).fit(s, max_iterations=3, iterations=4), GPHDMError, "not both"),
+    ("ftol-negative", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, ftol=-1), GPHDMError, "ftol"),
+    ("gtol-nan", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, gtol=float("nan")), GPHDMError, "gtol"),
+    ("dynamics-weight-word", lambda s, m: gphdm.GPHDM(2, dynamics_weight="heavy"), GPHDMError, "balanced"),
     ("checkpoint-without-path", lambda s, m: gphdm.GPHDM(2).fit(s, iterations=2, checkpoint_every=1), GPHDMError, "checkpoint_path"),
     ("nan-in-data", lambda s, m: _with_nan(s), GPHDMError, "sample 3"),
     ("inf-in-data", lambda s, m: _with_inf(s), GPHDMError, "trajectory 2"),
@@ -149,12 +152,12 @@ def _corruptions(path, tmp_path):
     torch.save(dict(payload, meta="{not json"), broken_meta)
     off = tmp_path / "off.pt"
     state = dict(payload["state"])
-    state["latent"] = state["latent"] * 2.0
+    state["latent_coords"] = state["latent_coords"] * float("nan")
     torch.save(dict(payload, state=state), off)
     pickled = tmp_path / "pickled.pt"
     torch.save(dict(payload, meta=io.StringIO("code")), pickled)  # an arbitrary Python object
     return [(truncated, "truncated"), (noise, "not a readable"), (foreign, "format tag"), (future, "newer gphdm"),
-            (broken_meta, "metadata"), (off, "off the hyperbolic manifold"), (pickled, "not a readable")]
+            (broken_meta, "metadata"), (off, "non-finite values"), (pickled, "not a readable")]
 
 
 def test_corrupt_model_files(trained, tmp_path):
@@ -166,6 +169,21 @@ def test_corrupt_model_files(trained, tmp_path):
             gphdm.load(bad)
         assert text in str(info.value), (bad.name, str(info.value))
         assert str(bad) in str(info.value)
+
+
+def test_version_1_files_still_load(trained, tmp_path):
+    """Version 1 stored the free latent points themselves; they are converted to the chart coordinates."""
+    path = tmp_path / "model.pt"
+    trained.save(path)
+    payload = torch.load(path, weights_only=True)
+    state = dict(payload["state"])
+    X = trained.latent_matrix().detach()
+    del state["latent_coords"]
+    state["latent"] = X
+    old = tmp_path / "v1.pt"
+    torch.save(dict(payload, version=1, state=state), old)
+    loaded = gphdm.load(old)
+    assert torch.allclose(loaded.latent_matrix().detach(), X, atol=1e-12)
 
 
 def test_save_is_atomic(trained, tmp_path, monkeypatch):
@@ -185,39 +203,97 @@ def test_save_is_atomic(trained, tmp_path, monkeypatch):
 
 
 # -- numerical robustness ---------------------------------------------------------------------------
-def test_nonfinite_objective_rolls_back_and_continues(small, monkeypatch):
-    m = gphdm.GPHDM(2)
+def test_nonfinite_trial_steps_are_halved_and_recorded(small, monkeypatch):
+    """A non-finite objective at a trial point of the line search halves the step, is counted in the
+    training record, and the CLI's report says so in one line."""
+    from gphdm.cli.commands import training_report
+
     calls = {"n": 0}
     original = gphdm.GPHDM.objective_terms
 
-    def flaky(self):
+    def flaky(self, X=None):
         calls["n"] += 1
-        terms = original(self)
+        terms = original(self, X)
         if calls["n"] in (3, 4):
             terms["objective"] = terms["objective"] * float("nan")
         return terms
 
     monkeypatch.setattr(gphdm.GPHDM, "objective_terms", flaky)
-    m.fit(small, iterations=5, progress=False, lr=0.04)
+    m = gphdm.GPHDM(2).fit(small, iterations=5, progress=False)
     assert m.fitted_iterations == 5 and len(m.history) == 5
     assert all(math.isfinite(h["objective"]) for h in m.history)
     assert all(torch.isfinite(p).all() for p in m.parameters())
+    assert m.fit_info["lr_cuts"] == 2 and m.fit_info["converged"] is False
+    notes = [line for line in training_report(m) if "non-finite" in line]
+    assert len(notes) == 1 and "2 trial step(s)" in notes[0]
+
+
+def test_jitter_during_training_is_recorded(small, monkeypatch):
+    """A kernel matrix whose factorization needs jitter shows up in fit_info and in the CLI's report."""
+    from gphdm.cli.commands import training_report
+    from gphdm.models import gp
+
+    real = torch.linalg.cholesky_ex
+    calls = {"n": 0}
+
+    class Linalg:
+        def __getattr__(self, name):
+            return getattr(torch.linalg, name)
+
+        @staticmethod
+        def cholesky_ex(A, *args, **kwargs):
+            calls["n"] += 1
+            L, info = real(A, *args, **kwargs)
+            if calls["n"] == 2:  # the second factorization "fails" once: the jitter ladder takes over
+                return L, torch.ones_like(info)
+            return L, info
+
+    class Torch:
+        def __getattr__(self, name):
+            return getattr(torch, name)
+
+        linalg = Linalg()
+
+    monkeypatch.setattr(gp, "torch", Torch())
+    m = gphdm.GPHDM(2).fit(small, iterations=2, progress=False)
+    assert m.fit_info["jitter_count"] == 1 and m.fit_info["max_jitter"] > 0
+    assert any("jitter was added 1 time(s)" in line for line in training_report(m))
 
 
 def test_persistent_nonfinite_objective_stops_with_clear_error(small, monkeypatch):
     original = gphdm.GPHDM.objective_terms
 
-    def broken(self):
-        terms = original(self)
+    def broken(self, X=None):
+        terms = original(self, X)
         terms["objective"] = terms["objective"] * float("nan")
         return terms
 
     monkeypatch.setattr(gphdm.GPHDM, "objective_terms", broken)
-    with pytest.raises(NumericalError, match="diverged at iteration 0"):
+    with pytest.raises(NumericalError, match="not finite at the initial point"):
         gphdm.GPHDM(2).fit(small, iterations=3, progress=False)
 
 
-def test_keyboard_interrupt_keeps_last_good_checkpoint(small, tmp_path):
+def test_nonfinite_objective_after_the_start_stops_the_fit_and_says_why(small, monkeypatch):
+    calls = {"n": 0}
+    original = gphdm.GPHDM.objective_terms
+
+    def breaks_later(self, X=None):
+        calls["n"] += 1
+        terms = original(self, X)
+        if calls["n"] > 4:
+            terms["objective"] = terms["objective"] * float("nan")
+        return terms
+
+    monkeypatch.setattr(gphdm.GPHDM, "objective_terms", breaks_later)
+    m = gphdm.GPHDM(2).fit(small, iterations=10, progress=False)
+    info = m.fit_info
+    assert info["converged"] is False and "line search" in info["stop_reason"]
+    assert info["rollbacks"] >= 1 and info["lr_cuts"] > 0
+    assert all(torch.isfinite(p).all() for p in m.parameters())
+    assert m.fitted_iterations == len(m.history) < 10
+
+
+def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small, tmp_path):
     ckpt = tmp_path / "run.ckpt"
 
     def stop(it, record):
@@ -227,12 +303,15 @@ def test_keyboard_interrupt_keeps_last_good_checkpoint(small, tmp_path):
     m = gphdm.GPHDM(2)
     with pytest.raises(KeyboardInterrupt):
         m.fit(small, iterations=8, seed=1, progress=False, checkpoint_path=ckpt, checkpoint_every=2, callback=stop)
+    assert gphdm.load(ckpt).fitted_iterations == 4
     resumed = gphdm.GPHDM(2)
     resumed.fit(iterations=8, seed=1, progress=False, checkpoint_path=ckpt, resume=True)
     straight = gphdm.GPHDM(2).fit(small, iterations=8, seed=1, progress=False)
     assert resumed.fitted_iterations == 8
     for (n, p), (_, q) in zip(resumed.named_parameters(), straight.named_parameters()):
-        assert torch.allclose(p, q, atol=1e-8, rtol=0), n
+        assert torch.equal(p, q), n
+    assert [h["objective"] for h in resumed.history] == [h["objective"] for h in straight.history]
+    assert resumed.fit_info["evaluations"] == straight.fit_info["evaluations"]
 
 
 @pytest.mark.slow

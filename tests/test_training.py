@@ -1,0 +1,192 @@
+"""Training to convergence: the L-BFGS optimizer, the stopping rule, the training record, and the fast
+(one-pass) Gram matrices against the plain torch reference."""
+
+import math
+
+import pytest
+import torch
+
+import gphdm
+from gphdm.datasets import hand_grasps
+from gphdm.kernels import HeatKernel, RBFKernel, stationary
+from gphdm.manifolds import Lorentz
+from gphdm.training.fit import DEFAULT_MAX_ITERATIONS, FTOL
+from gphdm.training.lbfgs import LBFGS
+
+F64 = torch.float64
+
+
+@pytest.fixture(scope="module")
+def five():
+    return hand_grasps(per_grasp=1).subset(range(5))
+
+
+# -- the optimizer on problems with known minima -------------------------------------------------
+def _run(closure, x0, iterations):
+    opt = LBFGS(history=10)
+    f, g, _ = closure(x0)
+    opt.initialize(x0, f, g)
+    for _ in range(iterations):
+        if float(opt.state["g"].abs().max()) < 1e-10 or not opt.step(closure).ok:
+            break
+    return opt
+
+
+def test_lbfgs_finds_the_rosenbrock_minimum_monotonically():
+    def rosen(x):
+        x = x.clone().requires_grad_(True)
+        f = (100 * (x[1:] - x[:-1] ** 2) ** 2 + (1 - x[:-1]) ** 2).sum()
+        f.backward()
+        return float(f.detach()), x.grad, None
+
+    x0 = torch.tensor([-1.2, 1.0, -0.5, 0.8, 1.5], dtype=F64)
+    seen = []
+    opt = LBFGS(history=10)
+    f, g, _ = rosen(x0)
+    opt.initialize(x0, f, g)
+    for _ in range(200):
+        if float(opt.state["g"].abs().max()) < 1e-10:
+            break
+        assert opt.step(rosen).ok
+        seen.append(opt.state["f"])
+    assert torch.allclose(opt.state["x"], torch.ones(5, dtype=F64), atol=1e-6)
+    assert all(b <= a for a, b in zip(seen, seen[1:]))
+
+
+def test_lbfgs_on_an_ill_conditioned_quadratic():
+    """Conditioning 1e6 in 20 dimensions, with a memory as long as the dimension (torch.optim.LBFGS with a
+    memory of 10 is still 7.7 away from the minimum after 500 iterations here, as is this one)."""
+    d = torch.logspace(0, 6, 20, dtype=F64)
+    b = torch.linspace(-1, 1, 20, dtype=F64)
+
+    def quad(x):
+        return float(0.5 * (d * x * x).sum() - (b * x).sum()), d * x - b, None
+
+    opt = LBFGS(history=30)
+    x0 = torch.full((20,), 10.0, dtype=F64)
+    f, g, _ = quad(x0)
+    opt.initialize(x0, f, g)
+    for _ in range(500):
+        if float(opt.state["g"].abs().max()) < 1e-10 or not opt.step(quad).ok:  # not ok: flat to rounding
+            break
+    assert torch.allclose(opt.state["x"], b / d, atol=1e-7)
+
+
+def test_lbfgs_steps_back_from_a_nonfinite_trial():
+    calls = {"n": 0}
+
+    def quad(x):
+        calls["n"] += 1
+        if calls["n"] == 3:  # the first trial of the second iteration
+            return math.nan, None, None
+        return float((x * x).sum()), 2 * x, None
+
+    opt = _run(quad, torch.ones(3, dtype=F64), 1)
+    result = opt.step(quad)
+    assert result.ok and opt.state["nonfinite_trials"] == 1
+    assert float((opt.state["x"] ** 2).sum()) < 3.0
+
+
+def test_lbfgs_state_round_trips():
+    def quad(x):
+        return float((x * x).sum()), 2 * x, None
+
+    opt = _run(quad, torch.ones(3, dtype=F64), 1)
+    other = LBFGS()
+    other.load_state_dict(opt.state_dict())
+    assert torch.equal(other.direction(), opt.direction())
+
+
+# -- the stopping rule -------------------------------------------------------------------------
+@pytest.mark.slow
+def test_converged_fit_stays_put_for_50_more_iterations(five):
+    """After fit says converged, 50 more L-BFGS iterations change the objective by less than ftol."""
+    m = gphdm.GPHDM(2, geometry="euclidean", dynamics=False).fit(five, max_iterations=4000, progress=False)
+    info = m.fit_info
+    assert info["converged"] is True, info["stop_reason"]
+    assert info["iterations"] < 4000 and "converged" in info["stop_reason"]
+    before = m.history[-1]["objective"]
+    done = m.fitted_iterations
+    m.fit(max_iterations=done + 50, ftol=0, gtol=0, progress=False)
+    assert m.fitted_iterations == done + 50
+    after = m.history[-1]["objective"]
+    assert abs(after - before) / max(abs(after), 1.0) < FTOL, (before, after)
+
+
+def test_capped_fit_is_not_converged_and_says_so(five):
+    m = gphdm.GPHDM(2).fit(five, max_iterations=7, progress=False)
+    info = m.fit_info
+    assert info["converged"] is False and info["iterations"] == 7 and "max_iterations 7" in info["stop_reason"]
+    assert set(info) >= {"converged", "iterations", "stop_reason", "seconds", "rollbacks", "lr_cuts", "max_jitter"}
+    assert info["seconds"] > 0 and info["evaluations"] >= 8
+
+
+def test_fit_info_is_saved_with_the_model(five, tmp_path):
+    m = gphdm.GPHDM(2).fit(five, iterations=3, progress=False)
+    m.save(tmp_path / "m.pt")
+    assert gphdm.load(tmp_path / "m.pt").fit_info == m.fit_info
+
+
+def test_objective_never_falls(five):
+    m = gphdm.GPHDM(2).fit(five, iterations=25, progress=False)
+    obj = [h["objective"] for h in m.history]
+    assert all(b >= a for a, b in zip(obj, obj[1:])), obj
+
+
+def test_one_default_budget():
+    from gphdm.cli.main import build_parser
+
+    parser = build_parser()
+    for argv in (["train", "--out", "m.pt"], ["compare", "--out", "d"]):
+        assert parser.parse_args(argv).iterations == DEFAULT_MAX_ITERATIONS
+    import inspect
+
+    from gphdm.training import fit
+
+    assert inspect.signature(fit).parameters["max_iterations"].default is None
+
+
+# -- the one-pass Gram matrices against the torch reference --------------------------------------
+def _points(kernel, n, scale, seed):
+    g = torch.Generator().manual_seed(seed)
+    V = torch.randn(n, kernel.dim, generator=g, dtype=F64) * scale
+    X = Lorentz(kernel.dim).from_coordinates(V) if isinstance(kernel, HeatKernel) else V
+    return torch.cat([X, X[:4] + 1e-9 * (isinstance(kernel, RBFKernel))])  # near-coincident rows
+
+
+@pytest.mark.parametrize("kernel", [HeatKernel(1, 0.8), HeatKernel(2, 0.6, 1.7), HeatKernel(3, 1.3),
+                                    HeatKernel(4, 0.9), HeatKernel(5, 0.7), RBFKernel(2, 0.5, 2.0)],
+                         ids=["H1", "H2", "H3", "H4", "H5", "R2"])
+@pytest.mark.parametrize("symmetric", [True, False])
+def test_fused_gram_matches_the_torch_reference(kernel, symmetric, monkeypatch):
+    if not stationary.use_fused(torch.zeros(1, dtype=F64)):
+        pytest.skip("numba not available: only the torch path exists")
+    X = _points(kernel, 150, 1.5, 0)
+    Z = X if symmetric else _points(kernel, 90, 3.0, 1)
+    G = torch.randn(X.shape[0], Z.shape[0], dtype=F64)
+    if symmetric:
+        G = (G + G.T).T.contiguous().T  # symmetric cotangent in a transposed layout
+    results = []
+    for fused in (False, True):
+        monkeypatch.setattr(stationary, "FUSED", fused)
+        Xr = X.clone().requires_grad_(True)
+        Zr = Xr if symmetric else Z.clone().requires_grad_(True)
+        for p in kernel.parameters():
+            p.grad = None
+        K = kernel(Xr, None if symmetric else Zr)
+        (K * G).sum().backward()
+        grads = [Xr.grad.clone()] + ([] if symmetric else [Zr.grad.clone()]) + [p.grad.clone() for p in kernel.parameters()]
+        results.append((K.detach().clone(), grads))
+    (K0, g0), (K1, g1) = results
+    assert torch.allclose(K0, K1, rtol=1e-12, atol=1e-14)
+    for a, b in zip(g0, g1):
+        assert torch.allclose(a, b, rtol=1e-10, atol=1e-11 * float(a.abs().max())), float((a - b).abs().max())
+
+
+def test_fused_and_reference_fits_agree(five, monkeypatch):
+    """Five iterations of the whole model, once with each path: the same objective to ~1e-10."""
+    runs = []
+    for fused in (False, True):
+        monkeypatch.setattr(stationary, "FUSED", fused)
+        runs.append(gphdm.GPHDM(2).fit(five, iterations=5, progress=False).history[-1]["objective"])
+    assert runs[0] == pytest.approx(runs[1], rel=1e-9)
