@@ -439,3 +439,96 @@ def test_train_interrupt_and_resume_equals_uninterrupted(tmp_path, small_data):
     assert sa.keys() == sb.keys()
     for key in sa:
         assert torch.allclose(sa[key], sb[key], rtol=0, atol=1e-8), key
+
+
+# ------------------------------------------------------------------------------------ what a new user trips over
+def test_train_reports_how_training_ended_and_accepts_graph_radius_none(small_data, tmp_path, capsys):
+    out = tmp_path / "m.pt"
+    code, _, err = run_main(["train", "--data", str(small_data), "--out", str(out), "--iterations", "3",
+                             "--graph-radius", "none"], capsys)
+    assert code == 0, err
+    assert "NOT converged after 3 iterations" in err and "max_iterations 3 reached" in err
+    m = gphdm.load(out)
+    assert m.config["graph_radius"] is None and m.config["dynamics_weight"] == "balanced"
+    assert m.resolved_dynamics_weight == pytest.approx(24 / 2)
+    code, o, _ = run_main(["evaluate", str(out), "--json"], capsys)
+    info = json.loads(o)["training"]
+    assert info["converged"] is False and info["iterations"] == 3 and "max_iterations" in info["stop_reason"]
+    # resuming says nothing about --data it was not given
+    code, _, err = run_main(["train", "--out", str(out), "--resume", "--iterations", "4"], capsys)
+    assert code == 0 and "--data" not in err
+
+
+@pytest.mark.parametrize("name", ["m.txt", "noext"])
+def test_train_refuses_a_model_path_without_pt(tmp_path, name, capsys):
+    code, _, err = run_main(["train", "--out", str(tmp_path / name), "--iterations", "1"], capsys)
+    assert code == 2 and "unsupported suffix" in one_error_line(err)
+    assert not (tmp_path / name).exists()
+
+
+def test_corrupt_model_message_gives_no_unsafe_advice(tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    torch.save({"obj": Path("x")}, bad)  # a pickled object: torch's safe loader refuses it
+    code, _, err = run_main(["evaluate", str(bad)], capsys)
+    line = one_error_line(err)
+    assert code == 2 and "not a readable gphdm model file" in line
+    assert "weights_only" not in line and "torch.load" not in line
+
+
+def test_api_train_and_cli_train_give_the_same_model(small_data, tmp_path, capsys):
+    from gphdm.datasets import load
+
+    out = tmp_path / "cli.pt"
+    code, _, err = run_main(["train", "--data", str(small_data), "--out", str(out), "--iterations", "4"], capsys)
+    assert code == 0, err
+    api = gphdm.GPHDM(2).fit(load(small_data), max_iterations=4, seed=0, progress=False)
+    cli_model = gphdm.load(out)
+    assert cli_model.config == api.config
+    for (n, p), (_, q) in zip(cli_model.named_parameters(), api.named_parameters()):
+        assert torch.equal(p, q), n
+
+
+def test_readme_python_example_runs_as_printed(tmp_path, monkeypatch):
+    """The README's Python block, run as printed from `import gphdm` on, with a smaller budget only."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    block = readme.split("## Python API", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    assert "model.fit(data, seed=0)" in block
+    code = block.replace("model.fit(data, seed=0)", "model.fit(data, seed=0, max_iterations=2)")
+    code = code.replace("hand_grasps(seed=0)", "hand_grasps(seed=0, per_grasp=1)")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {})
+    assert (tmp_path / "gphdm.pt").exists() and (tmp_path / "lateral_to_stick.csv").exists()
+
+
+def test_train_checks_the_output_folder_before_training(tmp_path, capsys):
+    code, _, err = run_main(["train", "--out", str(tmp_path / "missing" / "m.pt"), "--iterations", "1"], capsys)
+    line = one_error_line(err)
+    assert code == 2 and "does not exist" in line and "missing" in line
+    assert "training" not in err  # refused before any training
+
+
+def test_train_saves_to_a_fallback_when_the_final_write_fails(small_data, tmp_path, monkeypatch, capsys):
+    import gphdm.models.serialization as ser
+
+    out = tmp_path / "m.pt"
+    real = ser.atomic_write_bytes
+
+    def fail_on_target(path, data):
+        if Path(path) == out:
+            raise PermissionError(13, "Permission denied")
+        return real(path, data)
+
+    monkeypatch.setattr(ser, "atomic_write_bytes", fail_on_target)
+    work = tmp_path / "cwd"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    code, o, err = run_main(["train", "--data", str(small_data), "--out", str(out), "--iterations", "2"], capsys)
+    assert code == 0, err
+    assert "saved to" in err and (work / "m.pt").exists() and not out.exists()
+    assert str(work / "m.pt") in o
+
+
+def test_generate_refuses_the_same_start_and_goal(tiny_model, tmp_path, capsys):
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "La", "--goal", "La",
+                             "--out", str(tmp_path / "g.csv")], capsys)
+    assert code == 2 and "same" in one_error_line(err)

@@ -298,6 +298,7 @@ BAD_FOLDERS = [
     ({"labels": None}, r"labels\.csv: missing"),
     ({"labels": ""}, r"labels\.csv: empty file"),
     ({"labels": "file,end_node\n"}, r"labels\.csv: no trajectories listed"),
+    ({"labels": "file,end_node\nw0.csv,a1\nw1.csv,b\nw0.csv,b\n"}, r"labels\.csv row 4 column file: 'w0\.csv' is listed twice \(rows 2 and 4\)"),
     ({"labels": "file,node\nw0.csv,a1\n"}, r"labels\.csv row 1: missing column\(s\) end_node"),
     ({"labels": "file,end_node\nw0.csv,a1\nw1.csv\n"}, r"labels\.csv row 3: 1 cells"),
     ({"labels": "file,end_node\nw0.csv,a1\n,b\n"}, r"labels\.csv row 3 column file: empty file name"),

@@ -1,11 +1,12 @@
-"""The orderings of the paper's Table I on the built-in data (slow): the four 2-D models trained with the
-same budget and seed (tests/trained.py: 60 iterations at lr 0.05; dynamics prior weighted by Dy/D as in
-``gphdm compare``). The full table, 2-D and 3-D on both datasets, is made by ``gphdm compare``.
+"""The orderings of the paper's Table I on the built-in data (slow): the four free-latent 2-D models
+trained with the same cap and seed (tests/trained.py; dynamics prior weighted by Dy/D, the default).
+The full table, 2-D and 3-D on both datasets, is made by ``gphdm compare``.
 
-Measured with longer budgets (``gphdm compare --iterations N``, built-in data, 2-D): the stress and MSJ
-orderings keep holding, but the MSE ratio GPHDM / GPHLVM grows with the budget (about 2x at 60
-iterations, 3.8x at 100, 16x at 200), because the GPHLVM, free of any prior on its trajectories, keeps
-fitting the data ever closer while the GPHDM's MSE falls slowly."""
+Free latents: the stress and MSJ criteria only. The MSE ratio GPHDM / GPHLVM is a criterion of the
+back-constrained protocol alone (the Table I issue's decision): a free-latent model without a prior on
+its trajectories drives its MSE towards the noise floor, so the ratio grows with the budget and says
+nothing (measured with the former optimizer: about 2x at 60 iterations, 3.8x at 100, 16x at 200; with
+L-BFGS capped at 60 iterations 3.9x)."""
 
 import pytest
 
@@ -43,7 +44,3 @@ def test_dynamics_make_latent_trajectories_ten_times_smoother(table):
     j = {k: v["msj"] for k, v in table.items()}
     assert max(j["GPDM"], j["GPHDM"]) * 10 <= min(j["GPLVM"], j["GPHLVM"]), j
 
-
-def test_dynamics_cost_little_reconstruction_accuracy(table):
-    e = {k: v["mse"] for k, v in table.items()}
-    assert e["GPHDM"] <= 3 * e["GPHLVM"], e

@@ -1,7 +1,7 @@
 """The taxonomy: a rooted tree of named nodes and its graph distances (SPEC Sec. 4 and 7).
 
 Every trajectory of a dataset starts at a node and ends at a node of the taxonomy; the stress loss of the
-model (paper Sec. III-B, eq. stressLoss) compares latent distances with the graph distances computed here
+model (paper Sec. III-B, Eq. (23), Sec. III-D) compares latent distances with the graph distances computed here
 (shortest path lengths in the undirected tree, all edges of weight 1 unless a weight is given).
 
 Rows of CSV files are counted as in a spreadsheet: the header is row 1, the first edge row 2.

@@ -99,6 +99,34 @@ def output_folder(path, option: str = "--out") -> Path:
     return p
 
 
+def check_writable(path: Path, option: str = "--out") -> None:
+    """Refuse an output whose folder does not exist or cannot be written, before any work is done."""
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.exists():
+        raise GPHDMError(f"{option} {path}: the folder {parent} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise GPHDMError(f"{option} {path}: the folder {parent} is not writable")
+
+
+def save_model_or_fallback(model, out: Path, log) -> Path:
+    """Save the trained model to ``out``; if that fails, to ./<name> (then ./gphdm-model-<pid>.pt) and say where."""
+    try:
+        model.save(out)
+        return out
+    except OSError as exc:
+        for alt in (Path.cwd() / out.name, Path.cwd() / f"gphdm-model-{os.getpid()}.pt"):
+            if alt.resolve() == out.resolve():
+                continue
+            try:
+                model.save(alt)
+            except OSError:
+                continue
+            log(f"could not write {out} ({exc.strerror or exc}); the trained model was saved to {alt} instead")
+            return alt
+        raise GPHDMError(f"--out {out}: could not write the model ({exc.strerror or exc}), nor a fallback copy in "
+                         f"{Path.cwd()}") from None
+
+
 def output_file(path, suffixes, option: str = "--out") -> Path:
     """Check an output file name: an allowed suffix, not a folder; return it as a Path."""
     p = Path(path)
@@ -333,12 +361,15 @@ def cmd_train(args, signals) -> int:
     from gphdm.datasets import resolve_source
 
     log = Log("train")
-    out = output_file(args.out, None)
+    out = output_file(args.out, (".pt",))
+    check_writable(out)
     ckpt = Path(str(out) + ".ckpt")
+    radius_given = args.graph_radius
+    graph_radius = 5.0 if radius_given is None else (None if radius_given == "none" else radius_given)
     given = {"geometry": args.geometry, "latent_dim": args.latent_dim,
              "dynamics": (False if args.no_dynamics else None),
              "back_constraints": (True if args.back_constraints else None),
-             "stress_weight": args.stress_weight, "graph_radius": args.graph_radius,
+             "stress_weight": args.stress_weight, "graph_radius": None if radius_given is None else graph_radius,
              "likelihood_weight": args.likelihood_weight, "dynamics_weight": args.dynamics_weight}
     option = {"geometry": "--geometry", "latent_dim": "--latent-dim", "dynamics": "--no-dynamics",
               "back_constraints": "--back-constraints", "stress_weight": "--stress-weight",
@@ -350,9 +381,12 @@ def cmd_train(args, signals) -> int:
                              "--resume to start)")
         saved = gphdm.load(ckpt)
         cfg = dict(saved.config)
+        if radius_given == "none" and cfg["graph_radius"] is not None:
+            raise GPHDMError(f"--resume: {ckpt} holds a {saved.name} with graph_radius={cfg['graph_radius']!r}, but "
+                             "--graph-radius asks for none")
         for key, value in given.items():
             if value is not None and key in cfg and cfg[key] != value and not (
-                    isinstance(value, float) and cfg[key] is not None and math.isclose(cfg[key], value)):
+                    isinstance(value, float) and isinstance(cfg[key], float) and math.isclose(cfg[key], value)):
                 raise GPHDMError(f"--resume: {ckpt} holds a {saved.name} with {key}={cfg[key]!r}, but "
                                  f"{option[key]} asks for {value!r}")
         if args.data is not None:
@@ -372,7 +406,7 @@ def cmd_train(args, signals) -> int:
             dynamics=not args.no_dynamics, back_constraints=bool(args.back_constraints),
             likelihood_weight=1.0 if args.likelihood_weight is None else args.likelihood_weight,
             dynamics_weight="balanced" if args.dynamics_weight is None else args.dynamics_weight,
-            stress_weight=args.stress_weight, graph_radius=5.0 if args.graph_radius is None else args.graph_radius)
+            stress_weight=args.stress_weight, graph_radius=graph_radius)
         log(f"data {dataset.name}: {len(dataset)} trajectories, {dataset.n_points} samples of {dataset.dim} joints")
         log(f"training {model.name} ({model.geometry}, D={model.latent_dim}) to convergence (at most "
             f"{args.iterations} iterations), seed {args.seed}; checkpoint {ckpt}")
@@ -396,7 +430,7 @@ def cmd_train(args, signals) -> int:
         signals.defer = False
     late = signals.pending
     signals.pending = False
-    model.save(out)
+    out = save_model_or_fallback(model, out, log)
     last = model.history[-1] if model.history else {}
     obj = f", objective {last['objective']:.6g}" if "objective" in last else ""
     log(f"done: {model.fitted_iterations} iterations{obj}")
@@ -448,6 +482,8 @@ def cmd_evaluate(args, signals) -> int:
 
 # ---------------------------------------------------------------------------------- generate
 def cmd_generate(args, signals) -> int:
+    import torch
+
     out = output_file(args.out, (".csv", ".npz"))
     log = Log("generate")
     model = load_model(args.model)
@@ -457,6 +493,12 @@ def cmd_generate(args, signals) -> int:
         goal = parse_endpoint(model, args.goal, "--goal")
     if args.method != "mean" and goal is None:
         raise GPHDMError(f"--method {args.method} needs --goal CLASS")
+    same = goal is not None and (start == goal if isinstance(start, str) and isinstance(goal, str) else
+                                 isinstance(start, torch.Tensor) and isinstance(goal, torch.Tensor)
+                                 and start.shape == goal.shape and bool(torch.equal(start, goal)))
+    if same:
+        raise GPHDMError(f"--start and --goal are the same ({args.start!r}): a path from a point to itself is that "
+                         "point; pick two different classes or points (or --method mean without --goal)")
     if args.method == "mean" and goal is not None:
         log("note: mean prediction cannot aim; --goal only stops the path once it gets close")
     log(f"{METHOD_TITLES[args.method]} from {args.start}" + (f" to {args.goal}" if goal is not None else "")
@@ -752,16 +794,16 @@ def _demo_report(out, model, dataset, metrics, info, summaries, failures, args, 
     for m, why in failures.items():
         rep.paragraph(f"{METHOD_TITLES[m].capitalize()} failed: {why}", cls="note")
     texts = {
-        "mean": ("Mean prediction (eq. hyperbolic-mean-prediction): from the start point, each next point maximizes "
+        "mean": ("Mean prediction (Eq. (24), Sec. IV-A): from the start point, each next point maximizes "
                  "the dynamics prior's wrapped conditional density. It follows the learned flow of the training "
                  "motions outwards and slows down where they end; it cannot aim at a goal (the goal only stops it "
                  "once it comes close)."),
-        "conditional": ("Conditional optimization (eq. hyperbolic-conditional-prediction): the free points between the "
+        "conditional": ("Conditional optimization (Eq. (25), Sec. IV-A): the free points between the "
                         "fixed start and goal maximize the joint density of the decoded poses and the dynamics "
                         "prior, starting from the geodesic. The dynamics prior is directional (the training motions "
                         "all run outwards from rest), so a path between two grasps may be pulled towards the "
                         "training flow or away from the data."),
-        "pullback": ("Pullback-metric geodesic (eqs. hyperbolic-pullback-metric-tensor, curve_energy): the shortest "
+        "pullback": ("Pullback-metric geodesic (Eqs. (29)-(30), Sec. IV-B): the shortest "
                      "path under the expected metric of the decoder, which makes travel through regions without "
                      "data expensive (the decoder's variance term). It bends to stay on the data support, so its "
                      "decoded motion has low uncertainty and poses like the training grasps."),

@@ -114,8 +114,9 @@ def weight_or_balanced(text: str):
 
 
 def radius(text: str):
+    """A positive number, or 'none' (kept as the string: None means 'not given' to train --resume)."""
     if text.strip().lower() in ("none", "off"):
-        return None
+        return "none"
     return positive_float(text)
 
 
@@ -150,8 +151,10 @@ def _model_options(p, fresh_defaults: bool):
                         "them (default 5)")
     g.add_argument("--likelihood-weight", type=nonnegative_float, default=d(1.0), metavar="B1",
                    help="beta1, weight of the GP likelihood (default 1)")
-    g.add_argument("--dynamics-weight", type=nonnegative_float, default=d(1.0), metavar="B2",
-                   help="beta2, weight of the latent prior / dynamics prior (default 1)")
+    g.add_argument("--dynamics-weight", type=weight_or_balanced, default=d("balanced"), metavar="B2",
+                   help="beta2, weight of the latent prior / dynamics prior: 'balanced' (the default) is Dy/D "
+                        "(joint columns over latent dimensions) with dynamics and 1 without; 1 is the paper's "
+                        "literal weight")
 
 
 def _debug_option(p, top: bool):
@@ -220,8 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "or 143 (SIGTERM). '--resume' continues from MODEL.ckpt to --iterations in total and "
                     "ends with the same parameters as an uninterrupted run with the same seed.",
         epilog=_EPILOG)
-    p.add_argument("--data", default="builtin", metavar="SOURCE", help="training data (default builtin; see below)")
-    p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (e.g. model.pt)")
+    p.add_argument("--data", default=None, metavar="SOURCE", help="training data (default builtin; see below)")
+    p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.pt)")
     _model_options(p, fresh_defaults=False)
     t = p.add_argument_group("training")
     t.add_argument("--iterations", type=positive_int, default=DEFAULT_MAX_ITERATIONS, metavar="N",

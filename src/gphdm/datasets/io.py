@@ -133,6 +133,7 @@ def _read_labels(path: Path, taxonomy: Taxonomy) -> list[tuple[int, str, str, st
         raise GPHDMError(f"{path}: no trajectories listed (only the header row)")
     col = {name: header.index(name) for name in ("file", "end_node", "start_node") if name in header}
     labels = []
+    seen: dict[str, int] = {}
     for row_no, cells in rows[1:]:
         loc = f"{path} row {row_no}"
         if len(cells) != len(header):
@@ -141,6 +142,11 @@ def _read_labels(path: Path, taxonomy: Taxonomy) -> list[tuple[int, str, str, st
         start = cells[col["start_node"]].strip() if "start_node" in col else ""
         if not file:
             raise GPHDMError(f"{loc} column file: empty file name")
+        key = Path(file).as_posix()
+        if key in seen:
+            raise GPHDMError(f"{loc} column file: {file!r} is listed twice (rows {seen[key]} and {row_no}); each "
+                             "trajectory file may appear once")
+        seen[key] = row_no
         start = taxonomy.check_node(start, where=f"{loc} column start_node") if start else taxonomy.root
         labels.append((row_no, file, start, taxonomy.check_node(end, where=f"{loc} column end_node")))
     return labels

@@ -1,4 +1,4 @@
-"""Conditional optimization of a whole latent path (paper eq. hyperbolic-conditional-prediction).
+"""Conditional optimization of a whole latent path (paper Eq. (25), Sec. IV-A).
 
 Given start, goal and optional intermediate points at chosen indices, the free points of X* [M, A]
 maximize

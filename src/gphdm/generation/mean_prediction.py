@@ -1,4 +1,4 @@
-"""Recursive mean prediction with the (hyperbolic) dynamics GP (paper eq. hyperbolic-mean-prediction).
+"""Recursive mean prediction with the (hyperbolic) dynamics GP (paper Eq. (24), Sec. IV-A).
 
 From x_1 = start, each next point is the maximizer of the wrapped conditional density of the next step,
 

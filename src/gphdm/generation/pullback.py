@@ -1,5 +1,4 @@
-"""Pullback-metric geodesics (paper eqs. hyperbolic-pullback-metric-tensor, curve_energy,
-loss_energy_regularized; SPEC Sec. 5).
+"""Pullback-metric geodesics (paper Eqs. (29)-(31), Sec. IV-B).
 
 The GP f: latent -> R^Dy has a Gaussian Jacobian with independent rows, J_d ~ N(mu_J[d], Sigma_J), so
 the pullback metric J^T J is non-central Wishart with mean
@@ -143,7 +142,7 @@ def _local_velocities(manifold, path: torch.Tensor) -> torch.Tensor:
 
 
 def curve_energy(model, path, coeffs=None, per_segment: bool = False) -> torch.Tensor:
-    """Discrete curve energy E = sum_i v~_i^T E[G](x_i) v~_i of a path [M, A] (paper eq. curve_energy)."""
+    """Discrete curve energy E = sum_i v~_i^T E[G](x_i) v~_i of a path [M, A] (paper Eq. (30), Sec. IV-B)."""
     grad = torch.is_tensor(path) and path.requires_grad
     if not grad:
         path = model.check_latent_points(path, "path")
@@ -170,7 +169,7 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
                       rtol: float = DEFAULT_RTOL, patience: int = DEFAULT_PATIENCE, return_info: bool = False):
     """A geodesic of the expected pullback metric from ``start`` to ``goal`` with ``steps`` points.
 
-    Minimizes E + lam E_spline (paper eq. loss_energy_regularized) over the interior points (the ends
+    Minimizes E + lam E_spline (paper Eq. (31), Sec. IV-B) over the interior points (the ends
     stay fixed) with geoopt's Riemannian Adam, from the plain geodesic (or ``init`` [steps, A]).
     ``lam=None`` uses DEFAULT_LAM times the mean metric scale trace(E[G]) / D on the initial path.
     At most ``iterations`` steps of learning rate ``lr``; it stops early once the best objective has

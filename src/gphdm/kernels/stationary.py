@@ -267,8 +267,8 @@ class StationaryKernel(nn.Module):
 class HeatKernel(StationaryKernel):
     """The hyperbolic squared-exponential (heat) kernel on H^dim, exact for every dim >= 1.
 
-    H^1: exp(-rho^2 / 2l^2); H^3: (rho / sinh rho) exp(-rho^2 / 2l^2) (paper eq. hyp_heat3);
-    H^2: the integral of eq. hyp_heat2, computed deterministically to ~1e-11 (no Monte Carlo);
+    H^1: exp(-rho^2 / 2l^2); H^3: (rho / sinh rho) exp(-rho^2 / 2l^2) (paper Eq. (19));
+    H^2: the integral of Eq. (18), computed deterministically to ~1e-11 (no Monte Carlo);
     higher dimensions by the recursion k_{D+2} ~ -(1/sinh rho) k_D'. See :mod:`gphdm.kernels.profiles`.
     """
 

@@ -163,7 +163,7 @@ class Manifold(abc.ABC):
 
     @abc.abstractmethod
     def proj(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-        """Projection of an ambient vector w onto the tangent space at x (paper eq. proj_op)."""
+        """Projection of an ambient vector w onto the tangent space at x (paper Eq. (5), Sec. II)."""
 
     @abc.abstractmethod
     def basis(self, x: torch.Tensor) -> torch.Tensor:

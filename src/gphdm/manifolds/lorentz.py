@@ -117,7 +117,7 @@ class Lorentz(Manifold):
         return u + self.inner(z, u).unsqueeze(-1) / (2.0 + q) * (x + z)
 
     def proj(self, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-        """P_x w = w + <x, w>_L x (paper eq. proj_op)."""
+        """P_x w = w + <x, w>_L x (paper Eq. (5), Sec. II)."""
         return w + self.inner(x, w).unsqueeze(-1) * x
 
     def basis(self, x: torch.Tensor) -> torch.Tensor:
@@ -150,7 +150,7 @@ class Lorentz(Manifold):
         return torch.cat([s, ut + xs * s / (1.0 + x[..., :1])], dim=-1)
 
     def volume_log_ratio(self, r: torch.Tensor) -> torch.Tensor:
-        """(D-1) log(r / sinh r), the wrapped-Gaussian change of volume (paper eq. HyperbolicWGD)."""
+        """(D-1) log(r / sinh r), the wrapped-Gaussian change of volume (paper Eq. (7), Sec. II)."""
         return -(self.dim - 1) * log_sinhc(r)
 
     # -- Poincare ---------------------------------------------------------------------------------

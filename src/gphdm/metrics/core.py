@@ -1,6 +1,6 @@
 """Stress, MSJ and MSE of a trained model, each as mean and standard deviation (paper Table I).
 
-- stress: over the anchored point pairs, (d_G - d_latent)^2 (eq. stressLoss, same rescaling as training);
+- stress: over the anchored point pairs, (d_G - d_latent)^2 (Eq. (23), Sec. III-D, same rescaling as training);
 - MSJ of one latent trajectory: 1/(N-4) sum_{t=4..N} (v_t - 2 v_{t-1} + v_{t-2})^2, v_t = d(x_t, x_{t-1}),
   over trajectories of at least 5 points;
 - MSE: per training trajectory, the mean over samples and joints of (decoded mean - data)^2.

@@ -49,7 +49,7 @@ def dynamics_conditional(kernel, noise, X_in, factors, alphas, x_star: torch.Ten
     """Mean m~* [M, D] and variances [M, D] of the next local step at points x_star [M, A].
 
     ``factors`` are the Cholesky factors L_d of K_X + sigma_{x,d}^2 I and ``alphas`` the weights
-    (K_X + sigma_{x,d}^2 I)^-1 X~_d, one per latent dimension (paper eq. hyperbolic-mean-prediction:
+    (K_X + sigma_{x,d}^2 I)^-1 X~_d, one per latent dimension (paper Eq. (24), Sec. IV-A:
     m~* = L* X~, Sigma~* = k** - L* k*).
     """
     ks = kernel(x_star, X_in)  # [M, S]

@@ -1,4 +1,4 @@
-"""Exact Gaussian-process marginal likelihoods with a hand-written backward pass (paper eq. GPLVM).
+"""Exact Gaussian-process marginal likelihoods with a hand-written backward pass (paper Eq. (8), Sec. II).
 
 log N(Y; 0, K) = -1/2 [Dy log|K| + tr(K^-1 Y Y^T) + N Dy log 2 pi] over the Dy columns of Y.
 The gradient dK = 1/2 (alpha alpha^T - Dy K^-1), alpha = K^-1 Y, comes from one Cholesky factor and

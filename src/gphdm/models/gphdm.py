@@ -9,7 +9,7 @@ geometry       dynamics=False  dynamics=True
 "hyperbolic"   GPHLVM          GPHDM
 =============  ==============  ============
 
-The MAP objective (eq. gphdm-loss) is
+The MAP objective (Eq. (22), Sec. III-C) is
     beta1 log p(Y | X) + beta2 log p(X) - beta3 stress(X) + log-priors(theta),
 divided by the number of samples N (as the authors' code does). Without dynamics, log p(X) is the
 wrapped-Gaussian prior N_H(x_n; mu0, I) of every point.
@@ -70,9 +70,9 @@ class GPHDM(nn.Module):
     dynamics : bool
         Use the (hyperbolic) dynamics prior (GPDM / GPHDM) instead of an i.i.d. latent prior.
     back_constraints : bool
-        Latents as a kernel map of the data, x_t = Exp_mu0((0, sum_m w_m k(y_t, y_m))) (eq. backconstraints).
+        Latents as a kernel map of the data, x_t = Exp_mu0((0, sum_m w_m k(y_t, y_m))) (the back-constraint map of Sec. III-C).
     likelihood_weight, dynamics_weight, stress_weight : float
-        beta1, beta2, beta3 of eq. gphdm-loss. ``dynamics_weight="balanced"`` (the default) is Dy/D for a
+        beta1, beta2, beta3 of Eq. (22), Sec. III-C. ``dynamics_weight="balanced"`` (the default) is Dy/D for a
         model with dynamics (the likelihood's Dy joint columns against the prior's D latent columns, as
         the balanced GPDM of Urtasun et al. 2006) and 1 without; it is resolved when data are attached
         (``model.resolved_dynamics_weight``). The paper's literal beta2 = 1 is ``dynamics_weight=1``. ``stress_weight=None`` means 60 N (the ratio 5500 / 94 of

@@ -1,4 +1,4 @@
-"""Log-priors of the hyperparameters (the '+ log-priors' of paper eq. gphdm-loss).
+"""Log-priors of the hyperparameters (the '+ log-priors' of paper Eq. (22), Sec. III-C).
 
 Weak log-normal priors, written in the log-parameter that the optimizer sees: they keep lengthscales,
 signal and noise variances in a sensible range without fixing them.

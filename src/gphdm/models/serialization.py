@@ -78,9 +78,11 @@ def _read(path, kinds) -> dict:
         raise ModelFileError(f"{path} is a folder, not a model file")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated zip, foreign file, pickled objects refused by weights_only
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ModelFileError(f"{path} is not a readable gphdm model file (truncated, corrupt or foreign): {first[:200]}") from None
+    except Exception:  # truncated zip, foreign file, pickled objects refused by weights_only
+        # in our words only: torch's message suggests loading with weights_only=False, which would run
+        # whatever code the file holds
+        raise ModelFileError(f"{path} is not a readable gphdm model file: it is truncated, corrupt, or holds "
+                             "something other than gphdm's tensors and numbers (it was not loaded)") from None
     if not isinstance(payload, dict) or payload.get("format") not in (FORMAT, CHECKPOINT):
         raise ModelFileError(f"{path} is not a gphdm model file (no '{FORMAT}' format tag)")
     if payload["format"] not in kinds:
