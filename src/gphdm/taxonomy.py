@@ -1,4 +1,4 @@
-"""The taxonomy: a rooted tree of named nodes and its graph distances (SPEC Sec. 4 and 7).
+"""The taxonomy: a rooted tree of named nodes and its graph distances (docs/math.md Sec. 4 and 7).
 
 Every trajectory of a dataset starts at a node and ends at a node of the taxonomy; the stress loss of the
 model (paper Sec. III-B, Eq. (23), Sec. III-D) compares latent distances with the graph distances computed here
@@ -31,7 +31,7 @@ class Taxonomy:
 
     Build it with :meth:`from_edges`, :meth:`from_csv` or :meth:`hand_grasps`. Edges go from a parent to
     a child; every node but the root has exactly one parent. Distances are shortest path lengths in the
-    undirected tree (SPEC Sec. 4, "Taxonomy"), computed once with :mod:`scipy.sparse.csgraph`.
+    undirected tree (docs/math.md Sec. 4, "Taxonomy"), computed once with :mod:`scipy.sparse.csgraph`.
     """
 
     def __init__(self, edges: Sequence[tuple[str, str]], weights: Sequence[float] | None = None,
@@ -64,7 +64,7 @@ class Taxonomy:
     # ------------------------------------------------------------------ constructors
     @classmethod
     def from_edges(cls, edges: Iterable[Sequence], source: str = "edges") -> "Taxonomy":
-        """A taxonomy from ``[(parent, child), ...]`` or ``[(parent, child, weight), ...]`` (SPEC Sec. 7)."""
+        """A taxonomy from ``[(parent, child), ...]`` or ``[(parent, child, weight), ...]`` (docs/math.md Sec. 7)."""
         pairs, weights = [], []
         for i, edge in enumerate(edges):
             edge = tuple(edge) if isinstance(edge, (tuple, list)) else (edge,)
@@ -176,7 +176,7 @@ class Taxonomy:
     @property
     def max_distance(self) -> float:
         """The largest graph distance between two nodes (the tree's diameter); the model rescales
-        distances so that this equals its ``graph_radius`` (SPEC Sec. 8)."""
+        distances so that this equals its ``graph_radius`` (the public surface in README.md)."""
         return float(self._dist.max())
 
     def distance(self, a: str, b: str) -> float:

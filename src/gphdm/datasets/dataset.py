@@ -1,4 +1,4 @@
-"""Labeled trajectories: the input of every model (SPEC Sec. 4 "Taxonomy" and Sec. 7).
+"""Labeled trajectories: the input of every model (docs/math.md Sec. 4 "Taxonomy" and Sec. 7).
 
 A :class:`Dataset` holds raw (not centered) joint trajectories, each anchored at a start node and an end
 node of its :class:`~gphdm.taxonomy.Taxonomy`. The models center the data themselves (``.mean``,
@@ -18,7 +18,7 @@ from gphdm.taxonomy import Taxonomy
 
 __all__ = ["Dataset", "ShortTrajectoryWarning", "JERK_MIN_LENGTH"]
 
-#: Trajectories shorter than this have no mean squared jerk (SPEC Sec. 6); the constructor warns.
+#: Trajectories shorter than this have no mean squared jerk (docs/math.md Sec. 6); the constructor warns.
 JERK_MIN_LENGTH = 5
 
 

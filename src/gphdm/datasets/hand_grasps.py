@@ -1,4 +1,4 @@
-"""The built-in hand-grasp dataset: the project's own seeded reach-to-grasp motions (SPEC Sec. 7).
+"""The built-in hand-grasp dataset: the project's own seeded reach-to-grasp motions (docs/math.md Sec. 7).
 
 The tables below are facts the project states on its own: the edges of the hand-grasp taxonomy of
 Stival et al. (2019) used in the paper (Sec. V), the grasp names' short codes, and the 24 degrees of
@@ -153,7 +153,7 @@ def make_motions(rests_goals: Sequence[tuple[np.ndarray, np.ndarray]], groups: n
                  rng: np.random.Generator, lower: np.ndarray | None = None,
                  upper: np.ndarray | None = None) -> list[np.ndarray]:
     """Motions for a list of (rest, goal) poses, 30 to 40 samples each, clipped to [lower, upper]
-    when limits are given (SPEC Sec. 7)."""
+    when limits are given (docs/math.md Sec. 7)."""
     motions = []
     for rest, goal in rests_goals:
         n_samples = int(rng.integers(_SAMPLES[0], _SAMPLES[1] + 1))
@@ -216,7 +216,7 @@ def check_seed(seed) -> int:
 
 
 def hand_grasps(seed: int = 0, reverse: bool = False, per_grasp: int = 2) -> Dataset:
-    """The built-in dataset (SPEC Sec. 7, paper Sec. V): ``per_grasp`` reach-to-grasp motions for each
+    """The built-in dataset (docs/math.md Sec. 7, paper Sec. V): ``per_grasp`` reach-to-grasp motions for each
     of the 19 grasp types with data (all leaves of :meth:`Taxonomy.hand_grasps` but ``TS``), 30 to 40
     samples each (about 1,300 points for ``per_grasp=2``), 24 joints of the KIT/MMM hand, radians.
 

@@ -1,4 +1,4 @@
-"""Users' own datasets: a folder of CSV files or one ``.npz`` bundle (SPEC Sec. 7), and the CLI's sources.
+"""Users' own datasets: a folder of CSV files or one ``.npz`` bundle (docs/math.md Sec. 7), and the CLI's sources.
 
 Folder layout::
 
@@ -47,7 +47,7 @@ _BUNDLE_KEYS = ("taxonomy_parent", "taxonomy_child", "joint_names", "data", "len
 # ---------------------------------------------------------------------- public entry points
 def load(path: str | Path) -> Dataset:
     """A dataset from a folder (``taxonomy.csv``, ``labels.csv``, one CSV per trajectory) or an ``.npz``
-    bundle (keys in this module's docstring), SPEC Sec. 7. Raises :class:`GPHDMError` naming the file,
+    bundle (keys in this module's docstring), docs/math.md Sec. 7. Raises :class:`GPHDMError` naming the file,
     the row and what is wrong."""
     path = Path(path)
     if path.is_dir():
@@ -75,7 +75,7 @@ def save(dataset: Dataset, path: str | Path) -> Path:
 
 
 def resolve_source(spec) -> Dataset:
-    """The CLI's ``--data SOURCE`` (SPEC Sec. 8): ``"builtin"`` -> :func:`hand_grasps`,
+    """The CLI's ``--data SOURCE`` (the public surface in README.md): ``"builtin"`` -> :func:`hand_grasps`,
     ``"poses:NPZ,CSV"`` -> :func:`from_grasp_poses`, otherwise :func:`load` of a folder or ``.npz``."""
     from gphdm.datasets.hand_grasps import hand_grasps  # lazy: poses imports this module
     from gphdm.datasets.poses import from_grasp_poses

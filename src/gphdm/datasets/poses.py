@@ -1,4 +1,4 @@
-"""Datasets from recorded grasp poses (SPEC Sec. 7 "Real poses", Sec. 8).
+"""Datasets from recorded grasp poses (docs/math.md Sec. 7 "Real poses", Sec. 8).
 
 The pose file is an ``.npz`` with ``joint_data`` [P, Dy] (radians), ``grasp_names`` [P] and
 ``joint_names`` [Dy], as ``data/hand_grasps/grasp_dataset.npz`` (the GPHLVM paper's 94 poses). Grasp names
@@ -60,7 +60,7 @@ def _pick_rows(codes: list[str], per_grasp: int, rng: np.random.Generator) -> li
 
 
 def from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_grasp: int = 2, seed: int = 0) -> Dataset:
-    """Reach-to-grasp motions that end at recorded grasp poses (SPEC Sec. 7, paper Sec. V).
+    """Reach-to-grasp motions that end at recorded grasp poses (docs/math.md Sec. 7, paper Sec. V).
 
     ``per_grasp`` recorded poses of each grasp type are the goals of the built-in motion generator
     (:func:`~gphdm.datasets.hand_grasps.make_motions`, no clipping), from the built-in resting pose
@@ -82,7 +82,7 @@ def from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_grasp: int =
 
 def static_poses(npz: str | Path, taxonomy_csv: str | Path) -> Dataset:
     """Every recorded pose as a one-sample trajectory anchored at its class (start = end = its grasp
-    code), for the GPHLVM experiment with dynamics off (SPEC Sec. 8); ``min_length=1``."""
+    code), for the GPHLVM experiment with dynamics off (the public surface in README.md); ``min_length=1``."""
     taxonomy = Taxonomy.from_csv(taxonomy_csv)
     poses, codes, joints = read_grasp_poses(npz, taxonomy)
     return Dataset([p[None, :] for p in poses], codes, codes, taxonomy, joints,

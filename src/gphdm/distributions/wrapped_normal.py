@@ -1,4 +1,4 @@
-"""The wrapped Gaussian in local coordinates (paper Eq. (7), Sec. II, SPEC Sec. 2).
+"""The wrapped Gaussian in local coordinates (paper Eq. (7), Sec. II, docs/math.md Sec. 2).
 
 log N_H(x; mu, S~) = log N(u~; 0, S~) + (D - 1) log(|u| / sinh |u|),  u = Log_mu(x), u~ = V_mu^T G u.
 Sampling: u~ ~ N(0, S~), x = Exp_mu(V_mu u~). On R^D the volume term vanishes and this is N(x; mu, S).

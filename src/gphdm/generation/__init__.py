@@ -1,4 +1,4 @@
-"""Motion generation from a trained model (paper Sec. IV, SPEC Sec. 5).
+"""Motion generation from a trained model (paper Sec. IV, docs/math.md Sec. 5).
 
 ``generate(model, method, start, goal=None, steps=50, **kwargs)`` returns a :class:`Motion`: the latent
 path, decoded through ``model.predict`` into joint angles (data mean added back) with the predictive

@@ -1,4 +1,4 @@
-"""A generated motion: the latent path, its decoded joint trajectory and predictive variance (SPEC Sec. 5).
+"""A generated motion: the latent path, its decoded joint trajectory and predictive variance (docs/math.md Sec. 5).
 
 Files (written atomically: a temporary file in the target's folder, then :func:`os.replace`):
 

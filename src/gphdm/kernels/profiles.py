@@ -5,7 +5,7 @@ the variable q = cosh(rho) - 1 (hyperbolic; q = rho^2 / 2 in R^D), which is a sm
 function of the points: the Gram matrix and its gradients never go through arccosh, so they are
 finite on the diagonal too.
 
-Heat kernels on H^D (Grigor'yan and Noguchi 1998; paper Eqs. (18)-(19), Sec. III-B; SPEC Sec. 3).
+Heat kernels on H^D (Grigor'yan and Noguchi 1998; paper Eqs. (18)-(19), Sec. III-B; docs/math.md Sec. 3).
 With c = cosh(rho) and F(c) = exp(-arccosh(c)^2 / (2 l^2)), the recursion in dimension
 k_{D+2} ~ -(1/sinh rho) d/drho k_D is k_{D+2} ~ -d/dc k_D, so that
 

@@ -1,4 +1,4 @@
-"""Stationary kernels k(x, z) = sigma^2 kappa(rho(x, z)) on a latent geometry (SPEC Sec. 3).
+"""Stationary kernels k(x, z) = sigma^2 kappa(rho(x, z)) on a latent geometry (docs/math.md Sec. 3).
 
 The Gram matrix costs one pairwise matrix q = (1/2)|x - z|_G^2 (cosh(rho) - 1 on H^D, rho^2 / 2 on
 R^D), then one scalar function of it. Its backward pass is written by hand: dK/dq is kept from the

@@ -1,6 +1,6 @@
 """The latent-geometry interface shared by the Euclidean and the hyperbolic (Lorentz) models.
 
-Every model in the package is written once against this interface (SPEC Sec. 1): points live in an
+Every model in the package is written once against this interface (docs/math.md Sec. 1): points live in an
 ambient space of size ``ambient_dim`` (D+1 for Lorentz, D for Euclidean), tangent vectors are ambient
 vectors, and local coordinates ``u~ = V_x^T G u`` (paper Sec. III-A) give every tangent space the same
 orthonormal D-dimensional parametrization.

@@ -1,4 +1,4 @@
-"""The Lorentz model of hyperbolic space, curvature -1 (paper Sec. II, SPEC Sec. 1).
+"""The Lorentz model of hyperbolic space, curvature -1 (paper Sec. II, docs/math.md Sec. 1).
 
 H^D = {x in R^{D+1} : <x, x>_L = -1, x_0 > 0}, <x, y>_L = -x_0 y_0 + sum_i x_i y_i.
 Distances go through q = (1/2)<x - z, x - z>_L = cosh(d) - 1 = 2 sinh^2(d/2), so that

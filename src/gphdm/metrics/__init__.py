@@ -1,4 +1,4 @@
-"""The paper's Table I metrics (SPEC Sec. 6): stress, mean squared jerk (MSJ) and reconstruction MSE."""
+"""The paper's Table I metrics (docs/math.md Sec. 6): stress, mean squared jerk (MSJ) and reconstruction MSE."""
 
 from gphdm.metrics.core import evaluate, mean_squared_jerk, reconstruction_errors, stress_values
 

@@ -1,5 +1,5 @@
 """The hyperbolic (or Euclidean) dynamics prior over several trajectories (paper eq.
-HyperbolicDynamicsPrior, SPEC Sec. 4), and its conditional for one next step.
+HyperbolicDynamicsPrior, docs/math.md Sec. 4), and its conditional for one next step.
 
 Inputs: every x_t that has a successor in its own trajectory; targets: the local steps
 x~_{t+1} = V_{x_t}^T G Log_{x_t}(x_{t+1}) (Euclidean: x_{t+1} - x_t). No step crosses two trajectories.

@@ -1,4 +1,4 @@
-"""GPLVM, GPDM, GPHLVM and GPHDM behind one class (paper Sec. II-III, SPEC Sec. 4).
+"""GPLVM, GPDM, GPHLVM and GPHDM behind one class (paper Sec. II-III, docs/math.md Sec. 4).
 
 Two switches give the four models of the paper's Table I:
 

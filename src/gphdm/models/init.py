@@ -1,4 +1,4 @@
-"""Latent initialization (paper Sec. V-A, SPEC Sec. 4).
+"""Latent initialization (paper Sec. V-A, docs/math.md Sec. 4).
 
 1. Embed the anchored taxonomy nodes by minimizing their stress: classical MDS and a refinement
    in R^D (the Euclidean pre-fit, L-BFGS), then, for hyperbolic models, the hyperbolic stress fit

@@ -1,4 +1,4 @@
-"""Model files: a versioned, pickle-free format, written atomically (SPEC Sec. 8, issue 'Reliability').
+"""Model files: a versioned, pickle-free format, written atomically (the public surface in README.md).
 
 A file is ``torch.save`` of plain containers of tensors, strings and numbers, read back with
 ``torch.load(weights_only=True)``, which refuses anything that would execute code. It holds the

@@ -1,4 +1,4 @@
-"""The taxonomy stress loss over the anchored start and end points (paper Eq. (23), Sec. III-D, SPEC Sec. 4).
+"""The taxonomy stress loss over the anchored start and end points (paper Eq. (23), Sec. III-D, docs/math.md Sec. 4).
 
 stress(X) = mean over anchored pairs i < j of (d_G(c_i, c_j) - d(x_i, x_j))^2, with d_G the taxonomy's
 shortest-path distances (optionally rescaled so that the largest equals ``graph_radius``).
