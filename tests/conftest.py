@@ -16,8 +16,8 @@ def _seed():
 
 @pytest.fixture
 def hand_grasps_dir():
-    if not HAND_GRASPS.exists():
-        pytest.fail(f"shared data folder missing: {HAND_GRASPS}")
+    if not HAND_GRASPS.exists():  # a user's clone: the recorded poses are fetched on request, not shipped
+        pytest.skip(f"shared data folder not beside the checkout: {HAND_GRASPS}")
     return HAND_GRASPS
 
 

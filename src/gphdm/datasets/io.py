@@ -76,13 +76,18 @@ def save(dataset: Dataset, path: str | Path) -> Path:
 
 def resolve_source(spec) -> Dataset:
     """The CLI's ``--data SOURCE`` (the public surface in README.md): ``"builtin"`` -> :func:`hand_grasps`,
-    ``"poses:NPZ,CSV"`` -> :func:`from_grasp_poses`, otherwise :func:`load` of a folder or ``.npz``."""
+    ``"poses:NPZ,CSV"`` -> :func:`from_grasp_poses`, ``"poses"`` -> the same on the files of
+    :func:`gphdm.datasets.fetch_grasp_poses` (downloaded once), otherwise :func:`load` of a folder or ``.npz``."""
     from gphdm.datasets.hand_grasps import hand_grasps  # lazy: poses imports this module
     from gphdm.datasets.poses import from_grasp_poses
 
     text = str(spec).strip()
     if text == "builtin":
         return hand_grasps()
+    if text == "poses":
+        from gphdm.datasets.fetch import fetch_grasp_poses
+
+        return from_grasp_poses(*fetch_grasp_poses())
     if text.startswith("poses:"):
         parts = [p.strip() for p in text[len("poses:"):].split(",")]
         if len(parts) != 2 or not all(parts):
