@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from gphdm.datasets.hand_grasps import hand_grasp_taxonomy
 import torch
 from scipy.stats import spearmanr
 
@@ -124,7 +126,7 @@ def builtin():
 
 
 def test_builtin_shape(builtin):
-    tax = Taxonomy.hand_grasps()
+    tax = hand_grasp_taxonomy()
     grasps = [leaf for leaf in tax.leaves if leaf != "TS"]
     assert len(builtin) == 38 and sorted(set(builtin.end_nodes)) == sorted(grasps)
     assert all(builtin.end_nodes.count(g) == 2 for g in grasps)

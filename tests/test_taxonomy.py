@@ -5,6 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gphdm.datasets.hand_grasps import hand_grasp_taxonomy
+
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import Taxonomy
 
@@ -56,7 +58,7 @@ def test_weights_are_edge_lengths(tmp_path):
 
 
 def test_hand_grasp_tree():
-    tax = Taxonomy.hand_grasps()
+    tax = hand_grasp_taxonomy()
     assert tax.root == "root"
     assert len(tax.leaves) == 20 and "TS" in tax.leaves
     assert len(tax.nodes) == len(tax.edges) + 1 == 39
@@ -69,7 +71,7 @@ def test_hand_grasp_tree():
 def test_hand_grasp_table_is_the_closure_file():
     """The project's own edge table encodes the same tree as hand_grasps_closure.csv (id1,id2,weight)."""
     from_file = Taxonomy.from_csv(CLOSURE)
-    builtin = Taxonomy.hand_grasps()
+    builtin = hand_grasp_taxonomy()
     assert from_file == builtin
     assert set(from_file.nodes) == set(builtin.nodes) and from_file.root == "root"
     np.testing.assert_array_equal(from_file.distances(builtin.nodes), builtin.distances(builtin.nodes))
@@ -77,7 +79,7 @@ def test_hand_grasp_table_is_the_closure_file():
 
 # ---------------------------------------------------------------------- check_node
 def test_check_node_names_culprit_and_close_names():
-    tax = Taxonomy.hand_grasps()
+    tax = hand_grasp_taxonomy()
     assert tax.check_node("La") == "La"
     with pytest.raises(GPHDMError, match=r"labels\.csv row 7.*'Lx'.*close names.*La"):
         tax.check_node("Lx", where="labels.csv row 7")

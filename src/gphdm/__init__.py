@@ -26,11 +26,11 @@ _SUBPACKAGES = ("manifolds", "distributions", "kernels", "taxonomy", "datasets",
 
 def __getattr__(name):  # lazy, so that `import gphdm` stays light (no matplotlib, no geoopt)
     if name == "GPHDM":
-        from gphdm.models.gphdm import GPHDM
+        from gphdm.estimator import GPHDM
 
         return GPHDM
     if name == "load":
-        from gphdm.models.serialization import load
+        from gphdm.estimator import load
 
         return load
     if name == "Motion":

@@ -99,14 +99,6 @@ class Taxonomy:
             where.append(loc)
         return cls(pairs, weights, where=where, source=str(path))
 
-    @classmethod
-    def hand_grasps(cls) -> "Taxonomy":
-        """The hand-grasp tree of Stival et al. (2019) used in the paper (Sec. V), root ``'root'``:
-        the project's own edge table :data:`gphdm.datasets.hand_grasps.HAND_GRASP_EDGES`."""
-        from gphdm.datasets.hand_grasps import HAND_GRASP_EDGES  # lazy: datasets imports this module
-
-        return cls(HAND_GRASP_EDGES, source="hand-grasp taxonomy")
-
     def to_csv(self, path: str | Path) -> None:
         """Write the edges as ``parent,child`` (plus ``weight`` when any weight differs from 1)."""
         weighted = any(w != 1.0 for w in self._weights)

@@ -337,16 +337,6 @@ def _rms(a, b) -> float:
     return float(torch.sqrt((d * d).mean()))
 
 
-# ---------------------------------------------------------------------------------- dispatch
-def run(args, signals) -> int:
-    if args.command == "compare":
-        from gphdm.cli.compare import cmd_compare
-
-        return cmd_compare(args, signals)
-    return {"demo": cmd_demo, "train": cmd_train, "evaluate": cmd_evaluate, "generate": cmd_generate,
-            "plot": cmd_plot}[args.command](args, signals)
-
-
 # ---------------------------------------------------------------------------------- train
 def _stamp(path: Path):
     try:

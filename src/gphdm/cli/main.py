@@ -165,6 +165,15 @@ def _debug_option(p, top: bool):
                         "i.e. its 1-minute load average is at least its number of cores)")
 
 
+def _dispatch(command: str):
+    """The function that runs a subcommand (one table; each module holds its command)."""
+    from gphdm.cli import commands
+    from gphdm.cli.compare import cmd_compare
+
+    return {"demo": commands.cmd_demo, "train": commands.cmd_train, "evaluate": commands.cmd_evaluate,
+            "generate": commands.cmd_generate, "plot": commands.cmd_plot, "compare": cmd_compare}[command]
+
+
 def build_parser() -> argparse.ArgumentParser:
     from gphdm.cli.commands import DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS
 
@@ -424,7 +433,7 @@ def main(argv=None) -> int:
             warnings.showwarning = _showwarning
             # the training loop converts loss terms with float(); torch warns about it on every step
             warnings.filterwarnings("ignore", message="Converting a tensor with requires_grad=True")
-            return int(commands.run(args, SIGNALS) or 0)
+            return int(_dispatch(args.command)(args, SIGNALS) or 0)
     except Interrupted as exc:
         return exc.status
     except KeyboardInterrupt:

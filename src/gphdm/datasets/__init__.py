@@ -14,7 +14,8 @@ Note: the attribute ``gphdm.datasets.hand_grasps`` is the function; its module i
 from gphdm.datasets.dataset import Dataset, ShortTrajectoryWarning
 from gphdm.datasets.fetch import fetch_grasp_poses
 from gphdm.datasets.hand_grasps import hand_grasps
-from gphdm.datasets.io import load, resolve_source, save
+from gphdm.datasets.io import load, save
+from gphdm.datasets.sources import resolve_source
 from gphdm.datasets.poses import from_grasp_poses, static_poses
 
 __all__ = ["Dataset", "ShortTrajectoryWarning", "hand_grasps", "from_grasp_poses", "static_poses", "load",

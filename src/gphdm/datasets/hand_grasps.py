@@ -215,9 +215,15 @@ def check_seed(seed) -> int:
     return int(seed)
 
 
+def hand_grasp_taxonomy() -> Taxonomy:
+    """The hand-grasp tree of Stival et al. (2019) used in the paper (Sec. V), root ``'root'``: the
+    project's own edge table :data:`HAND_GRASP_EDGES`."""
+    return Taxonomy(HAND_GRASP_EDGES, source="hand-grasp taxonomy")
+
+
 def hand_grasps(seed: int = 0, reverse: bool = False, per_grasp: int = 2) -> Dataset:
     """The built-in dataset (docs/math.md Sec. 7, paper Sec. V): ``per_grasp`` reach-to-grasp motions for each
-    of the 19 grasp types with data (all leaves of :meth:`Taxonomy.hand_grasps` but ``TS``), 30 to 40
+    of the 19 grasp types with data (all leaves of :func:`hand_grasp_taxonomy` but ``TS``), 30 to 40
     samples each (about 1,300 points for ``per_grasp=2``), 24 joints of the KIT/MMM hand, radians.
 
     Every motion starts at the taxonomy root (the resting pose) and ends at its grasp's leaf. The data
@@ -226,7 +232,7 @@ def hand_grasps(seed: int = 0, reverse: bool = False, per_grasp: int = 2) -> Dat
     """
     seed, per_grasp = check_seed(seed), check_count(per_grasp, "per_grasp")
     rng = np.random.default_rng(seed)
-    taxonomy = Taxonomy.hand_grasps()
+    taxonomy = hand_grasp_taxonomy()
     grasps = [leaf for leaf in taxonomy.leaves if leaf not in _NO_DATA]
     poses = leaf_poses(taxonomy, grasps, rng)
     ends = [leaf for leaf in grasps for _ in range(per_grasp)]

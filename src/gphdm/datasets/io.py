@@ -74,31 +74,6 @@ def save(dataset: Dataset, path: str | Path) -> Path:
     return path
 
 
-def resolve_source(spec) -> Dataset:
-    """The CLI's ``--data SOURCE`` (the public surface in README.md): ``"builtin"`` -> :func:`hand_grasps`,
-    ``"poses:NPZ,CSV"`` -> :func:`from_grasp_poses`, ``"poses"`` -> the same on the files of
-    :func:`gphdm.datasets.fetch_grasp_poses` (downloaded once), otherwise :func:`load` of a folder or ``.npz``."""
-    from gphdm.datasets.hand_grasps import hand_grasps  # lazy: poses imports this module
-    from gphdm.datasets.poses import from_grasp_poses
-
-    text = str(spec).strip()
-    if text == "builtin":
-        return hand_grasps()
-    if text == "poses":
-        from gphdm.datasets.fetch import fetch_grasp_poses
-
-        return from_grasp_poses(*fetch_grasp_poses())
-    if text.startswith("poses:"):
-        parts = [p.strip() for p in text[len("poses:"):].split(",")]
-        if len(parts) != 2 or not all(parts):
-            raise GPHDMError(f"data source {text!r}: expected poses:NPZ,CSV (a pose .npz and a taxonomy .csv)")
-        return from_grasp_poses(*parts)
-    if not text or not Path(text).exists():
-        raise GPHDMError(f"data source {text!r}: not 'builtin', not 'poses:NPZ,CSV' and no such dataset "
-                         "folder or .npz file")
-    return load(text)
-
-
 # ---------------------------------------------------------------------- folder
 def _load_folder(folder: Path) -> Dataset:
     if not any(folder.iterdir()):

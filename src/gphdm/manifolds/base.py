@@ -205,14 +205,3 @@ class Manifold(abc.ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.dim})"
-
-
-def make_manifold(geometry: str, dim: int) -> Manifold:
-    """``"hyperbolic"`` -> :class:`Lorentz`, ``"euclidean"`` -> :class:`Euclidean`."""
-    from gphdm.manifolds.euclidean import Euclidean
-    from gphdm.manifolds.lorentz import Lorentz
-
-    table = {"hyperbolic": Lorentz, "lorentz": Lorentz, "euclidean": Euclidean}
-    if geometry not in table:
-        raise GPHDMError(f"geometry must be 'hyperbolic' or 'euclidean', got {geometry!r}")
-    return table[geometry](dim)

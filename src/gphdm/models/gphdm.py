@@ -324,16 +324,6 @@ class GPHDM(nn.Module):
         """The negated objective, to minimize."""
         return -self.objective_terms()["objective"]
 
-    # -- training ----------------------------------------------------------------------------------
-    def fit(self, dataset=None, max_iterations: int | None = None, seed: int = 0, **kwargs) -> "GPHDM":
-        """MAP training to convergence (L-BFGS); ``model.fit_info`` says how it ended.
-
-        See :func:`gphdm.training.fit` for the stopping rule and every option.
-        """
-        from gphdm.training import fit
-
-        return fit(self, dataset, max_iterations=max_iterations, seed=seed, **kwargs)
-
     # -- prediction --------------------------------------------------------------------------------
     def invalidate(self) -> None:
         """Forget cached factorizations (call after changing parameters by hand)."""
@@ -404,19 +394,6 @@ class GPHDM(nn.Module):
         with ctx:
             return dynamics_conditional(self.kernel_x, self.noise_x, cache["X_in"], cache["dyn_L"],
                                         cache["dyn_alpha"], x)
-
-    # -- generation --------------------------------------------------------------------------------
-    def class_point(self, node: str) -> torch.Tensor:
-        """The mean latent point (Frechet mean) of the anchored points of a taxonomy class."""
-        from gphdm.generation.endpoints import class_point
-
-        return class_point(self, node)
-
-    def generate(self, method: str, start, goal=None, steps: int = 50, **kwargs):
-        """A new motion: method in {"mean", "conditional", "pullback", "geodesic"} (paper Sec. IV)."""
-        from gphdm.generation import generate
-
-        return generate(self, method, start, goal=goal, steps=steps, **kwargs)
 
     # -- files -----------------------------------------------------------------------------------------
     def save(self, path) -> None:

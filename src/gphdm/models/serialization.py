@@ -102,16 +102,15 @@ def _read(path, kinds) -> dict:
     return payload
 
 
-def _build(payload, path):
+def _build(payload, path, cls):
     from gphdm.datasets import Dataset
-    from gphdm.models.gphdm import GPHDM
     from gphdm.taxonomy import Taxonomy
 
     meta = payload["meta"]
     version = payload["version"]
     try:
         cfg = meta["config"]
-        model = GPHDM(**cfg)
+        model = cls(**cfg)
         taxonomy = Taxonomy.from_edges([tuple(e) for e in meta["taxonomy_edges"]], source=str(path))
         data = payload["data"]
         lengths = [int(t) for t in meta["lengths"]]
@@ -151,13 +150,14 @@ def _build(payload, path):
     return model
 
 
-def load(path):
-    """Load a model saved by :meth:`GPHDM.save` (or a training checkpoint)."""
+def load(path, cls):
+    """Load a model saved by :meth:`GPHDM.save` (or a training checkpoint) as an instance of ``cls``
+    (this module converts files and payloads and imports no model class)."""
     payload = _read(path, (FORMAT, CHECKPOINT))
-    return _build(payload, path)
+    return _build(payload, path, cls)
 
 
-def read_payload(path, kinds=(CHECKPOINT,)):
+def read_payload(path, cls, kinds=(CHECKPOINT,)):
     """(model, payload) of a model or checkpoint file (the payload's extra entries for the caller)."""
     payload = _read(path, kinds)
-    return _build(payload, path), payload
+    return _build(payload, path, cls), payload

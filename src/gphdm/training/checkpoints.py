@@ -19,7 +19,7 @@ def save_checkpoint(model, path, optimizer_state: dict, record: dict) -> Path:
 
 def load_checkpoint(model, path):
     """Restore ``model`` in place from a checkpoint; returns (optimizer state, training record)."""
-    loaded, payload = read_payload(path)
+    loaded, payload = read_payload(path, type(model))
     if "optimizer" not in payload or "fit_record" not in payload:
         raise ModelFileError(f"{path} is a checkpoint of an older gphdm (no L-BFGS state): start a new fit")
     if loaded.config != model.config:
