@@ -22,6 +22,7 @@ SMOKE_ARGS = {
     "training": ["--quick", "--repeats", "1"],
     "predecessor": ["--quick", "--iterations", "3"],
     "scaling": ["--quick", "--sizes", "40", "80", "--dims", "2", "--repeats", "1"],
+    "concurrency": ["--quick", "--iterations", "2"],
 }
 
 

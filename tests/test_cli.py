@@ -195,12 +195,12 @@ def test_bad_input_messages_say_what_and_where(tmp_path, tiny_model, capsys):
 
 
 def test_unexpected_error_is_one_line_status_1(monkeypatch, tiny_model, capsys):
-    from gphdm.cli import commands
+    from gphdm.cli import evaluate
 
     def boom(args, signals):
         raise RuntimeError("kaboom\nsecond line")
 
-    monkeypatch.setattr(commands, "cmd_evaluate", boom)
+    monkeypatch.setattr(evaluate, "cmd_evaluate", boom)
     code, _, err = run_main(["evaluate", str(tiny_model)], capsys)
     assert code == 1
     assert "kaboom second line" in one_error_line(err)
@@ -277,12 +277,12 @@ def test_train_then_evaluate_in_process(small_data, tmp_path, capsys):
 
 
 def test_keyboard_interrupt_in_process_is_130(monkeypatch, tiny_model, capsys):
-    from gphdm.cli import commands
+    from gphdm.cli import evaluate
 
     def interrupted(args, signals):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(commands, "cmd_evaluate", interrupted)
+    monkeypatch.setattr(evaluate, "cmd_evaluate", interrupted)
     code, _, err = run_main(["evaluate", str(tiny_model)], capsys)
     assert code == 130 and "interrupted" in err and "Traceback" not in err
 

@@ -206,7 +206,7 @@ def test_save_is_atomic(trained, tmp_path, monkeypatch):
 def test_nonfinite_trial_steps_are_halved_and_recorded(small, monkeypatch):
     """A non-finite objective at a trial point of the line search halves the step, is counted in the
     training record, and the CLI's report says so in one line."""
-    from gphdm.cli.commands import training_report
+    from gphdm.cli.context import training_report
 
     calls = {"n": 0}
     original = gphdm.GPHDM.objective_terms
@@ -230,7 +230,7 @@ def test_nonfinite_trial_steps_are_halved_and_recorded(small, monkeypatch):
 
 def test_jitter_during_training_is_recorded(small, monkeypatch):
     """A kernel matrix whose factorization needs jitter shows up in fit_info and in the CLI's report."""
-    from gphdm.cli.commands import training_report
+    from gphdm.cli.context import training_report
     from gphdm.models import gp
 
     real = torch.linalg.cholesky_ex

@@ -21,7 +21,7 @@ from scipy.sparse.csgraph import connected_components, shortest_path
 
 from gphdm.errors import GPHDMError
 
-__all__ = ["Taxonomy"]
+__all__ = ["Taxonomy", "depth_first_order"]
 
 _COLUMN_SETS = (("parent", "child"), ("id1", "id2"))
 
@@ -202,6 +202,16 @@ class Taxonomy:
     def __repr__(self) -> str:
         return (f"Taxonomy({len(self._nodes)} nodes, {len(self.leaves)} leaves, root={self._root!r}, "
                 f"max_distance={self.max_distance:g})")
+
+
+def depth_first_order(taxonomy) -> list[str]:
+    """The nodes in depth-first order from the root (siblings stay next to each other)."""
+    out, stack = [], [taxonomy.root]
+    while stack:
+        n = stack.pop()
+        out.append(n)
+        stack.extend(reversed(taxonomy.children(n)))
+    return out
 
 
 # ---------------------------------------------------------------------- validation helpers

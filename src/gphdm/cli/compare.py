@@ -16,7 +16,8 @@ from __future__ import annotations
 import math
 import time
 
-from gphdm.cli.commands import Log, atomic_write_text, fit_model, fmt_pm, output_folder, say, write_json
+from gphdm.cli import context
+from gphdm.cli.context import Log, atomic_write_text, fit_model, fmt_pm, output_folder, say, write_json
 
 #: The paper's order within a dimension block.
 MODELS = (("GPLVM", "euclidean", False), ("GPDM", "euclidean", True),
@@ -77,10 +78,8 @@ def cmd_compare(args, signals) -> int:
     out = output_folder(args.out)
     dims = list(dict.fromkeys(args.latent_dims))
     dataset = resolve_source(args.data)
-    from gphdm.cli import commands
-
-    if commands.THREADS_NOTE:
-        log(f"note: {commands.THREADS_NOTE}")
+    if context.THREADS_NOTE:
+        log(f"note: {context.THREADS_NOTE}")
     log(f"data {dataset.name}: {len(dataset)} trajectories, {dataset.n_points} samples of {dataset.dim} joints; "
         f"{4 * len(dims)} models, each to convergence (at most {args.iterations} iterations), seed {args.seed}"
         + (", back-constrained" if args.back_constraints else ""))

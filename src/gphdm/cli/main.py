@@ -9,311 +9,22 @@ returns 1 (``--debug`` prints its traceback instead); Ctrl-C (SIGINT) returns 13
 
 from __future__ import annotations
 
-import argparse
-import math
 import signal
 import sys
 import traceback
 import warnings
 
-from gphdm import __version__
-from gphdm.cli.commands import Interrupted
+from gphdm.cli.context import Interrupted
+from gphdm.cli.parser import PROG, UsageError, build_parser  # noqa: F401  (build_parser: for tests)
 from gphdm.errors import GPHDMError
-
-PROG = "gphdm"
-METHODS = ("mean", "conditional", "pullback", "geodesic")
-
-
-class UsageError(GPHDMError):
-    """A bad command line (argparse's complaint, reworded as one line)."""
-
-
-class _Formatter(argparse.RawDescriptionHelpFormatter):
-    """Wrap description paragraphs to the terminal, but keep indented lines (tables) as they are."""
-
-    def _fill_text(self, text, width, indent):
-        import textwrap
-
-        out = []
-        for block in text.split("\n\n"):
-            lines = block.split("\n")
-            if any(line.startswith(" ") for line in lines):
-                kept, para = [], []
-                for line in lines:
-                    if line.startswith(" "):
-                        if para:
-                            kept.append(textwrap.fill(" ".join(para), width, initial_indent=indent,
-                                                      subsequent_indent=indent))
-                            para = []
-                        kept.append(indent + line)
-                    else:
-                        para.append(line)
-                if para:
-                    kept.append(textwrap.fill(" ".join(para), width, initial_indent=indent, subsequent_indent=indent))
-                out.append("\n".join(kept))
-            else:
-                out.append(textwrap.fill(" ".join(lines), width, initial_indent=indent, subsequent_indent=indent))
-        return "\n\n".join(out)
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse, but errors raise :class:`UsageError` instead of printing usage and exiting."""
-
-    def error(self, message):  # noqa: D401 (argparse API)
-        prog = self.prog.split(" ", 1)[1] if " " in self.prog else ""
-        where = f"{prog}: " if prog else ""
-        raise UsageError(f"{where}{message} (see '{self.prog} --help')")
-
-
-# ---------------------------------------------------------------------------------- argument types
-def _int(text: str, low: int, what: str, why: str = "") -> int:
-    """An integer >= ``low``; errors say it must be ``what`` (plus ``why`` when it is out of range)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
-    if v < low:
-        raise argparse.ArgumentTypeError(f"must be {what}{why}, got {text!r}")
-    return v
-
-
-def positive_int(text: str) -> int:
-    return _int(text, 1, "a positive integer")
-
-
-def nonnegative_int(text: str) -> int:
-    return _int(text, 0, "a non-negative integer")
-
-
-def steps_int(text: str) -> int:
-    return _int(text, 2, "an integer >= 2", " (a path has a start and a goal)")
-
-
-def _float(text: str, what: str, allow_zero: bool) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a {what} number, got {text!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise argparse.ArgumentTypeError(f"must be a {what} finite number, got {text!r}")
-    return v
-
-
-def positive_float(text: str) -> float:
-    return _float(text, "positive", allow_zero=False)
-
-
-def nonnegative_float(text: str) -> float:
-    return _float(text, "non-negative", allow_zero=True)
-
-
-def weight_or_balanced(text: str):
-    if text.strip().lower() == "balanced":
-        return "balanced"
-    return nonnegative_float(text)
-
-
-def radius(text: str):
-    """A positive number, or 'none' (kept as the string: None means 'not given' to train --resume)."""
-    if text.strip().lower() in ("none", "off"):
-        return "none"
-    return positive_float(text)
-
-
-# ---------------------------------------------------------------------------------- parser
-_EPILOG = """\
-SOURCE (--data) is 'builtin' (the built-in reach-to-grasp motions: 19 grasp types x 2 motions,
-1,346 samples of the 24 hand joints), 'poses:NPZ,CSV' (motions generated towards recorded grasp poses,
-NPZ, with the taxonomy edges CSV), or a dataset folder (taxonomy.csv, labels.csv, one CSV per
-trajectory) or .npz bundle. Wrong input: one line 'gphdm: error: ...' on stderr and exit status 2.
-"""
-
-
-def _model_options(p, fresh_defaults: bool):
-    """Options that define a model (train: defaults None so that --resume can tell what was given)."""
-    g = p.add_argument_group("model")
-    d = (lambda v: v) if fresh_defaults else (lambda v: None)
-    g.add_argument("--geometry", choices=("hyperbolic", "euclidean"), default=d("hyperbolic"),
-                   help="latent geometry: hyperbolic (Lorentz model, GPHLVM/GPHDM) or euclidean (GPLVM/GPDM); "
-                        "default hyperbolic")
-    g.add_argument("--latent-dim", type=positive_int, default=d(2), metavar="D",
-                   help="latent dimension D (hyperbolic points have D+1 Lorentz coordinates); default 2")
-    g.add_argument("--no-dynamics", action="store_true", default=d(False) if fresh_defaults else None,
-                   help="no dynamics prior: a GPLVM/GPHLVM with an i.i.d. latent prior (default: dynamics on, "
-                        "GPDM/GPHDM)")
-    g.add_argument("--back-constraints", action="store_true", default=d(False) if fresh_defaults else None,
-                   help="back-constrained latents: x = Exp_mu0(kernel map of the data); optimizes the map's "
-                        "weights instead of the points (default off)")
-    g.add_argument("--stress-weight", type=nonnegative_float, default=None, metavar="W",
-                   help="beta3, weight of the taxonomy stress loss (default 60 x number of samples)")
-    g.add_argument("--graph-radius", type=radius, default=d(5.0), metavar="R",
-                   help="rescale the taxonomy's graph distances so that the largest equals R; 'none' keeps "
-                        "them (default 5)")
-    g.add_argument("--likelihood-weight", type=nonnegative_float, default=d(1.0), metavar="B1",
-                   help="beta1, weight of the GP likelihood (default 1)")
-    g.add_argument("--dynamics-weight", type=weight_or_balanced, default=d("balanced"), metavar="B2",
-                   help="beta2, weight of the latent prior / dynamics prior: 'balanced' (the default) is Dy/D "
-                        "(joint columns over latent dimensions) with dynamics and 1 without; 1 is the paper's "
-                        "literal weight")
-
-
-def _debug_option(p, top: bool):
-    p.add_argument("--debug", action="store_true", default=False if top else argparse.SUPPRESS,
-                   help="show the full traceback of an error")
-    p.add_argument("--threads", type=positive_int, default=None if top else argparse.SUPPRESS, metavar="T",
-                   help="CPU threads for torch (default: one per core, or 1 when the machine is already busy, "
-                        "i.e. its 1-minute load average is at least its number of cores)")
-
 
 def _dispatch(command: str):
     """The function that runs a subcommand (one table; each module holds its command)."""
-    from gphdm.cli import commands
-    from gphdm.cli.compare import cmd_compare
+    from gphdm.cli import compare, demo, evaluate, generate, plot, train
 
-    return {"demo": commands.cmd_demo, "train": commands.cmd_train, "evaluate": commands.cmd_evaluate,
-            "generate": commands.cmd_generate, "plot": commands.cmd_plot, "compare": cmd_compare}[command]
-
-
-def build_parser() -> argparse.ArgumentParser:
-    from gphdm.cli.commands import DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS
-
-    parser = _Parser(
-        prog=PROG, formatter_class=_Formatter, epilog=_EPILOG,
-        description="Gaussian Process Hyperbolic Dynamical Models: taxonomy-aware motion embedding and "
-                    "generation (train, evaluate, generate, plot, compare, or run the whole demo).")
-    parser.add_argument("--version", action="version", version=f"gphdm {__version__}")
-    _debug_option(parser, top=True)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-    fmt = _Formatter
-
-    # demo ----------------------------------------------------------------------------------------
-    p = sub.add_parser(
-        "demo", formatter_class=fmt, help="the whole job on the built-in data: train, evaluate, generate, plot, report",
-        description="Train a 2-D hyperbolic GPHDM on the built-in hand-grasp motions, evaluate it (stress, MSJ, "
-                    "MSE), generate motions by mean prediction, conditional optimization, a pullback-metric "
-                    "geodesic and the plain hyperbolic geodesic, and write into DIR: model.pt, metrics.json, "
-                    "latent.png/.pdf, path_<method>.png and joint_<method>.png per method, motion_<method>.csv, "
-                    "filmstrip.png (hand poses along the pullback and hyperbolic geodesics), distance_error.png "
-                    "and a self-contained report.html.",
-        epilog="One line per stage with the elapsed time goes to stderr (and a progress bar while training "
-               "when stderr is a terminal).")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed; files in it are "
-                                                                 "overwritten)")
-    p.add_argument("--quick", action="store_true",
-                   help=f"a small budget for a first look (one motion per grasp, {DEMO_QUICK_ITERATIONS} iterations; "
-                        "well under 2 minutes)")
-    p.add_argument("--iterations", type=positive_int, default=None, metavar="N",
-                   help=f"cap on training iterations; training stops earlier when converged (default "
-                        f"{DEFAULT_MAX_ITERATIONS}, or {DEMO_QUICK_ITERATIONS} with --quick)")
-    p.add_argument("--seed", type=nonnegative_int, default=0, metavar="S",
-                   help="seed of the built-in data and of the initialization (default 0)")
-    p.add_argument("--start", default="La", metavar="CLASS",
-                   help="grasp class the generated motions start from (default La, lateral)")
-    p.add_argument("--goal", default="St", metavar="CLASS", help="grasp class they go to (default St, stick)")
-    p.add_argument("--steps", type=steps_int, default=40, metavar="M",
-                   help="points per generated motion (default 40)")
-    p.add_argument("--dynamics-weight", type=weight_or_balanced, default="balanced", metavar="B2",
-                   help="beta2, weight of the dynamics prior against the likelihood of the 24 joints: 'balanced' "
-                        "(the default) is Dy/D = 12, which keeps the latent trajectories smooth; 1 is the model "
-                        "class's plain default")
-    p.add_argument("--generation-iterations", type=positive_int, default=None, metavar="K",
-                   help="optimizer steps of the conditional and pullback methods (default: the methods' own, "
-                        "200 and 300; with --quick 80 and 100)")
-    _debug_option(p, top=False)
-
-    # train ---------------------------------------------------------------------------------------
-    p = sub.add_parser(
-        "train", formatter_class=fmt, help="train a model and save it",
-        description="Train a GPLVM, GPDM, GPHLVM or GPHDM (by --geometry and --no-dynamics) on SOURCE and "
-                    "write it to MODEL.\n\nCheckpoints: the training state (parameters, optimizer, iteration) "
-                    "goes to MODEL.ckpt every --checkpoint-every iterations, at the end, and on Ctrl-C "
-                    "(SIGINT) or SIGTERM, after which train prints where and exits with status 130 (SIGINT) "
-                    "or 143 (SIGTERM). '--resume' continues from MODEL.ckpt to --iterations in total and "
-                    "ends with the same parameters as an uninterrupted run with the same seed.",
-        epilog=_EPILOG)
-    p.add_argument("--data", default=None, metavar="SOURCE", help="training data (default builtin; see below)")
-    p.add_argument("--out", required=True, metavar="MODEL", help="model file to write (.pt)")
-    _model_options(p, fresh_defaults=False)
-    t = p.add_argument_group("training")
-    t.add_argument("--iterations", type=positive_int, default=DEFAULT_MAX_ITERATIONS, metavar="N",
-                   help=f"cap on the L-BFGS iterations; training stops earlier when converged (default "
-                        f"{DEFAULT_MAX_ITERATIONS}); with --resume, the total including those already done")
-    t.add_argument("--seed", type=nonnegative_int, default=0, metavar="S",
-                   help="seed of the initialization (default 0)")
-    t.add_argument("--checkpoint-every", type=nonnegative_int, default=50, metavar="K",
-                   help="write MODEL.ckpt every K iterations (default 50; 0: only at the end and on interrupt)")
-    t.add_argument("--resume", action="store_true",
-                   help="continue from MODEL.ckpt (its data and model options; options given here must agree)")
-    _debug_option(p, top=False)
-
-    # evaluate ------------------------------------------------------------------------------------
-    p = sub.add_parser(
-        "evaluate", formatter_class=fmt, help="print a model's stress, MSJ and MSE",
-        description="Print the paper's Table I metrics of a trained model: stress of the anchored points against "
-                    "the taxonomy distances, mean squared jerk (MSJ) of the latent trajectories and mean squared "
-                    "error (MSE) of the decoded training trajectories, each as mean, std and count.")
-    p.add_argument("model", metavar="MODEL", help="a model file written by 'gphdm train' (or a checkpoint)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    _debug_option(p, top=False)
-
-    # generate ------------------------------------------------------------------------------------
-    p = sub.add_parser(
-        "generate", formatter_class=fmt, help="generate a motion between two classes",
-        description="Generate a latent path with one of four methods and decode it into joint angles:\n"
-                    "  mean         mean prediction of the dynamics prior from START (a GOAL only stops it early)\n"
-                    "  conditional  conditional optimization from START to GOAL under the GP and dynamics\n"
-                    "  pullback     geodesic of the decoder's expected pullback metric from START to GOAL\n"
-                    "  geodesic     the plain hyperbolic (or straight Euclidean) geodesic from START to GOAL\n\n"
-                    "START and GOAL are taxonomy classes with training data (their anchored points' mean\n"
-                    "latent), or latent points as comma-separated coordinates: D Poincare-ball coordinates\n"
-                    "(hyperbolic) or D coordinates (euclidean), or D+1 Lorentz coordinates. The file holds the decoded joint angles (.csv: a header of joint names and a row per "
-                    "point; .npz: latent, mean, var, joint_names).")
-    p.add_argument("model", metavar="MODEL", help="a trained model file")
-    p.add_argument("--method", required=True, choices=METHODS, help="generation method (see above)")
-    p.add_argument("--start", required=True, metavar="CLASS", help="start class (or latent point)")
-    p.add_argument("--goal", default=None, metavar="CLASS",
-                   help="goal class (or latent point); needed by conditional, pullback and geodesic")
-    p.add_argument("--steps", type=steps_int, default=50, metavar="M", help="points of the motion (default 50)")
-    p.add_argument("--out", required=True, metavar="FILE", help="output file, .csv or .npz")
-    _debug_option(p, top=False)
-
-    # plot ----------------------------------------------------------------------------------------
-    p = sub.add_parser(
-        "plot", formatter_class=fmt, help="plot a model's latent space or distance errors",
-        description="Draw a trained model: 'latent' (the default) shows its latent trajectories colored by "
-                    "grasp class (Poincare disk/ball for hyperbolic models); 'distance-error' shows, per pair "
-                    "of classes, |mean latent distance - taxonomy graph distance| of their anchored points.")
-    p.add_argument("model", metavar="MODEL", help="a trained model file")
-    p.add_argument("--out", required=True, metavar="FILE", help="output image, .png or .pdf")
-    p.add_argument("--kind", choices=("latent", "distance-error"), default="latent",
-                   help="what to draw (default latent)")
-    _debug_option(p, top=False)
-
-    # compare -------------------------------------------------------------------------------------
-    p = sub.add_parser(
-        "compare", formatter_class=fmt, help="the paper's Table I: 8 models on one dataset",
-        description="Train GPLVM, GPDM, GPHLVM and GPHDM for each latent dimension on the same data with the "
-                    "same budget and seed, and write into DIR: table.md (mean +- std of stress, MSJ x100 and "
-                    "MSE x100, the best value of each block in bold), table.json (every number), models.png/.pdf "
-                    "(the latent spaces side by side, the paper's Fig. 4) and the models "
-                    "(<model>_d<D>.pt).", epilog=_EPILOG)
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
-    p.add_argument("--data", default="builtin", metavar="SOURCE", help="data (default builtin; see below)")
-    p.add_argument("--latent-dims", type=positive_int, nargs="+", default=[2, 3], metavar="D",
-                   help="latent dimensions (default 2 3)")
-    p.add_argument("--iterations", type=positive_int, default=DEFAULT_MAX_ITERATIONS, metavar="N",
-                   help=f"cap on the training iterations of every model, each trained to convergence (default "
-                        f"{DEFAULT_MAX_ITERATIONS})")
-    p.add_argument("--seed", type=nonnegative_int, default=0, metavar="S", help="seed (default 0)")
-    p.add_argument("--back-constraints", action="store_true",
-                   help="back-constrained models, as in the paper's Table I (default off)")
-    p.add_argument("--dynamics-weight", type=weight_or_balanced, default="balanced", metavar="B2",
-                   help="beta2: 'balanced' (the default) weights the dynamics prior of GPDM and GPHDM by Dy/D "
-                        "(joints over latent dimensions) and the latent prior of GPLVM and GPHLVM by 1; a number "
-                        "applies to all eight models")
-    _debug_option(p, top=False)
-    return parser
+    module = {"demo": demo, "train": train, "evaluate": evaluate, "generate": generate, "plot": plot,
+              "compare": compare}[command]
+    return getattr(module, f"cmd_{command}")  # looked up now, so that a patched cmd_<name> is the one run
 
 
 # ---------------------------------------------------------------------------------- signals
@@ -412,12 +123,12 @@ def main(argv=None) -> int:
         _error(exc)
         return 2
     debug = bool(getattr(args, "debug", False))
-    from gphdm.cli import commands
+    from gphdm.cli import context
 
-    commands.THREADS_NOTE = ""
+    context.THREADS_NOTE = ""
     threads = getattr(args, "threads", None)
     if threads is None:
-        threads, commands.THREADS_NOTE = _auto_threads()
+        threads, context.THREADS_NOTE = _auto_threads()
     old_threads = None
     if threads:
         import torch

@@ -10,11 +10,12 @@ from __future__ import annotations
 import base64
 import datetime as _dt
 import html
+import math
 from pathlib import Path
 
 from gphdm._files import atomic_write_text
 
-__all__ = ["Report", "data_uri"]
+__all__ = ["Report", "data_uri", "demo_report"]
 
 _CSS = """
 body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; max-width: 60em;
@@ -124,3 +125,139 @@ def _inline(text) -> str:
     if len(parts) % 2 == 0:  # unbalanced backtick: keep it literal
         out = [_esc(str(text))]
     return "".join(out)
+
+
+_PAPER_GPHDM_L2 = {"stress": "0.10 ± 0.26", "msj": "0.03 ± 0.02", "mse": "2.03 ± 4.40"}
+
+
+def demo_report(out, model, dataset, metrics, info, summaries, failures, args, joint_name, off, iterations):
+    """Write ``out/report.html`` of ``gphdm demo``: what was trained, the metrics next to the paper's, the
+    figures in ``out`` with what each shows, the generated motions (``summaries`` per method, ``failures``
+    with why) and the command that reproduces the run."""
+    from gphdm.cli.context import METHOD_TITLES, fmt_pm
+
+    rep = Report("gphdm demo: a taxonomy-aware hyperbolic latent space of hand grasps",
+                 subtitle=f"gphdm {__import__('gphdm').__version__} · {model.name} on {dataset.name}, "
+                          f"{iterations} iterations, seed {args.seed}{' (--quick)' if args.quick else ''}")
+    rep.paragraph(
+        f"A 2-dimensional GPHDM (Gaussian process hyperbolic dynamical model) was trained by MAP with Riemannian "
+        f"Adam on the built-in reach-to-grasp motions: {len(dataset)} motions of {len(set(dataset.end_nodes))} grasp "
+        f"types of the Stival et al. hand-grasp taxonomy, {dataset.n_points} samples of the {dataset.dim} wrist and "
+        f"finger joints. Every motion starts at the resting pose (the taxonomy root) and ends at its grasp; the "
+        f"stress loss pulls these anchored start and end points to the taxonomy's graph distances, the hyperbolic "
+        f"dynamics prior makes each latent trajectory a smooth curve, and the GP likelihood maps the latent points "
+        f"back to joint angles. The dynamics prior is weighted by beta2 = {info['dynamics_weight']:g}"
+        + (" (Dy/D, the 'balanced' weighting: the likelihood of 24 joint columns would otherwise outweigh the "
+           "prior of 2 latent columns and the trajectories would become jagged)" if args.dynamics_weight == "balanced"
+           else "") +
+        f". Training took {info['train_s']:.0f} s; the whole demo {info['total_s']:.0f} s. "
+        f"Files: `model.pt` (load with `gphdm.load`), `metrics.json`, one `motion_<method>.csv` per generated "
+        f"motion (a row per point, a column per joint, radians).")
+    rep.heading("Metrics", "metrics")
+    rep.paragraph(
+        "The paper's Table I measures: stress is the mean squared difference between the latent distance and the "
+        "(rescaled) taxonomy distance over all pairs of anchored points (lower: the latent space keeps the tree); "
+        "MSJ is the mean squared jerk of the latent trajectories, from second differences of the geodesic step "
+        "lengths (lower: smoother trajectories); MSE is the reconstruction error of the decoded training "
+        "trajectories in squared radians (lower: better fit). The paper's GPHDM on its recorded KIT data is shown "
+        "for scale only: the built-in data are synthetic and differ from it.")
+    rows = []
+    for key, label, scale in (("stress", "stress", 1.0), ("msj", "MSJ (×100)", 100.0), ("mse", "MSE (×100)", 100.0)):
+        rows.append([label, fmt_pm(metrics[key], scale, 3), str(metrics[key].get("n", "")), _PAPER_GPHDM_L2[key]])
+    rep.table(["metric", "mean ± std", "n", "paper, GPHDM on L² (real data)"], rows)
+
+    rep.heading("Latent space", "latent")
+    rep.figure(out / "latent.png", "The learned latent space in the Poincaré disk.",
+               "Each line is one training motion, drawn from its start (small circle, the resting pose near the "
+               "origin) to its grasp (large circle), colored by grasp class. The stress term arranges the grasps "
+               "like the taxonomy: classes under the same internal node lie next to each other, and the tree's "
+               "branches fan out towards the rim of the disk, where hyperbolic space has room for exponentially "
+               "many leaves. The dynamics prior keeps each trajectory a smooth curve from the center outwards.",
+               pdf=out / "latent.pdf", anchor="fig-latent")
+    mean_off = sum(off) / max(1, len(off))
+    rep.figure(out / "distance_error.png", "Latent distance versus taxonomy distance, per pair of classes.",
+               f"Entry (a, b) is |mean latent distance − graph distance| over the anchored points of classes a and "
+               f"b (graph distances rescaled so that the largest is {model.config['graph_radius']}); classes are in "
+               f"depth-first taxonomy order, so siblings are adjacent. Dark means the latent geometry reproduces the "
+               f"tree; the diagonal shows the spread of a class's own points. Mean off-diagonal error "
+               f"{mean_off:.3f}, largest {max(off) if off else 0:.3f}.", anchor="fig-distance-error")
+
+    rep.heading("Generated motions", "motions")
+    rep.paragraph(
+        f"Four latent paths, each decoded by the GP into a joint trajectory with its predictive variance. Three of "
+        f"them go from the {args.start} grasp to the {args.goal} grasp (two classes far apart in the taxonomy, as "
+        f"in the paper's Fig. 3), each endpoint being the mean latent point of that class's anchored points; the "
+        f"mean prediction cannot aim, so it starts in the middle of a training motion towards {args.goal}. The joint "
+        f"plots show {joint_name}, the joint that differs most between the two grasps, with the mean ± 2σ band and "
+        f"the training motions of both classes ({args.start} reversed, so that all curves run from {args.start} to "
+        f"{args.goal}). 'Start/goal error' is the RMS difference (rad) between the decoded first/last pose and the "
+        f"class's mean training pose.")
+    rows = []
+    fin = lambda v, f: f.format(v) if v is not None and math.isfinite(v) else "–"  # noqa: E731
+    for m in ("mean", "conditional", "pullback", "geodesic"):
+        if m in summaries:
+            s = summaries[m]
+            rows.append([METHOD_TITLES[m], str(s["points"]), fin(s["latent_length"], "{:.3f}"),
+                         fin(100 * s["latent_msj"], "{:.4f}"), fin(s["energy"], "{:.4g}"),
+                         fin(s["std_mean"], "{:.4f}"), fin(s["std_max"], "{:.4f}"), fin(s["start_rms"], "{:.3f}"),
+                         fin(s["goal_rms"], "{:.3f}"), fin(s["seconds"], "{:.1f}")])
+        else:
+            rows.append([METHOD_TITLES[m], "failed"] + ["–"] * 8)
+    rep.table(["method", "points", "latent length", "latent MSJ ×100", "pullback energy", "mean σ", "max σ",
+               "start error", "goal error", "time [s]"], rows)
+    rep.paragraph("'Pullback energy' is the discrete curve energy under the decoder's expected pullback metric "
+                  "(what the pullback geodesic minimizes; computed for it and the plain geodesic); σ is the "
+                  "predictive standard deviation of the decoded joints along the path.", cls="note")
+    for m, why in failures.items():
+        rep.paragraph(f"{METHOD_TITLES[m].capitalize()} failed: {why}", cls="note")
+    texts = {
+        "mean": ("Mean prediction (Eq. (24), Sec. IV-A): from the start point, each next point maximizes "
+                 "the dynamics prior's wrapped conditional density. It follows the learned flow of the training "
+                 "motions outwards and slows down where they end; it cannot aim at a goal (the goal only stops it "
+                 "once it comes close)."),
+        "conditional": ("Conditional optimization (Eq. (25), Sec. IV-A): the free points between the "
+                        "fixed start and goal maximize the joint density of the decoded poses and the dynamics "
+                        "prior, starting from the geodesic. The dynamics prior is directional (the training motions "
+                        "all run outwards from rest), so a path between two grasps may be pulled towards the "
+                        "training flow or away from the data."),
+        "pullback": ("Pullback-metric geodesic (Eqs. (29)-(30), Sec. IV-B): the shortest "
+                     "path under the expected metric of the decoder, which makes travel through regions without "
+                     "data expensive (the decoder's variance term). It bends to stay on the data support, so its "
+                     "decoded motion has low uncertainty and poses like the training grasps."),
+        "geodesic": ("The plain hyperbolic geodesic: the shortest path in the Poincaré disk, blind to the data. It "
+                     "cuts across the training trajectories and through empty regions, where the decoded poses "
+                     "revert towards the data mean with a wide uncertainty band (the paper's Fig. 3)."),
+    }
+    for m in ("mean", "conditional", "pullback", "geodesic"):
+        if m not in summaries:
+            continue
+        s = summaries[m]
+        rep.figure(out / f"path_{m}.png", f"{METHOD_TITLES[m].capitalize()}: latent path.",
+                   texts[m] + f" Latent length {s['latent_length']:.3f}, mean predictive σ {s['std_mean']:.4f}.",
+                   anchor=f"fig-path-{m}")
+        rep.figure(out / f"joint_{m}.png", f"{METHOD_TITLES[m].capitalize()}: decoded {joint_name}.",
+                   f"The decoded {joint_name} over normalized time: generated mean (black) with ±2σ band (gray) next to "
+                   f"the training motions. A narrow band that stays between the training curves means the path "
+                   f"stayed where the model has data. Trajectory file: motion_{m}.csv.", anchor=f"fig-joint-{m}")
+    if (out / "filmstrip.png").exists() and any(m in summaries for m in ("pullback", "geodesic")):
+        rep.figure(out / "filmstrip.png", f"Hand poses along the motion from {args.start} to {args.goal}.",
+                   "Seven evenly spaced poses of the decoded motions, drawn on a schematic KIT/MMM hand (wrist and "
+                   "five fingers); the top row is the pullback geodesic, the bottom row the plain hyperbolic "
+                   "geodesic. The pullback motion should pass through plausible poses from the start grasp to the "
+                   "goal grasp; the hyperbolic geodesic's middle frames show the poses of the data-free region it "
+                   "crosses.", anchor="fig-filmstrip")
+    rep.heading("Reproduce", "reproduce")
+    cmd = f"gphdm demo --out {out}" + (" --quick" if args.quick else "")
+    for opt, value, default in (("--iterations", args.iterations, None), ("--seed", args.seed, 0),
+                                ("--start", args.start, "La"), ("--goal", args.goal, "St"), ("--steps", args.steps, 40),
+                                ("--dynamics-weight", args.dynamics_weight, "balanced"),
+                                ("--generation-iterations", args.generation_iterations, None)):
+        if value != default:
+            cmd += f" {opt} {value}"
+    text = f"`{cmd}`."
+    if not args.quick and args.seed == 0:
+        text += (f" The same model alone: `gphdm train --data builtin --out model.pt --iterations {iterations} "
+                 f"--dynamics-weight {info['dynamics_weight']:g}`, then `gphdm generate model.pt --method pullback "
+                 f"--start {args.start} --goal {args.goal} --out m.csv`.")
+    rep.paragraph(text)
+    rep.write(out / "report.html")

@@ -37,7 +37,7 @@ from gphdm.datasets.dataset import Dataset
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import Taxonomy, read_csv_rows
 
-__all__ = ["load", "save", "resolve_source", "read_npz", "require_keys", "string_array", "float_matrix"]
+__all__ = ["load", "save", "read_npz", "require_keys", "string_array", "float_matrix"]
 
 TAXONOMY_FILE = "taxonomy.csv"
 LABELS_FILE = "labels.csv"

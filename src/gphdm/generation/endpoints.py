@@ -5,8 +5,9 @@ from __future__ import annotations
 import torch
 
 from gphdm.errors import GPHDMError
+from gphdm.taxonomy import depth_first_order
 
-__all__ = ["class_point", "class_points", "resolve_point", "point_label", "frechet_mean"]
+__all__ = ["class_point", "class_points", "resolve_point", "point_label", "frechet_mean", "classes_with_data"]
 
 
 def frechet_mean(manifold, P: torch.Tensor, iterations: int = 100, tol: float = 1e-12) -> torch.Tensor:
@@ -83,3 +84,9 @@ def point_label(spec) -> str:
     if spec is None:
         return ""
     return spec if isinstance(spec, str) else "point"
+
+
+def classes_with_data(model) -> list[str]:
+    """Taxonomy classes that anchor training points, in taxonomy (depth-first) order."""
+    have = set(model.start_nodes) | set(model.end_nodes)
+    return [n for n in depth_first_order(model.dataset.taxonomy) if n in have]

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 try:  # numba is a dependency; without it (or off the CPU) the torch path is used
     import numba

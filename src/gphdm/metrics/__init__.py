@@ -1,5 +1,7 @@
 """The paper's Table I metrics (docs/math.md Sec. 6): stress, mean squared jerk (MSJ) and reconstruction MSE."""
 
 from gphdm.metrics.core import evaluate, mean_squared_jerk, reconstruction_errors, stress_values
+from gphdm.metrics.summaries import class_distance_matrices, class_pose, motion_summary
 
-__all__ = ["evaluate", "mean_squared_jerk", "reconstruction_errors", "stress_values"]
+__all__ = ["evaluate", "mean_squared_jerk", "reconstruction_errors", "stress_values", "class_distance_matrices",
+           "class_pose", "motion_summary"]

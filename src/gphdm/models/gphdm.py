@@ -18,7 +18,6 @@ wrapped-Gaussian prior N_H(x_n; mu0, I) of every point.
 from __future__ import annotations
 
 import math
-from typing import Sequence
 
 import numpy as np
 import torch

@@ -35,6 +35,12 @@ from gphdm.errors import GPHDMError, NumericalError
 from gphdm.models.gp import record_jitter
 from gphdm.training.lbfgs import LBFGS
 
+#: Below this many samples fit() uses one thread unless told otherwise: the factorizations are too small
+#: to gain from a second thread, and idle threads waiting for a busy core cost several times the work
+#: (94-point GPHLVM: 9.8 ms per iteration with one thread, 13.0 ms with two on a quiet machine, 51 ms
+#: with two beside one other busy process).
+SMALL_PROBLEM = 500
+
 #: The one default cap on iterations, for fit() and every command of the CLI.
 DEFAULT_MAX_ITERATIONS = 1000
 #: Convergence tolerances (see the module docstring). The GP latent-variable objectives are badly
@@ -106,7 +112,8 @@ def make_closure(model):
 
 def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *, iterations: int | None = None,
         ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, progress: bool | None = None,
-        checkpoint_path=None, checkpoint_every: int | None = None, resume: bool = False, callback=None):
+        checkpoint_path=None, checkpoint_every: int | None = None, resume: bool = False, callback=None,
+        threads: int | None = None):
     """Fit ``model`` to ``dataset`` by maximizing its MAP objective until convergence.
 
     Parameters
@@ -120,6 +127,8 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     checkpoint_path, checkpoint_every : write a checkpoint every K iterations (atomic) and at the end
     resume : continue from ``checkpoint_path``
     callback : called as callback(iteration, record) after every iteration
+    threads : torch threads during the fit (restored after); None: one below ``SMALL_PROBLEM`` samples,
+        else torch's current setting. ``fit_info["threads"]`` records it.
     """
     from gphdm.training.checkpoints import load_checkpoint, save_checkpoint
 
@@ -136,7 +145,7 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     torch.manual_seed(int(seed))
     optimizer = LBFGS(history=HISTORY)
     record = {"converged": False, "iterations": 0, "stop_reason": "", "seconds": 0.0, "evaluations": 0,
-              "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0}
+              "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0, "threads": 0}
     if resume:
         if checkpoint_path is None:
             raise GPHDMError("resume=True needs a checkpoint_path")
@@ -153,6 +162,23 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
         if getattr(model, "optimizer_state", None) is not None:
             optimizer.load_state_dict(model.optimizer_state)
         record.update({k: v for k, v in (model.fit_info or {}).items() if k in record})
+    before_threads = torch.get_num_threads()
+    if threads is None:
+        threads = 1 if model.n_points < SMALL_PROBLEM else before_threads
+    threads = _check_count(threads, "threads")
+    record["threads"] = threads
+    try:
+        if threads != before_threads:
+            torch.set_num_threads(threads)
+        return _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint_path, checkpoint_every,
+                    callback, save_checkpoint)
+    finally:
+        if torch.get_num_threads() != before_threads:
+            torch.set_num_threads(before_threads)
+
+
+def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint_path, checkpoint_every, callback,
+         save_checkpoint):
     closure = make_closure(model)
     started = time.perf_counter()
     seconds_before = float(record["seconds"])

@@ -1,0 +1,32 @@
+"""``gphdm plot``: a figure of a saved model, its latent space or its latent-versus-taxonomy distance error."""
+
+from __future__ import annotations
+
+from gphdm.cli.context import load_model, model_label, output_file
+
+
+def latent_figure(model, title=None):
+    from gphdm.plotting import plot_latent
+
+    return plot_latent(model.latents, model.geometry, model.end_nodes, start_nodes=model.start_nodes,
+                       title=title if title is not None else f"{model.name}, {model.geometry} D={model.latent_dim}")
+
+
+def distance_error_figure(model, title=None):
+    from gphdm.metrics import class_distance_matrices
+    from gphdm.plotting import plot_distance_error
+
+    A, B, classes = class_distance_matrices(model)
+    return plot_distance_error(A, B, classes, title=title if title is not None else
+                               f"{model.name}: class-mean latent vs taxonomy distance")
+
+
+def cmd_plot(args, signals) -> int:
+    from gphdm.plotting import save_figure
+
+    out = output_file(args.out, (".png", ".pdf"))
+    model = load_model(args.model)
+    fig = latent_figure(model) if args.kind == "latent" else distance_error_figure(model)
+    save_figure(fig, out)
+    print(f"wrote {out} ({args.kind} of {model_label(model)})")
+    return 0
