@@ -523,3 +523,20 @@ def test_conditional_stays_nearer_the_data(reversed_gphdms, generated, dim):
               for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items()]
     print(f"\n{dim}-D mean distance to the nearest training latent (pair, geodesic, conditional):", report)
     assert all(c < g for _, _, g, c in report), report
+
+
+def test_motion_info_says_how_it_was_made_and_round_trips(tmp_path):
+    """Every motion carries method, iterations, converged and stop reason, in the object and in its files;
+    a method stopped by its iteration cap says converged=False."""
+    from gphdm.generation.motion import Motion
+
+    model = tiny_model("hyperbolic", 2)
+    mo = model.generate("pullback", "La", "St", steps=8, iterations=2)
+    assert mo.info["method"] == "pullback" and mo.info["iterations"] == 2
+    assert mo.info["converged"] is False and "iterations 2 reached" in mo.info["stop_reason"]
+    assert mo.stopped_early
+    for name in ("m.csv", "m.npz"):
+        mo.save(tmp_path / name)
+        assert Motion.load(tmp_path / name).info == mo.info
+    geo = model.generate("geodesic", "La", "St", steps=5)
+    assert geo.info["converged"] is True and not geo.stopped_early

@@ -34,6 +34,10 @@ def cmd_generate(args, signals) -> int:
     motion = model.generate(args.method, start, goal=goal, steps=args.steps)
     motion.save(out)
     s = motion_summary(model, motion)
+    if motion.stopped_early:
+        log(f"warning: {args.method} stopped early: {motion.info_line()}")
+    elif args.method == "mean":
+        log(f"note: {motion.info.get('stop_reason')}")
     if model.prediction_jitter:
         log(f"note: the model's kernel matrices needed Cholesky jitter {model.prediction_jitter:.2g} for prediction")
     log("done")

@@ -72,12 +72,17 @@ def _check_kwargs(func, method: str, kwargs: dict, reserved=("model", "start", "
                          f"it accepts {', '.join(allowed) or 'none'}")
 
 
-def decode(model, latent: torch.Tensor, method: str, start_label: str, goal_label: str, energy=None) -> Motion:
+def decode(model, latent: torch.Tensor, method: str, start_label: str, goal_label: str, energy=None,
+           info: dict | None = None) -> Motion:
     """A :class:`Motion` for a latent path, decoded through ``model.predict``."""
     mean, var = model.predict(latent)
     return Motion(latent=latent.detach().cpu(), mean=mean.cpu(), var=var.cpu(),
                   joint_names=list(model.dataset.joint_names), method=method, start=start_label,
-                  goal=goal_label, energy=energy)
+                  goal=goal_label, energy=energy, info=info or {})
+
+
+#: What every motion's ``info`` holds (more keys per method).
+INFO_KEYS = ("method", "iterations", "converged", "stop_reason", "returned_start")
 
 
 def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) -> Motion:
@@ -106,17 +111,18 @@ def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) ->
         from gphdm.generation.mean_prediction import mean_prediction
 
         _check_kwargs(mean_prediction, method, kwargs)
-        latent = mean_prediction(model, x0, steps=steps, goal=x1, **kwargs)
+        latent, info = mean_prediction(model, x0, steps=steps, goal=x1, return_info=True, **kwargs)
     elif method == "conditional":
         from gphdm.generation.conditional import conditional_path
 
         _check_kwargs(conditional_path, method, kwargs)
-        latent = conditional_path(model, x0, x1, steps=steps, **kwargs)
+        latent, info = conditional_path(model, x0, x1, steps=steps, return_info=True, **kwargs)
     elif method == "pullback":
         from gphdm.generation.pullback import curve_energy, pullback_geodesic
 
         _check_kwargs(pullback_geodesic, method, kwargs)
-        latent = pullback_geodesic(model, x0, x1, steps=steps, **kwargs)
+        latent, info = pullback_geodesic(model, x0, x1, steps=steps, return_info=True, **kwargs)
+        info.pop("history", None)
         with torch.no_grad():
             energy = float(curve_energy(model, latent))
     else:
@@ -124,8 +130,11 @@ def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) ->
 
         _check_kwargs(geodesic_path, method, kwargs)
         latent = geodesic_path(model, x0, x1, steps=steps)
+        info = {"iterations": 0, "converged": True, "stop_reason": "closed form"}
         with torch.no_grad():
             from gphdm.generation.pullback import curve_energy
 
             energy = float(curve_energy(model, latent))
-    return decode(model, latent, method, *labels, energy=energy)
+    info = {"method": method, "returned_start": False, **info}
+    info = {k: (float(v) if isinstance(v, torch.Tensor) else v) for k, v in info.items()}
+    return decode(model, latent, method, *labels, energy=energy, info=info)

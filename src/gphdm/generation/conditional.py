@@ -160,7 +160,10 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     free_idx = torch.nonzero(free)[:, 0]
     if free_idx.numel() == 0 or iterations == 0:
         value, parts = conditional_objective(model, X0, parts=True)
-        return (X0, {"objective": float(value.detach()), "iterations": 0, **parts}) if return_info else X0
+        info = {"objective": float(value.detach()), "iterations": 0, "converged": free_idx.numel() == 0,
+                "returned_start": True, "stop_reason": "no free points" if free_idx.numel() == 0 else
+                "iterations=0: the starting path", **parts}
+        return (X0, info) if return_info else X0
     geo = model.manifold.geoopt_manifold()
     param = geoopt.ManifoldParameter(X0[free_idx].clone(), manifold=geo)
     opt = geoopt.optim.RiemannianAdam([param], lr=float(lr))
@@ -171,18 +174,28 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
 
     best_val, best = -math.inf, X0[free_idx].clone()
     mark, mark_it, it = -math.inf, 0, 0
+    best_it, stop, converged = 0, "", False
     for it in range(iterations + 1):
         X = assemble(param)
         f = conditional_objective(model, X)
         val = float(f.detach())
         if math.isfinite(val) and val > best_val:
             best_val, best = val, param.detach().clone()
+            best_it = it
         if not math.isfinite(mark) or best_val > mark + rtol * abs(mark):
             mark, mark_it = best_val, it
-        if it == iterations or not math.isfinite(val) or (rtol > 0 and it - mark_it >= patience):
+        if not math.isfinite(val):
+            stop = f"non-finite objective at iteration {it}; returned the best path seen (iteration {best_it})"
+            break
+        if rtol > 0 and it - mark_it >= patience:
+            stop, converged = f"converged: less than {rtol:g} relative improvement in {patience} iterations", True
+            break
+        if it == iterations:
+            stop = f"iterations {iterations} reached before convergence"
             break
         (g,) = torch.autograd.grad(-f, [param])
         if not torch.isfinite(g).all():
+            stop = f"non-finite gradient at iteration {it}; returned the best path seen (iteration {best_it})"
             break
         param.grad = g
         opt.step()
@@ -190,5 +203,6 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     X = assemble(best).detach()
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
-        return X, {"objective": float(value.detach()), "iterations": it, **parts}
+        return X, {"objective": float(value.detach()), "iterations": it, "converged": converged,
+                   "stop_reason": stop, "returned_start": best_it == 0, **parts}
     return X

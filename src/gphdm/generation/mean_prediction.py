@@ -60,7 +60,8 @@ def _next_point(model, x: torch.Tensor, iterations: int, lr_scale: float):
 
 
 def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int = 30, lr: float = 0.05,
-                    tol: float = 1e-6, goal: torch.Tensor | None = None, goal_tol: float | None = None) -> torch.Tensor:
+                    tol: float = 1e-6, goal: torch.Tensor | None = None, goal_tol: float | None = None,
+                    return_info: bool = False) -> torch.Tensor:
     """A latent path [<= steps, A] from ``start`` by recursive mean prediction.
 
     ``iterations``: Riemannian Adam steps per point (learning rate ``lr`` times the size of the
@@ -81,13 +82,20 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
         steps_train = model.posterior_cache()["steps"]
         goal_tol = float(steps_train.norm(dim=-1).median())
     path = [start.detach().clone()]
+    stop = f"{int(steps)} points"
     for _ in range(int(steps) - 1):
         x = path[-1]
         nxt = _next_point(model, x, iterations, float(lr))
         step = float(M.pointwise_dist(x, nxt))
         path.append(nxt)
         if step < tol:
+            stop = f"the dynamics came to rest after {len(path)} points (step {step:.2g} < tol {tol:g})"
             break
         if goal is not None and float(M.pointwise_dist(nxt, goal)) <= goal_tol:
+            stop = f"reached the goal's neighbourhood after {len(path)} points"
             break
-    return torch.stack(path)
+    out = torch.stack(path)
+    if return_info:
+        return out, {"iterations": int(iterations) * (len(path) - 1), "converged": True, "stop_reason": stop,
+                     "points": len(path)}
+    return out

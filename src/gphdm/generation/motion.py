@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +69,7 @@ class Motion:
     start: str = ""
     goal: str = ""
     energy: float | None = None
+    info: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.latent = _as_tensor(self.latent, "latent", 2)
@@ -86,6 +88,24 @@ class Motion:
         self.goal = "" if self.goal is None else str(self.goal)
         if self.energy is not None:
             self.energy = float(self.energy)
+        self.info = dict(self.info or {})
+
+    @property
+    def stopped_early(self) -> bool:
+        """True when the method's optimizer did not converge or returned its starting path."""
+        return bool(self.info) and (self.info.get("converged") is False or bool(self.info.get("returned_start")))
+
+    def info_line(self) -> str:
+        """How the motion was made, in one line (written in the CSV header)."""
+        i = self.info
+        if not i:
+            return ""
+        parts = [f"iterations={i.get('iterations')}", f"converged={i.get('converged')}"]
+        if i.get("returned_start"):
+            parts.append("returned its starting path")
+        if i.get("stop_reason"):
+            parts.append(f"stop={i['stop_reason']}")
+        return "; ".join(parts)
 
     def __len__(self) -> int:
         return int(self.latent.shape[0])
@@ -109,6 +129,8 @@ class Motion:
         buf = io.StringIO()
         energy = "" if self.energy is None else repr(self.energy)
         buf.write(f"# gphdm motion: method={self.method}; start={self.start}; goal={self.goal}; energy={energy}\n")
+        if self.info:
+            buf.write(f"# info: {json.dumps(self.info, sort_keys=True)}\n")
         w = csv.writer(buf, lineterminator="\n")
         A = self.latent.shape[1]
         w.writerow(["step", *self.joint_names, "variance", *[f"x{i}" for i in range(A)]])
@@ -124,7 +146,8 @@ class Motion:
         np.savez(buf, latent=self.latent.numpy(), mean=self.mean.numpy(), var=self.var.numpy(),
                  joint_names=np.asarray(self.joint_names, dtype=np.str_), method=np.asarray(self.method, dtype=np.str_),
                  start=np.asarray(self.start, dtype=np.str_), goal=np.asarray(self.goal, dtype=np.str_),
-                 energy=np.asarray(math.nan if self.energy is None else self.energy, dtype=np.float64))
+                 energy=np.asarray(math.nan if self.energy is None else self.energy, dtype=np.float64),
+                 info=np.asarray(json.dumps(self.info, sort_keys=True), dtype=np.str_))
         atomic_write_bytes(path, buf.getvalue())
         return path
 
@@ -151,10 +174,11 @@ class Motion:
         energy = float(data["energy"][()]) if "energy" in data else math.nan
         names = [str(n) for n in data["joint_names"].tolist()] if "joint_names" in data else []
         try:
+            info = json.loads(text("info")) if text("info") else {}
             return cls(latent=data["latent"], mean=data["mean"], var=data["var"], joint_names=names,
                        method=text("method"), start=text("start"), goal=text("goal"),
-                       energy=None if math.isnan(energy) else energy)
-        except (TypeError, ValueError) as exc:
+                       energy=None if math.isnan(energy) else energy, info=info)
+        except (TypeError, ValueError) as exc:  # JSONDecodeError is a ValueError
             raise GPHDMError(f"{path}: {exc}") from None
 
     @classmethod
@@ -165,8 +189,14 @@ class Motion:
         except UnicodeDecodeError:
             raise GPHDMError(f"{path}: not a UTF-8 text file") from None
         body = []
+        info = {}
         for line in lines:
-            if line.startswith("#") and not body:
+            if line.startswith("# info:") and not body:
+                try:
+                    info = json.loads(line[len("# info:"):])
+                except ValueError:
+                    raise GPHDMError(f"{path}: the '# info:' header line is not valid JSON") from None
+            elif line.startswith("#") and not body:
                 text = line[1:].split(":", 1)[-1]
                 for part in text.split(";"):
                     if "=" in part:
@@ -198,4 +228,4 @@ class Motion:
         energy = labels.get("energy", "")
         return cls(latent=arr[:, iv + 1:], mean=arr[:, 1:iv], var=arr[:, iv], joint_names=joints,
                    method=labels.get("method", ""), start=labels.get("start", ""), goal=labels.get("goal", ""),
-                   energy=float(energy) if energy else None)
+                   energy=float(energy) if energy else None, info=info)

@@ -210,7 +210,8 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
         raise GPHDMError(f"patience must be a positive integer, got {patience!r}")
     if steps == 2 or iterations == 0:
         info = {"energy": float(curve_energy(model, path0, coeffs).detach()), "spline": 0.0, "lam": lam,
-                "iterations": 0, "history": []}
+                "iterations": 0, "history": [], "converged": steps == 2, "returned_start": True,
+                "stop_reason": "no free points" if steps == 2 else "iterations=0: the starting geodesic"}
         return (path0, info) if return_info else path0
 
     geo = M.geoopt_manifold()
@@ -227,6 +228,7 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
     best = (math.inf, path0[1:-1].clone(), 0.0, 0.0)
     history = []
     mark, mark_it = math.inf, 0  # best value at the last significant improvement, and when
+    best_it, stop, converged = 0, "", False
     for it in range(iterations + 1):
         with torch.no_grad():
             if coeffs is not None:
@@ -238,12 +240,21 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
         history.append(value)
         if math.isfinite(value) and value < best[0]:
             best = (value, inner.detach().clone(), float(E.detach()), float(S.detach()))
+            best_it = it
         if best[0] < mark - rtol * abs(mark) or not math.isfinite(mark):
             mark, mark_it = best[0], it
-        if it == iterations or not math.isfinite(value) or (rtol > 0 and it - mark_it >= patience):
+        if not math.isfinite(value):
+            stop = f"non-finite objective at iteration {it}; returned the best path seen (iteration {best_it})"
+            break
+        if rtol > 0 and it - mark_it >= patience:
+            stop, converged = f"converged: less than {rtol:g} relative improvement in {patience} iterations", True
+            break
+        if it == iterations:
+            stop = f"iterations {iterations} reached before convergence"
             break
         (g,) = torch.autograd.grad(total, [inner])
         if not torch.isfinite(g).all():
+            stop = f"non-finite gradient at iteration {it}; returned the best path seen (iteration {best_it})"
             break
         inner.grad = g
         opt.step()
@@ -251,5 +262,6 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
     path = torch.cat([a, best[1], b]).detach()
     if return_info:
         return path, {"energy": best[2], "spline": best[3], "lam": lam, "iterations": len(history) - 1,
-                      "history": history}
+                      "history": history, "converged": converged, "stop_reason": stop,
+                      "returned_start": best_it == 0}
     return path
