@@ -532,3 +532,63 @@ def test_generate_refuses_the_same_start_and_goal(tiny_model, tmp_path, capsys):
     code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "La", "--goal", "La",
                              "--out", str(tmp_path / "g.csv")], capsys)
     assert code == 2 and "same" in one_error_line(err)
+
+
+def test_a_motion_files_latent_row_is_accepted_as_start(tiny_model, tmp_path, capsys):
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "La", "--goal", "St",
+                             "--steps", "5", "--out", str(tmp_path / "g.csv")], capsys)
+    assert code == 0, err
+    lines = (tmp_path / "g.csv").read_text().splitlines()
+    header = next(line for line in lines if line.startswith("step,")).split(",")
+    row = next(line for line in lines if line.startswith("2,")).split(",")
+    lorentz = ",".join(row[header.index("x0"):])
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", lorentz, "--goal", "St",
+                             "--steps", "5", "--out", str(tmp_path / "h.csv")], capsys)
+    assert code == 0, err
+    from gphdm.generation.motion import Motion
+
+    start = Motion.load(tmp_path / "h.csv").start
+    assert start.startswith("point(")
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", start, "--goal", "St",
+                             "--steps", "5", "--out", str(tmp_path / "i.csv")], capsys)
+    assert code == 0, err
+    # two numbers are Poincare coordinates; outside the unit disk the message says what to give instead
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "5.0,3.0",
+                             "--goal", "St", "--out", str(tmp_path / "j.csv")], capsys)
+    assert code == 2 and "give all 3" in one_error_line(err)
+
+
+def test_one_colour_per_class_across_the_demo_figures(tiny_model):
+    """The latent plot, the path plot and the joint plot give a class the same colour (read from the figures)."""
+    import matplotlib.colors as mcolors
+
+    from gphdm.cli.plot import label_colors, latent_figure, model_colors
+    from gphdm.plotting import plot_joint, plot_path
+
+    model = gphdm.load(tiny_model)
+    palette = model_colors(model)
+    cls = model.end_nodes[0]
+    want = mcolors.to_rgb(palette[cls])
+
+    def colours_of(fig, label):
+        out = set()
+        legends = list(fig.legends) + [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]
+        for ax in fig.axes:
+            for line in ax.get_lines():
+                if line.get_label() == label:
+                    out.add(mcolors.to_rgb(line.get_color()))
+        for leg in legends:
+            for text, handle in zip(leg.get_texts(), leg.legend_handles):
+                if text.get_text() == label and hasattr(handle, "get_color"):
+                    out.add(mcolors.to_rgb(handle.get_color()))
+        return out
+
+    lat = latent_figure(model)
+    path = plot_path(model.latents, model.geometry, model.end_nodes, [model.latents[0]], start_nodes=model.start_nodes,
+                     colors=palette)
+    labels = [f"{cls} (reversed)"]
+    joint = plot_joint(model.latents[0][:, :1].repeat(1, 24), None, 0, model.dataset.joint_names,
+                       references=[model.dataset.trajectories[0]], labels=labels, colors=label_colors(labels, palette))
+    assert colours_of(joint, labels[0]) == {want}
+    seen_lat, seen_path = colours_of(lat, cls), colours_of(path, cls)
+    assert seen_lat <= {want} and seen_path <= {want} and (seen_lat | seen_path), (seen_lat, seen_path)

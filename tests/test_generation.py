@@ -237,9 +237,12 @@ def test_all_methods_on_all_models(geometry, dynamics):
         assert torch.allclose(mo.latent[0], a, atol=1e-12)
         if method != "mean":
             assert torch.allclose(mo.latent[-1], b, atol=1e-12)
-    # a latent point works as an end point too, and its label is "point"
+    # a latent point works as an end point too, and its label keeps its coordinates, readable back
+    from gphdm.cli.context import parse_endpoint
+
     mo = model.generate("geodesic", a, b, steps=4)
-    assert mo.start == "point" and mo.goal == "point"
+    assert mo.start.startswith("point(") and mo.goal.startswith("point(")
+    assert torch.equal(parse_endpoint(model, mo.start, "--start"), a)
 
 
 def test_conditional_keeps_via_points():

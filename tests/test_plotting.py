@@ -289,3 +289,19 @@ def test_class_colors_stable_and_distinct():
 def test_import_does_not_load_pyplot():
     code = "import sys, gphdm.plotting; assert 'matplotlib.pyplot' not in sys.modules, 'pyplot loaded'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_distance_error_colour_scale_is_the_titles_off_diagonal_range():
+    import numpy as np
+
+    from gphdm.plotting import plot_distance_error
+
+    A = np.array([[0.5, 1.0, 2.0], [1.0, 0.0, 1.5], [2.0, 1.5, 0.0]])
+    B = np.array([[0.0, 1.2, 2.0], [1.2, 0.0, 1.0], [2.0, 1.0, 0.0]])
+    fig = plot_distance_error(A, B, ["a", "b", "c"])
+    im = fig.axes[0].images[0]
+    assert im.get_clim()[1] == pytest.approx(0.5)
+    assert "max 0.500" in fig.axes[0].get_title()
+    A[0, 0] = 3.0
+    fig = plot_distance_error(A, B, ["a", "b", "c"])
+    assert fig.axes[0].images[0].get_clim()[1] == pytest.approx(0.5) and "max 0.500" in fig.axes[0].get_title()

@@ -13,7 +13,18 @@ Subpackages, one job each:
 - :mod:`gphdm.plotting`, :mod:`gphdm.cli`: figures and the ``gphdm`` command.
 """
 
-from gphdm.errors import GPHDMError, ModelFileError, NumericalError
+import os as _os
+import sys as _sys
+
+# Idle OpenMP threads sleep instead of spinning (set before torch starts its thread pool, unless the user
+# chose a policy). Measured on 2 cores (benchmarks/concurrency.py, 2-D GPHDM on the built-in data, 30
+# iterations, 2 threads): two fits at once took 4.6x the time of the two back to back with spinning
+# threads and 0.71x with sleeping ones; one fit alone 18.2 s and 17.1 s. Without effect once torch has
+# been imported before gphdm.
+if "torch" not in _sys.modules:
+    _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from gphdm.errors import GPHDMError, ModelFileError, NumericalError  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -183,8 +183,12 @@ def training_report(model) -> list[str]:
     if not info:
         return ["no training record in this model (written by an older gphdm)"]
     head = "converged" if info.get("converged") else "NOT converged"
+    import os
+
+    threads = f", {info['threads']} thread(s), OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY', 'unset')}" \
+        if info.get("threads") else ""
     lines = [f"{head} after {info.get('iterations')} iterations ({info.get('evaluations')} evaluations, "
-             f"{info.get('seconds', 0.0):.1f} s), objective {info.get('final_objective', float('nan')):.6g}: "
+             f"{info.get('seconds', 0.0):.1f} s{threads}), objective {info.get('final_objective', float('nan')):.6g}: "
              f"{info.get('stop_reason')}"]
     if info.get("rollbacks"):
         lines.append(f"note: the line search failed {info['rollbacks']} time(s); the optimizer discarded its curvature "
@@ -211,7 +215,8 @@ def fmt_pm(summary: dict, scale: float = 1.0, digits: int = 2) -> str:
 
 
 def model_label(model) -> str:
-    sym = "H" if model.geometry == "hyperbolic" else "R"
+    """``GPHDM L^2``: the paper's notation for the latent space (L^D Lorentz, R^D Euclidean), as in compare."""
+    sym = "L" if model.geometry == "hyperbolic" else "R"
     return f"{model.name} {sym}^{model.latent_dim}"
 
 
@@ -227,6 +232,8 @@ def parse_endpoint(model, text, option: str):
     classes = classes_with_data(model)
     if text in classes:
         return text
+    if text.startswith("point(") and text.endswith(")"):  # as a motion file records a latent end point
+        text = text[len("point("):-1]
     try:
         values = [float(v) for v in text.split(",")] if ("," in text or _is_number(text)) else None
     except ValueError:
@@ -238,7 +245,9 @@ def parse_endpoint(model, text, option: str):
             raise GPHDMError(f"{option} {text!r}: non-finite coordinates")
         if model.geometry == "hyperbolic" and len(values) == D:
             if float(t.norm()) >= 1.0:
-                raise GPHDMError(f"{option} {text!r}: a Poincare-ball point must have norm < 1, got {float(t.norm()):.4g}")
+                raise GPHDMError(f"{option} {text!r}: {D} numbers are read as Poincare-ball coordinates, which need "
+                                 f"norm < 1 (got {float(t.norm()):.4g}); the x0..x{D} columns of a motion file are "
+                                 f"Lorentz coordinates: give all {D + 1}")
             return model.manifold.from_poincare(t)
         if model.geometry == "hyperbolic" and len(values) == D + 1:
             return model.check_latent_points(t, option)

@@ -8,7 +8,7 @@ import time
 from gphdm.cli import context
 from gphdm.cli.context import (DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS, METHOD_TITLES, Log, fit_model, fmt_pm,
                                output_folder, write_json)
-from gphdm.cli.plot import distance_error_figure, latent_figure
+from gphdm.cli.plot import distance_error_figure, label_colors, latent_figure, model_colors
 from gphdm.errors import GPHDMError
 
 
@@ -152,9 +152,11 @@ def cmd_demo(args, signals) -> int:
             title = f"{METHOD_TITLES[method].capitalize()}: {args.start} → {args.goal}"
             refs = refs_start + refs_goal
             labels = [f"{args.start} (reversed)"] * len(refs_start) + [f"{args.goal}"] * len(refs_goal)
+        palette = model_colors(model)
         save_figure(plot_path(lat, model.geometry, model.end_nodes, [motion.latent], path_labels=[METHOD_TITLES[method]],
-                              title=title, start_nodes=model.start_nodes), out / f"path_{method}.png")
+                              title=title, start_nodes=model.start_nodes, colors=palette), out / f"path_{method}.png")
         save_figure(plot_joint(motion.mean, motion.var, joint, names, references=refs, labels=labels,
+                               colors=label_colors(labels, palette),
                                title=f"{METHOD_TITLES[method]}: {names[joint]}"), out / f"joint_{method}.png")
         log(f"{METHOD_TITLES[method]}: {s['points']} points in {dt:.1f} s, latent length {s['latent_length']:.3f}, "
             f"predictive std mean {s['std_mean']:.4f}; wrote motion_{method}.csv, path_{method}.png, joint_{method}.png")

@@ -5,11 +5,25 @@ from __future__ import annotations
 from gphdm.cli.context import load_model, model_label, output_file
 
 
+def model_colors(model) -> dict:
+    """One colour per class of the model (all its classes with data), the same in every figure of it."""
+    from gphdm.generation.endpoints import classes_with_data
+    from gphdm.plotting import class_colors
+
+    return class_colors(classes_with_data(model))
+
+
+def label_colors(labels, palette: dict) -> dict:
+    """Colours of reference labels such as ``"La (reversed)"``: their class's colour."""
+    return {lab: palette[lab.split(" ")[0]] for lab in labels if lab.split(" ")[0] in palette}
+
+
 def latent_figure(model, title=None):
     from gphdm.plotting import plot_latent
 
     return plot_latent(model.latents, model.geometry, model.end_nodes, start_nodes=model.start_nodes,
-                       title=title if title is not None else f"{model.name}, {model.geometry} D={model.latent_dim}")
+                       title=title if title is not None else f"{model.name}, {model.geometry} D={model.latent_dim}",
+                       colors=model_colors(model))
 
 
 def distance_error_figure(model, title=None):

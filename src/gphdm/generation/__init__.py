@@ -105,7 +105,7 @@ def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) ->
     model._require_fitted()
     x0 = resolve_point(model, start, "start")
     x1 = None if goal is None else resolve_point(model, goal, "goal")
-    labels = (point_label(start), point_label(goal))
+    labels = (point_label(start, x0), point_label(goal, x1))
     energy = None
     if method == "mean":
         from gphdm.generation.mean_prediction import mean_prediction

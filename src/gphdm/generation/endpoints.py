@@ -79,11 +79,16 @@ def resolve_point(model, spec, name: str = "point") -> torch.Tensor:
     return model.check_latent_points(x, name).detach()
 
 
-def point_label(spec) -> str:
-    """The label a motion file records for an end point: the class name, or "point"."""
+def point_label(spec, point=None) -> str:
+    """The label a motion file records for an end point: the class name, or ``point(x0,...,xD)`` with the
+    latent point's coordinates (Lorentz for hyperbolic models), which ``--start``/``--goal`` accept back."""
     if spec is None:
         return ""
-    return spec if isinstance(spec, str) else "point"
+    if isinstance(spec, str):
+        return spec
+    x = point if point is not None else spec
+    values = x.detach().reshape(-1).tolist() if hasattr(x, "detach") else list(x)
+    return "point(" + ",".join(repr(float(v)) for v in values) + ")"
 
 
 def classes_with_data(model) -> list[str]:

@@ -59,6 +59,10 @@ def _next_point(model, x: torch.Tensor, iterations: int, lr_scale: float):
     return M.project_point(best)
 
 
+#: A rollout has come to rest when a step is shorter than this fraction of the median training step.
+REST_FRACTION = 0.02
+
+
 def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int = 30, lr: float = 0.05,
                     tol: float = 1e-6, goal: torch.Tensor | None = None, goal_tol: float | None = None,
                     return_info: bool = False) -> torch.Tensor:
@@ -66,7 +70,8 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
 
     ``iterations``: Riemannian Adam steps per point (learning rate ``lr`` times the size of the
     predicted step). Generation stops after ``steps`` points, or after the first step shorter than
-    ``tol`` (the dynamics reached a fixed point). An optional ``goal`` is not enforced (mean prediction cannot
+    ``REST_FRACTION`` x the median training step (or ``tol``, if larger): the dynamics came to rest, and
+    ``info["stop_reason"]`` says so. An optional ``goal`` is not enforced (mean prediction cannot
     aim): the path only stops early once it comes within ``goal_tol`` of it (default: the median
     training step length).
     """
@@ -78,9 +83,10 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
             raise GPHDMError(f"{name} must be a non-negative number, got {v!r}")
     M = model.manifold
+    median_step = float(model.posterior_cache()["steps"].norm(dim=-1).median())
     if goal is not None and goal_tol is None:
-        steps_train = model.posterior_cache()["steps"]
-        goal_tol = float(steps_train.norm(dim=-1).median())
+        goal_tol = median_step
+    rest = max(float(tol), REST_FRACTION * median_step)
     path = [start.detach().clone()]
     stop = f"{int(steps)} points"
     for _ in range(int(steps) - 1):
@@ -88,8 +94,10 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
         nxt = _next_point(model, x, iterations, float(lr))
         step = float(M.pointwise_dist(x, nxt))
         path.append(nxt)
-        if step < tol:
-            stop = f"the dynamics came to rest after {len(path)} points (step {step:.2g} < tol {tol:g})"
+        if step < rest:
+            stop = (f"the dynamics came to rest after {len(path)} points (step {step:.2g} < {REST_FRACTION:g} x the "
+                    f"median training step {median_step:.2g}); start where the training motions move, e.g. "
+                    "inside a trajectory rather than at its anchored end")
             break
         if goal is not None and float(M.pointwise_dist(nxt, goal)) <= goal_tol:
             stop = f"reached the goal's neighbourhood after {len(path)} points"

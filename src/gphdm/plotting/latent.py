@@ -462,7 +462,10 @@ def plot_distance_error(latent_dist, graph_dist, labels, title=None):
     side = min(max(4.0, 0.14 * K + 2.2), 10.0)
     fig = new_figure(side + 1.0, side, layout="constrained")
     ax = fig.add_subplot(1, 1, 1)
-    im = ax.imshow(E, cmap="viridis", interpolation="nearest", vmin=0.0)
+    # the colour scale covers the off-diagonal entries the title reports (a diagonal entry above them,
+    # the spread of a class's own anchored points, shows at the top colour)
+    top = float(np.nanmax(off)) if off.size and np.isfinite(off).any() else None
+    im = ax.imshow(E, cmap="viridis", interpolation="nearest", vmin=0.0, vmax=top if top and top > 0 else None)
     cb = fig.colorbar(im, ax=ax, shrink=0.8, pad=0.02)
     cb.set_label("|d_latent − d_graph|", fontsize=SMALL)
     cb.ax.tick_params(labelsize=TINY)
@@ -474,5 +477,5 @@ def plot_distance_error(latent_dist, graph_dist, labels, title=None):
     ax.tick_params(length=2, pad=1)
     if title is None:
         title = "Distance error |d_latent − d_graph|"
-    ax.set_title(f"{title}\nmean {np.nanmean(off):.3f}, max {np.nanmax(off):.3f}", fontsize=SMALL + 1)
+    ax.set_title(f"{title}\noff-diagonal: mean {np.nanmean(off):.3f}, max {np.nanmax(off):.3f}", fontsize=SMALL + 1)
     return fig

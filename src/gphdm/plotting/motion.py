@@ -95,8 +95,12 @@ def _draw_joint(ax, m, v, j, names, refs, labels, ref_colors, title, legend=True
     color_of = {}
     for k, (r, lab) in enumerate(zip(refs, labels)):
         if lab not in color_of:
-            color_of[lab] = ref_colors[len(color_of) % len(ref_colors)] if ref_colors else \
-                _REF_COLORS[len(color_of) % len(_REF_COLORS)]
+            if isinstance(ref_colors, dict) and lab in ref_colors:  # {label: color}: the caller's fixed colours
+                color_of[lab] = ref_colors[lab]
+            elif ref_colors and not isinstance(ref_colors, dict):
+                color_of[lab] = ref_colors[len(color_of) % len(ref_colors)]
+            else:
+                color_of[lab] = _REF_COLORS[len(color_of) % len(_REF_COLORS)]
         first = sum(1 for q in labels[:k] if q == lab) == 0
         ax.plot(_time(len(r)), r[:, j], color=color_of[lab], lw=1.2, alpha=0.85, label=lab if first else None,
                 zorder=2)
@@ -125,7 +129,8 @@ def plot_joint(mean, var, joint, joint_names, references=None, labels=None, titl
     point, as the GP predicts) or [M, Dy], or None for no band; the band is mean +- 2 sqrt(var).
     ``joint`` is a column index or a joint name from ``joint_names``. ``references`` are training
     trajectories [T, Dy] (e.g. those of the start and goal classes) drawn beside it, named by
-    ``labels`` and colored by ``colors`` (default a fixed palette, one color per distinct label).
+    ``labels`` and colored by ``colors`` (a list used in order of the distinct labels, or a dict
+    {label: color}; default a fixed palette, one color per distinct label).
     """
     m, v, names = _motion_arrays(mean, var, joint_names)
     j = joint_index(joint, names)
