@@ -25,6 +25,7 @@ import math
 import geoopt
 import torch
 
+from gphdm.generation._progress import BestSoFar
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.models.dynamics import local_steps
 
@@ -172,37 +173,23 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     def assemble(p):
         return base.index_put((free_idx,), p)
 
-    best_val, best = -math.inf, X0[free_idx].clone()
-    mark, mark_it, it = -math.inf, 0, 0
-    best_it, stop, converged = 0, "", False
+    track = BestSoFar(iterations, rtol, patience)  # minimizes the negated objective
+    track.best_state = X0[free_idx].clone()
     for it in range(iterations + 1):
         X = assemble(param)
         f = conditional_objective(model, X)
-        val = float(f.detach())
-        if math.isfinite(val) and val > best_val:
-            best_val, best = val, param.detach().clone()
-            best_it = it
-        if not math.isfinite(mark) or best_val > mark + rtol * abs(mark):
-            mark, mark_it = best_val, it
-        if not math.isfinite(val):
-            stop = f"non-finite objective at iteration {it}; returned the best path seen (iteration {best_it})"
-            break
-        if rtol > 0 and it - mark_it >= patience:
-            stop, converged = f"converged: less than {rtol:g} relative improvement in {patience} iterations", True
-            break
-        if it == iterations:
-            stop = f"iterations {iterations} reached before convergence"
+        if not track.step(it, -float(f.detach()), lambda: param.detach().clone()):
             break
         (g,) = torch.autograd.grad(-f, [param])
         if not torch.isfinite(g).all():
-            stop = f"non-finite gradient at iteration {it}; returned the best path seen (iteration {best_it})"
+            track.gradient_failed(it)
             break
         param.grad = g
         opt.step()
         opt.zero_grad(set_to_none=True)
+    best = track.best_state
     X = assemble(best).detach()
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
-        return X, {"objective": float(value.detach()), "iterations": it, "converged": converged,
-                   "stop_reason": stop, "returned_start": best_it == 0, **parts}
+        return X, {"objective": float(value.detach()), "iterations": it, **track.info(), **parts}
     return X

@@ -27,6 +27,7 @@ import math
 import geoopt
 import torch
 
+from gphdm.generation._progress import BestSoFar
 from gphdm.errors import GPHDMError
 
 __all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "pullback_geodesic",
@@ -225,10 +226,9 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
         S = spline_energy(M, path)
         return E + lam * S, E, S
 
-    best = (math.inf, path0[1:-1].clone(), 0.0, 0.0)
+    track = BestSoFar(iterations, rtol, patience)
+    track.best_state = (path0[1:-1].clone(), 0.0, 0.0)
     history = []
-    mark, mark_it = math.inf, 0  # best value at the last significant improvement, and when
-    best_it, stop, converged = 0, "", False
     for it in range(iterations + 1):
         with torch.no_grad():
             if coeffs is not None:
@@ -238,30 +238,18 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
         total, E, S = objective(inner, coeffs)
         value = float(total.detach())
         history.append(value)
-        if math.isfinite(value) and value < best[0]:
-            best = (value, inner.detach().clone(), float(E.detach()), float(S.detach()))
-            best_it = it
-        if best[0] < mark - rtol * abs(mark) or not math.isfinite(mark):
-            mark, mark_it = best[0], it
-        if not math.isfinite(value):
-            stop = f"non-finite objective at iteration {it}; returned the best path seen (iteration {best_it})"
-            break
-        if rtol > 0 and it - mark_it >= patience:
-            stop, converged = f"converged: less than {rtol:g} relative improvement in {patience} iterations", True
-            break
-        if it == iterations:
-            stop = f"iterations {iterations} reached before convergence"
+        if not track.step(it, value, lambda: (inner.detach().clone(), float(E.detach()), float(S.detach()))):
             break
         (g,) = torch.autograd.grad(total, [inner])
         if not torch.isfinite(g).all():
-            stop = f"non-finite gradient at iteration {it}; returned the best path seen (iteration {best_it})"
+            track.gradient_failed(it)
             break
         inner.grad = g
         opt.step()
         opt.zero_grad(set_to_none=True)
+    best = (track.best, *track.best_state)
     path = torch.cat([a, best[1], b]).detach()
     if return_info:
         return path, {"energy": best[2], "spline": best[3], "lam": lam, "iterations": len(history) - 1,
-                      "history": history, "converged": converged, "stop_reason": stop,
-                      "returned_start": best_it == 0}
+                      "history": history, **track.info()}
     return path

@@ -108,6 +108,18 @@ if AVAILABLE:
         return q if q > 0.0 else 0.0
 
     @_inline
+    def _interval(rho, h, n):
+        """(interval j of the spline, position s in it clipped to 1, unclipped position) at rho."""
+        x = rho / h
+        jf = math.floor(x)
+        if jf < 0.0:
+            jf = 0.0
+        if jf > n - 1:
+            jf = n - 1.0
+        frac = x - jf
+        return int(jf), (frac if frac < 1.0 else 1.0), frac
+
+    @_inline
     def _residual(rho, w, kind, C, h):
         """(r, dr/drho) at rho."""
         if kind == ZERO:
@@ -119,16 +131,7 @@ if AVAILABLE:
             else:
                 dr = 1.0 / rho - math.sqrt(1.0 + w * w) / w
             return r, dr
-        n = C.shape[0]
-        x = rho / h
-        jf = math.floor(x)
-        if jf < 0.0:
-            jf = 0.0
-        if jf > n - 1:
-            jf = n - 1.0
-        j = int(jf)
-        frac = x - jf
-        s = frac if frac < 1.0 else 1.0
+        j, s, frac = _interval(rho, h, C.shape[0])
         r = C[j, 5]
         dr = 5.0 * C[j, 5]
         for c in range(4, -1, -1):
@@ -193,16 +196,7 @@ if AVAILABLE:
                 s_gk += gk
                 s_gk_rho2 += gk * r * r
                 if kind == SPLINE:
-                    x = r / h
-                    jf = math.floor(x)
-                    if jf < 0.0:
-                        jf = 0.0
-                    if jf > n_coeffs - 1:
-                        jf = n_coeffs - 1.0
-                    c0 = int(jf)
-                    s = x - jf
-                    if s > 1.0:
-                        s = 1.0
+                    c0, s, _ = _interval(r, h, n_coeffs)
                     p = gk
                     for c in range(6):
                         gC[c0, c] += p
