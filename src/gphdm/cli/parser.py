@@ -113,10 +113,10 @@ def radius(text: str):
 
 # ---------------------------------------------------------------------------------- parser
 _EPILOG = """\
-SOURCE (--data) is 'builtin' (the built-in reach-to-grasp motions: 19 grasp types x 2 motions,
-1,346 samples of the 24 hand joints), 'poses:NPZ,CSV' (motions generated towards recorded grasp poses,
-NPZ, with the taxonomy edges CSV), or a dataset folder (taxonomy.csv, labels.csv, one CSV per
-trajectory) or .npz bundle. Wrong input: one line 'gphdm: error: ...' on stderr and exit status 2.
+SOURCE (--data) is 'builtin' (the built-in reach-to-grasp motions, 2 per grasp type of the hand
+taxonomy), 'poses' (motions towards the 94 recorded grasp poses, downloaded once and cached),
+'poses:NPZ,CSV' (the same from your copies of the pose NPZ and the taxonomy edges CSV), or a dataset
+folder (taxonomy.csv, labels.csv, one CSV per trajectory) or .npz bundle. Wrong input: one line 'gphdm: error: ...' on stderr and exit status 2.
 """
 
 
@@ -136,10 +136,11 @@ def _model_options(p, fresh_defaults: bool):
                    help="back-constrained latents: x = Exp_mu0(kernel map of the data); optimizes the map's "
                         "weights instead of the points (default off)")
     g.add_argument("--stress-weight", type=nonnegative_float, default=None, metavar="W",
-                   help="beta3, weight of the taxonomy stress loss (default 60 x number of samples)")
+                   help="beta3, weight of the taxonomy stress loss (default 60 x number of samples: the ratio "
+                        "5500 / 94 of the GPHLVM authors' experiment, per sample)")
     g.add_argument("--graph-radius", type=radius, default=d(5.0), metavar="R",
                    help="rescale the taxonomy's graph distances so that the largest equals R; 'none' keeps "
-                        "them (default 5)")
+                        "them (default 5, the latent radius of the GPHLVM authors' experiments)")
     g.add_argument("--likelihood-weight", type=nonnegative_float, default=d(1.0), metavar="B1",
                    help="beta1, weight of the GP likelihood (default 1)")
     g.add_argument("--dynamics-weight", type=weight_or_balanced, default=d("balanced"), metavar="B2",
@@ -196,9 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=steps_int, default=40, metavar="M",
                    help="points per generated motion (default 40)")
     p.add_argument("--dynamics-weight", type=weight_or_balanced, default="balanced", metavar="B2",
-                   help="beta2, weight of the dynamics prior against the likelihood of the 24 joints: 'balanced' "
-                        "(the default) is Dy/D = 12, which keeps the latent trajectories smooth; 1 is the model "
-                        "class's plain default")
+                   help="beta2, weight of the dynamics prior against the likelihood of the joints: 'balanced' "
+                        "(the default, as everywhere) is Dy/D, joints over latent dimensions, which keeps the latent "
+                        "trajectories smooth; 1 is the paper's literal weight")
     p.add_argument("--generation-iterations", type=positive_int, default=None, metavar="K",
                    help="optimizer steps of the conditional and pullback methods (default: the methods' own, "
                         "200 and 300; with --quick 80 and 100)")

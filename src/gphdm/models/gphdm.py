@@ -77,7 +77,9 @@ class GPHDM(nn.Module):
         (``model.resolved_dynamics_weight``). The paper's literal beta2 = 1 is ``dynamics_weight=1``. ``stress_weight=None`` means 60 N (the ratio 5500 / 94 of
         the authors' GPHLVM experiment, per sample).
     graph_radius : float or None
-        Rescale the taxonomy distances so that the largest equals this (None keeps them).
+        Rescale the taxonomy distances so that the largest equals this (None keeps them). The default 5
+        is the latent radius the GPHLVM authors' grasp experiments use: the tree's diameter is spread
+        over a disk where the heat kernel's lengthscale of ~1 separates the classes.
     device : torch device for every tensor of the model (default cpu).
     """
 
