@@ -78,8 +78,7 @@ class GPHDM(nn.Module):
         the authors' GPHLVM experiment, per sample).
     graph_radius : float or None
         Rescale the taxonomy distances so that the largest equals this (None keeps them). The default 5
-        is the latent radius the GPHLVM authors' grasp experiments use: the tree's diameter is spread
-        over a disk where the heat kernel's lengthscale of ~1 separates the classes.
+        is the value of the GPHLVM authors' grasp experiments.
     device : torch device for every tensor of the model (default cpu).
     """
 
