@@ -140,15 +140,16 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
                  subtitle=f"gphdm {__import__('gphdm').__version__} · {model.name} on {dataset.name}, "
                           f"{iterations} iterations, seed {args.seed}{' (--quick)' if args.quick else ''}")
     rep.paragraph(
-        f"A 2-dimensional GPHDM (Gaussian process hyperbolic dynamical model) was trained by MAP with Riemannian "
-        f"Adam on the built-in reach-to-grasp motions: {len(dataset)} motions of {len(set(dataset.end_nodes))} grasp "
+        f"A 2-dimensional GPHDM (Gaussian process hyperbolic dynamical model) was trained by MAP with L-BFGS "
+        f"({'converged' if info.get('converged') else 'not converged'} after {info.get('iterations', iterations)} "
+        f"iterations: {info.get('stop_reason', '')}) on the built-in reach-to-grasp motions: {len(dataset)} motions of {len(set(dataset.end_nodes))} grasp "
         f"types of the Stival et al. hand-grasp taxonomy, {dataset.n_points} samples of the {dataset.dim} wrist and "
         f"finger joints. Every motion starts at the resting pose (the taxonomy root) and ends at its grasp; the "
         f"stress loss pulls these anchored start and end points to the taxonomy's graph distances, the hyperbolic "
         f"dynamics prior makes each latent trajectory a smooth curve, and the GP likelihood maps the latent points "
         f"back to joint angles. The dynamics prior is weighted by beta2 = {info['dynamics_weight']:g}"
-        + (" (Dy/D, the 'balanced' weighting: the likelihood of 24 joint columns would otherwise outweigh the "
-           "prior of 2 latent columns and the trajectories would become jagged)" if args.dynamics_weight == "balanced"
+        + (" (Dy/D, the 'balanced' weighting: the likelihood of the joint columns would otherwise outweigh the "
+           "prior of the latent columns and the trajectories would become jagged)" if args.dynamics_weight == "balanced"
            else "") +
         f". Training took {info['train_s']:.0f} s; the whole demo {info['total_s']:.0f} s. "
         f"Files: `model.pt` (load with `gphdm.load`), `metrics.json`, one `motion_<method>.csv` per generated "
