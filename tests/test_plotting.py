@@ -305,3 +305,18 @@ def test_distance_error_colour_scale_is_the_titles_off_diagonal_range():
     A[0, 0] = 3.0
     fig = plot_distance_error(A, B, ["a", "b", "c"])
     assert fig.axes[0].images[0].get_clim()[1] == pytest.approx(0.5) and "max 0.500" in fig.axes[0].get_title()
+
+
+def test_classes_whose_colours_merge_for_colour_blind_readers_differ_in_shape():
+    import itertools
+
+    from gphdm.datasets import hand_grasps
+    from gphdm.plotting.style import class_markers, cvd_distance
+
+    names = sorted(set(hand_grasps(per_grasp=1).end_nodes))
+    colors, markers = class_colors(names), class_markers(names)
+    assert len(set(colors.values())) == len(names)
+    for a, b in itertools.combinations(names, 2):
+        if cvd_distance(colors[a], colors[b]) < 0.12:
+            assert markers[a] != markers[b], (a, b)
+    assert len({(colors[n], markers[n]) for n in names}) == len(names)

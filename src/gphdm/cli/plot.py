@@ -6,11 +6,17 @@ from gphdm.cli.context import load_model, model_label, output_file
 
 
 def model_colors(model) -> dict:
-    """One colour per class of the model (all its classes with data), the same in every figure of it."""
-    from gphdm.generation.endpoints import classes_with_data
+    """One colour per grasp class of the model, the same in every figure of it: every class with data
+    except the rest node (the most common start, drawn black as 'start'), unless a motion ends there
+    from elsewhere only as a reversed motion (then it is coloured by its start)."""
+    from collections import Counter
+
     from gphdm.plotting import class_colors
 
-    return class_colors(classes_with_data(model))
+    rest = Counter(model.start_nodes).most_common(1)[0][0]
+    classes = {e for s, e in zip(model.start_nodes, model.end_nodes) if e != rest}
+    classes |= {s for s, e in zip(model.start_nodes, model.end_nodes) if e == rest and s != rest}
+    return class_colors(classes)
 
 
 def label_colors(labels, palette: dict) -> dict:

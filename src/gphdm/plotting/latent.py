@@ -18,7 +18,7 @@ from matplotlib.patches import Circle
 import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
 
 from gphdm.errors import GPHDMError
-from gphdm.plotting.style import SMALL, TINY, as_numpy, class_colors, new_figure
+from gphdm.plotting.style import SMALL, TINY, as_numpy, class_colors, class_markers, new_figure
 
 __all__ = ["plot_latent", "plot_latent_grid", "plot_path", "plot_distance_error", "to_plot_coordinates"]
 
@@ -211,20 +211,25 @@ def _draw_trajectories(ax, coords, D, end_nodes, start_nodes, colors, alpha=1.0,
             small_cols.append(colors.get(other, _START_COLOR) if other is not None else _START_COLOR)
         big.append(cols[:1] if flags[i] else cols[-1:])
         big_cols.append(col)
+    markers = class_markers(colors)
+    big_marks = [markers.get(k, "o") for k in keys]
     if dot_cols:
         _scatter(ax, np.concatenate(dots).T, s=3 * marker_scale, c=dot_cols, alpha=alpha, linewidths=0, zorder=3)
     if small:
         _scatter(ax, np.concatenate(small).T, s=14 * marker_scale, marker="o", c=small_cols, edgecolors="k",
                  linewidths=0.5, alpha=alpha, zorder=4)
-    _scatter(ax, np.concatenate(big).T, s=38 * marker_scale, marker="o", c=big_cols, edgecolors="k",
-             linewidths=0.7, alpha=alpha, zorder=5)
+    for mk in dict.fromkeys(big_marks):  # one scatter per shape (the class's marker, see class_markers)
+        sel = [i for i, m in enumerate(big_marks) if m == mk]
+        _scatter(ax, np.concatenate([big[i] for i in sel]).T, s=38 * marker_scale, marker=mk,
+                 c=[big_cols[i] for i in sel], edgecolors="k", linewidths=0.7, alpha=alpha, zorder=5)
 
 
 def _class_handles(end_nodes, start_nodes, colors) -> list:
     """Legend entries: one per colored class, then the small (black) marker, then 'reversed'."""
     keys, flags = _roles(end_nodes, start_nodes)
+    markers = class_markers(colors)
     handles = [
-        Line2D([], [], color=colors[n], lw=1.0, marker="o", markersize=4.5, markeredgecolor="k",
+        Line2D([], [], color=colors[n], lw=1.0, marker=markers.get(n, "o"), markersize=4.5, markeredgecolor="k",
                markeredgewidth=0.5, label=n)
         for n in sorted(set(keys))
     ]
