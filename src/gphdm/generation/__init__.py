@@ -90,10 +90,9 @@ def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) ->
 
     Raises :class:`GPHDMError` for an unknown method (listing the valid ones), ``steps`` < 2, a missing
     goal where the method needs one, "mean" / "conditional" on a model without dynamics, an unknown
-    class or a class without data, and latent points off the manifold.
+    class or a class without data, and latent points off the manifold. Jitter added to a kernel matrix
+    while generating is counted in ``motion.info`` (``jitter_count``, ``max_jitter``).
     """
-    from gphdm.generation.endpoints import point_label, resolve_point
-
     if not isinstance(method, str) or method not in METHODS:
         raise GPHDMError(f"unknown generation method {method!r}; valid methods: {', '.join(METHODS)}")
     steps = _check_steps(steps)
@@ -103,6 +102,18 @@ def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) ->
     if method in _NEEDS_GOAL and goal is None:
         raise GPHDMError(f"method {method!r} needs a goal (a taxonomy class or a latent point)")
     model._require_fitted()
+    from gphdm.models.gp import record_jitter
+
+    with record_jitter() as jitter:
+        motion = _generate(model, method, start, goal, steps, kwargs)
+    if jitter.count:
+        motion.info.update(jitter_count=jitter.count, max_jitter=jitter.max)
+    return motion
+
+
+def _generate(model, method, start, goal, steps, kwargs) -> Motion:
+    from gphdm.generation.endpoints import point_label, resolve_point
+
     x0 = resolve_point(model, start, "start")
     x1 = None if goal is None else resolve_point(model, goal, "goal")
     labels = (point_label(start, x0), point_label(goal, x1))

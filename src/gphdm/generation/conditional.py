@@ -26,23 +26,11 @@ import geoopt
 import torch
 
 from gphdm.generation._progress import BestSoFar
-from gphdm.errors import GPHDMError, NumericalError
+from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
+from gphdm.models.gp import cholesky_with_jitter
 
 __all__ = ["conditional_path", "conditional_objective", "initial_path"]
-
-
-def cholesky_with_jitter(K: torch.Tensor, what: str):
-    """Lower Cholesky factor of K (differentiable), with escalating jitter relative to its mean diagonal."""
-    if not torch.isfinite(K.detach()).all():
-        raise NumericalError(f"{what} has non-finite entries")
-    scale = float(K.detach().diagonal().mean().abs().clamp_min(1e-300))
-    eye = torch.eye(K.shape[-1], dtype=K.dtype, device=K.device)
-    for rel in (0.0, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2):
-        L, info = torch.linalg.cholesky_ex(K + (rel * scale) * eye if rel else K)
-        if int(info) == 0:
-            return L, rel * scale
-    raise NumericalError(f"Cholesky factorization of the {what} failed even with jitter 1e-2 x mean diagonal")
 
 
 def _gaussian_logpdf(y: torch.Tensor, mean: torch.Tensor, cov: torch.Tensor, what: str) -> torch.Tensor:
