@@ -592,3 +592,18 @@ def test_one_colour_per_class_across_the_demo_figures(tiny_model):
     assert colours_of(joint, labels[0]) == {want}
     seen_lat, seen_path = colours_of(lat, cls), colours_of(path, cls)
     assert seen_lat <= {want} and seen_path <= {want} and (seen_lat | seen_path), (seen_lat, seen_path)
+
+
+@pytest.mark.slow
+def test_demo_train_and_api_give_the_same_model(tmp_path, capsys):
+    """One set of defaults: the demo's model, `gphdm train` on the built-in data and GPHDM(2).fit agree."""
+    code, _, err = run_main(["demo", "--out", str(tmp_path / "demo"), "--iterations", "3",
+                             "--generation-iterations", "2"], capsys)
+    assert code in (0, 1), err
+    code, _, err = run_main(["train", "--out", str(tmp_path / "m.pt"), "--iterations", "3"], capsys)
+    assert code == 0, err
+    api = gphdm.GPHDM(2).fit(hand_grasps(seed=0), max_iterations=3, seed=0, progress=False)
+    demo, train = gphdm.load(tmp_path / "demo" / "model.pt"), gphdm.load(tmp_path / "m.pt")
+    assert demo.config == train.config == api.config
+    for (n, p), (_, q), (_, r) in zip(demo.named_parameters(), train.named_parameters(), api.named_parameters()):
+        assert torch.equal(p, q) and torch.equal(q, r), n

@@ -20,7 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from gphdm.datasets.dataset import Dataset
-from gphdm.errors import GPHDMError
+from gphdm._validate import integer
 from gphdm.taxonomy import Taxonomy
 
 __all__ = ["hand_grasps", "reach_to_grasp", "make_motions", "minimum_jerk", "leaf_poses", "joint_groups", "HAND_GRASP_EDGES",
@@ -203,16 +203,12 @@ def leaf_poses(taxonomy: Taxonomy, leaves: Sequence[str], rng: np.random.Generat
 
 def check_count(value, name: str) -> int:
     """``value`` as an int (a positive integer), else :class:`GPHDMError` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise GPHDMError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
+    return integer(value, name, 1)
 
 
 def check_seed(seed) -> int:
     """``seed`` as an int (a non-negative integer), else :class:`GPHDMError`."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise GPHDMError(f"seed must be a non-negative integer, got {seed!r}")
-    return int(seed)
+    return integer(seed, "seed")
 
 
 def hand_grasp_taxonomy() -> Taxonomy:

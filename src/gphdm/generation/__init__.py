@@ -28,6 +28,7 @@ import inspect
 
 import torch
 
+from gphdm._validate import integer
 from gphdm.errors import GPHDMError
 from gphdm.generation.motion import Motion
 
@@ -51,17 +52,7 @@ def __getattr__(name):  # keep `import gphdm.generation` light: geoopt only when
 
 
 def _check_steps(steps) -> int:
-    if isinstance(steps, bool) or not isinstance(steps, int):
-        try:
-            import numpy as np
-
-            if isinstance(steps, np.integer):
-                steps = int(steps)
-        except ImportError:  # pragma: no cover
-            pass
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 2:
-        raise GPHDMError(f"steps must be an integer >= 2, got {steps!r}")
-    return steps
+    return integer(steps, "steps", 2)
 
 
 def _check_kwargs(func, method: str, kwargs: dict, reserved=("model", "start", "goal", "steps")) -> None:

@@ -26,6 +26,7 @@ import geoopt
 import torch
 
 from gphdm.generation._progress import BestSoFar
+from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
 from gphdm.models.gp import cholesky_with_jitter
@@ -133,14 +134,9 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
         raise GPHDMError(
             f"method 'conditional' needs a model with a dynamics prior; {model.name} has none (train with dynamics=True)"
         )
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
-        raise GPHDMError(f"iterations must be a non-negative integer, got {iterations!r}")
-    if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
-        raise GPHDMError(f"lr must be a positive number, got {lr!r}")
-    if not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and rtol >= 0):
-        raise GPHDMError(f"rtol must be a non-negative number, got {rtol!r}")
-    if isinstance(patience, bool) or not isinstance(patience, int) or patience < 1:
-        raise GPHDMError(f"patience must be a positive integer, got {patience!r}")
+    iterations = integer(iterations, "iterations")
+    lr = number(lr, "lr", allow_zero=False)
+    rtol, patience = number(rtol, "rtol"), integer(patience, "patience", 1)
     steps = int(steps)
     fixed = _fixed_points(model, start, goal, steps, via)
     X0 = initial_path(model, fixed, steps)

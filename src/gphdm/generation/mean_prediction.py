@@ -17,6 +17,7 @@ import math
 import geoopt
 import torch
 
+from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.manifolds import Lorentz
 
@@ -77,11 +78,8 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
     """
     if not model.dynamics:
         raise GPHDMError(f"method 'mean' needs a model with a dynamics prior; {model.name} has none (train with dynamics=True)")
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
-        raise GPHDMError(f"iterations must be a non-negative integer, got {iterations!r}")
-    for name, v in (("lr", lr), ("tol", tol)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise GPHDMError(f"{name} must be a non-negative number, got {v!r}")
+    iterations = integer(iterations, "iterations")
+    lr, tol = number(lr, "lr"), number(tol, "tol")
     M = model.manifold
     median_step = float(model.posterior_cache()["steps"].norm(dim=-1).median())
     if goal is not None and goal_tol is None:

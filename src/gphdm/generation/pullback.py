@@ -22,12 +22,11 @@ points with Riemannian Adam, starting from the plain geodesic.
 
 from __future__ import annotations
 
-import math
-
 import geoopt
 import torch
 
 from gphdm.generation._progress import BestSoFar
+from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 
 __all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "pullback_geodesic",
@@ -182,10 +181,8 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
 
     M = model.manifold
     steps = int(steps)
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 0:
-        raise GPHDMError(f"iterations must be a non-negative integer, got {iterations!r}")
-    if not (isinstance(lr, (int, float)) and math.isfinite(lr) and lr > 0):
-        raise GPHDMError(f"lr must be a positive number, got {lr!r}")
+    iterations = integer(iterations, "iterations")
+    lr = number(lr, "lr", allow_zero=False)
     path0 = geodesic_path(model, start, goal, steps) if init is None else model.check_latent_points(init, "init")
     if path0.shape[0] != steps:
         raise GPHDMError(f"init has {path0.shape[0]} points, expected steps={steps}")
@@ -202,13 +199,8 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
             G0 = expected_metric(model, path0[:-1], coeffs)
             scale = float(torch.diagonal(G0, dim1=-2, dim2=-1).sum(-1).mean()) / model.latent_dim
             lam = DEFAULT_LAM * scale
-    lam = float(lam)
-    if not math.isfinite(lam) or lam < 0:
-        raise GPHDMError(f"lam must be a non-negative number, got {lam!r}")
-    if not (isinstance(rtol, (int, float)) and math.isfinite(rtol) and rtol >= 0):
-        raise GPHDMError(f"rtol must be a non-negative number, got {rtol!r}")
-    if isinstance(patience, bool) or not isinstance(patience, int) or patience < 1:
-        raise GPHDMError(f"patience must be a positive integer, got {patience!r}")
+    lam = number(lam, "lam")
+    rtol, patience = number(rtol, "rtol"), integer(patience, "patience", 1)
     if steps == 2 or iterations == 0:
         info = {"energy": float(curve_energy(model, path0, coeffs).detach()), "spline": 0.0, "lam": lam,
                 "iterations": 0, "history": [], "converged": steps == 2, "returned_start": True,

@@ -14,20 +14,10 @@ import math
 import torch
 from torch import nn
 
-from gphdm.errors import GPHDMError
+from gphdm._validate import number
 from gphdm.kernels import _fused
 from gphdm.kernels.profiles import HeatProfile, RBFProfile
 from gphdm.manifolds import Euclidean, Lorentz, Manifold
-
-
-def _positive(value, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise GPHDMError(f"{name} must be a positive number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise GPHDMError(f"{name} must be a positive finite number, got {value!r}")
-    return v
 
 
 def radial(manifold: Manifold, q: torch.Tensor):
@@ -178,8 +168,8 @@ class StationaryKernel(nn.Module):
         super().__init__()
         self.manifold = manifold
         self.profile = profile
-        self.raw_lengthscale = nn.Parameter(torch.tensor(math.log(_positive(lengthscale, "lengthscale")), dtype=torch.float64))
-        self.raw_outputscale = nn.Parameter(torch.tensor(math.log(_positive(outputscale, "outputscale")), dtype=torch.float64))
+        self.raw_lengthscale = nn.Parameter(torch.tensor(math.log(number(lengthscale, "lengthscale", allow_zero=False)), dtype=torch.float64))
+        self.raw_outputscale = nn.Parameter(torch.tensor(math.log(number(outputscale, "outputscale", allow_zero=False)), dtype=torch.float64))
         self._last_coeff_count = 0
 
     @property
@@ -193,7 +183,7 @@ class StationaryKernel(nn.Module):
     @lengthscale.setter
     def lengthscale(self, value) -> None:
         with torch.no_grad():
-            self.raw_lengthscale.fill_(math.log(_positive(value, "lengthscale")))
+            self.raw_lengthscale.fill_(math.log(number(value, "lengthscale", allow_zero=False)))
 
     @property
     def outputscale(self) -> torch.Tensor:
@@ -202,7 +192,7 @@ class StationaryKernel(nn.Module):
     @outputscale.setter
     def outputscale(self, value) -> None:
         with torch.no_grad():
-            self.raw_outputscale.fill_(math.log(_positive(value, "outputscale")))
+            self.raw_outputscale.fill_(math.log(number(value, "outputscale", allow_zero=False)))
 
     def spline(self, rho_max: float):
         """The residual's spline coefficients covering [0, rho_max] (None for closed forms)."""

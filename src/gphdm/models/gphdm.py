@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import torch
 from torch import nn
 
+from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.kernels import make_kernel
 from gphdm.manifolds import make_manifold
@@ -34,16 +34,6 @@ from gphdm.distributions import standard_wrapped_log_prob
 
 MODEL_NAMES = {("euclidean", False): "GPLVM", ("euclidean", True): "GPDM",
                ("hyperbolic", False): "GPHLVM", ("hyperbolic", True): "GPHDM"}
-
-
-def _check_positive(value, name, allow_zero=False):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise GPHDMError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise GPHDMError(f"{name} must be {'non-negative' if allow_zero else 'positive'} and finite, got {value!r}")
-    return v
 
 
 #: Noise floors, relative to the variance of each GP's targets (the data for the likelihood, the latent
@@ -87,18 +77,17 @@ class GPHDM(nn.Module):
                  stress_weight: float | None = None, graph_radius: float | None = 5.0,
                  back_constraint_lengthscale: float | None = None, device="cpu"):
         super().__init__()
-        if isinstance(latent_dim, bool) or not isinstance(latent_dim, (int, np.integer)) or latent_dim < 1:
-            raise GPHDMError(f"latent_dim must be an integer >= 1, got {latent_dim!r}")
+        latent_dim = integer(latent_dim, "latent_dim", 1)
         self.config = {
             "latent_dim": int(latent_dim), "geometry": str(geometry), "dynamics": bool(dynamics),
             "back_constraints": bool(back_constraints),
-            "likelihood_weight": _check_positive(likelihood_weight, "likelihood_weight", allow_zero=True),
+            "likelihood_weight": number(likelihood_weight, "likelihood_weight"),
             "dynamics_weight": "balanced" if isinstance(dynamics_weight, str) and dynamics_weight.strip().lower() == "balanced"
-            else _check_positive(dynamics_weight, "dynamics_weight (a number or 'balanced')", allow_zero=True),
-            "stress_weight": None if stress_weight is None else _check_positive(stress_weight, "stress_weight", allow_zero=True),
-            "graph_radius": None if graph_radius is None else _check_positive(graph_radius, "graph_radius"),
+            else number(dynamics_weight, "dynamics_weight (a number or 'balanced')", allow_zero=True),
+            "stress_weight": None if stress_weight is None else number(stress_weight, "stress_weight", allow_zero=True),
+            "graph_radius": None if graph_radius is None else number(graph_radius, "graph_radius", allow_zero=False),
             "back_constraint_lengthscale": None if back_constraint_lengthscale is None
-            else _check_positive(back_constraint_lengthscale, "back_constraint_lengthscale"),
+            else number(back_constraint_lengthscale, "back_constraint_lengthscale", allow_zero=False),
         }
         self.manifold = make_manifold(geometry, int(latent_dim))
         self.device = torch.device(device)

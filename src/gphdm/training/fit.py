@@ -31,6 +31,7 @@ import time
 import torch
 from tqdm.auto import tqdm
 
+from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.models.gp import record_jitter
 from gphdm.training.lbfgs import LBFGS
@@ -51,22 +52,6 @@ FTOL = 1e-4
 WINDOW = 50
 GTOL = 1e-6
 HISTORY = 20
-
-
-def _check_count(value, name, allow_zero=False):
-    if isinstance(value, bool) or not isinstance(value, int) or value < (0 if allow_zero else 1):
-        raise GPHDMError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} integer, got {value!r}")
-    return value
-
-
-def _check_tolerance(value, name):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise GPHDMError(f"{name} must be a non-negative number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise GPHDMError(f"{name} must be a non-negative finite number, got {value!r}")
-    return v
 
 
 def trainable(model) -> list[tuple[str, torch.nn.Parameter]]:
@@ -135,11 +120,11 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     if iterations is not None and max_iterations is not None and iterations != max_iterations:
         raise GPHDMError(f"give max_iterations or iterations, not both ({max_iterations} and {iterations})")
     cap = max_iterations if max_iterations is not None else iterations
-    cap = DEFAULT_MAX_ITERATIONS if cap is None else _check_count(cap, "max_iterations")
-    ftol, gtol = _check_tolerance(ftol, "ftol"), _check_tolerance(gtol, "gtol")
-    window = _check_count(window, "window")
+    cap = DEFAULT_MAX_ITERATIONS if cap is None else integer(cap, "max_iterations", 1)
+    ftol, gtol = number(ftol, "ftol"), number(gtol, "gtol")
+    window = integer(window, "window", 1)
     if checkpoint_every is not None:
-        _check_count(checkpoint_every, "checkpoint_every")
+        integer(checkpoint_every, "checkpoint_every", 1)
         if checkpoint_path is None:
             raise GPHDMError("checkpoint_every needs a checkpoint_path")
     torch.manual_seed(int(seed))
@@ -165,7 +150,7 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     before_threads = torch.get_num_threads()
     if threads is None:
         threads = 1 if model.n_points < SMALL_PROBLEM else before_threads
-    threads = _check_count(threads, "threads")
+    threads = integer(threads, "threads", 1)
     record["threads"] = threads
     try:
         if threads != before_threads:
