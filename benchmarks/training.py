@@ -120,7 +120,7 @@ def adam_objective(model0, iterations: int, lr: float = 0.05) -> float:
 
     model = copy.deepcopy(model0)
     X = geoopt.ManifoldParameter(model.latent_matrix().detach().clone(), manifold=model.manifold.geoopt_manifold())
-    hyper = [p for n, p in model.named_parameters() if p.requires_grad and n != "latent_coords"]
+    hyper = [p for n, p in model.named_parameters() if p.requires_grad and n != "latent_map.coords"]
     opt = geoopt.optim.RiemannianAdam([X, *hyper], lr=lr)
     best = -float("inf")
     for _ in range(iterations):

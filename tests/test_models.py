@@ -29,7 +29,7 @@ def _model(small, geometry="hyperbolic", dynamics=True, D=2, **kw):
     # move away from the initialization's symmetric state a little
     with torch.no_grad():
         if not m.config["back_constraints"]:
-            m.latent_coords.add_(0.05 * torch.randn(m.latent_coords.shape, dtype=F64))
+            m.latent_map.coords.add_(0.05 * torch.randn(m.latent_map.coords.shape, dtype=F64))
     return m
 
 
@@ -229,8 +229,8 @@ def test_back_constrained_latents(small):
     m = gphdm.GPHDM(2, back_constraints=True).fit(small, iterations=5, progress=False)
     X = m.latent_matrix()
     assert m.manifold.constraint_violation(X.detach()).max() < 1e-10
-    assert {n for n, _ in m.named_parameters()} >= {"bc_weights"}
-    assert "latent_coords" not in dict(m.named_parameters())
+    assert {n for n, _ in m.named_parameters()} >= {"latent_map.weights"}
+    assert "latent_map.coords" not in dict(m.named_parameters())
 
 
 @pytest.mark.parametrize("dynamics", [False, True])
@@ -241,7 +241,7 @@ def test_back_constrained_training_rises_monotonically(dynamics):
     ds = hand_grasps(per_grasp=1)
     m = gphdm.GPHDM(2, dynamics=dynamics, back_constraints=True)
     m.setup(ds)
-    assert float(m.bc_kernel.sum(1).mean()) == pytest.approx(1.0, rel=1e-12)
+    assert float(m.latent_map.kernel.sum(1).mean()) == pytest.approx(1.0, rel=1e-12)
     m.fit(ds, iterations=12, seed=0, progress=False)
     objectives = [h["objective"] for h in m.history]
     assert m.fitted_iterations == 12 and len(objectives) == 12

@@ -152,7 +152,7 @@ def _corruptions(path, tmp_path):
     torch.save(dict(payload, meta="{not json"), broken_meta)
     off = tmp_path / "off.pt"
     state = dict(payload["state"])
-    state["latent_coords"] = state["latent_coords"] * float("nan")
+    state["latent_map.coords"] = state["latent_map.coords"] * float("nan")
     torch.save(dict(payload, state=state), off)
     pickled = tmp_path / "pickled.pt"
     torch.save(dict(payload, meta=io.StringIO("code")), pickled)  # an arbitrary Python object
@@ -178,7 +178,7 @@ def test_version_1_files_still_load(trained, tmp_path):
     payload = torch.load(path, weights_only=True)
     state = dict(payload["state"])
     X = trained.latent_matrix().detach()
-    del state["latent_coords"]
+    del state["latent_map.coords"]
     state["latent"] = X
     old = tmp_path / "v1.pt"
     torch.save(dict(payload, version=1, state=state), old)

@@ -27,10 +27,11 @@ from gphdm.errors import GPHDMError
 from gphdm.kernels import make_kernel
 from gphdm.manifolds import make_manifold
 from gphdm.models import priors
-from gphdm.models.dynamics import dynamics_conditional, dynamics_log_prior, local_steps, step_indices
-from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood, with_noise
-from gphdm.models.stress import anchors, graph_distance_matrix, stress
-from gphdm.distributions import standard_wrapped_log_prob
+from gphdm.models.dynamics import dynamics_conditional, local_steps, step_indices
+from gphdm.models.gp import cholesky_with_jitter, with_noise
+from gphdm.models.latents import BackConstrainedLatents, FreeLatents
+from gphdm.models.objective import map_objective_terms
+from gphdm.models.stress import anchors, graph_distance_matrix
 
 MODEL_NAMES = {("euclidean", False): "GPLVM", ("euclidean", True): "GPDM",
                ("hyperbolic", False): "GPHLVM", ("hyperbolic", True): "GPHDM"}
@@ -43,10 +44,6 @@ MODEL_NAMES = {("euclidean", False): "GPLVM", ("euclidean", True): "GPDM",
 #: noise of a free-latent GPHDM falls without limit (1e-8 of the step variance after 2,000 L-BFGS
 #: iterations on the built-in data, the objective still rising) and the MAP objective has no maximum.
 NOISE_FLOOR = 1e-4
-
-#: Ridge of the back-constraint weights' initial fit, relative to the scaled kernel map (row sums ~1).
-BC_RIDGE = 1e-4
-
 
 class GPHDM(nn.Module):
     """A Gaussian-process latent variable model with optional dynamics on a hyperbolic or flat latent space.
@@ -223,30 +220,12 @@ class GPHDM(nn.Module):
         return priors.LogNormalPrior(self.prior_locs["noise_x"], 2.0)
 
     def _init_latent_parameters(self, X0: torch.Tensor) -> None:
+        """The latent parametrization (:mod:`gphdm.models.latents`), initialized at the points X0."""
         if self.config["back_constraints"]:
-            Yc = self.Y
-            with torch.no_grad():
-                d2 = torch.cdist(Yc, Yc) ** 2
-                ls = self.config["back_constraint_lengthscale"]
-                if ls is None:
-                    ls = float(torch.sqrt(0.5 * d2[d2 > 0].median())) if (d2 > 0).any() else 1.0
-                self.bc_lengthscale = ls
-                # Scaled by its mean row sum: the same map with weights w * s, but one Adam step of size lr
-                # on the weights then moves a latent by at most ~lr (unscaled, by up to lr times the number
-                # of neighbours, and training diverges in a few iterations).
-                Kbc = torch.exp(-d2 / (2 * ls * ls))
-                Kbc = Kbc / Kbc.sum(1).mean()
-                o = self.manifold.origin(X0.shape[0], dtype=X0.dtype, device=X0.device)
-                target = self.manifold.to_local(o, self.manifold.log(o, X0))
-                # ridge fit of the initial latents (the RBF Gram of ~1,000 poses is numerically singular)
-                W = torch.linalg.solve(Kbc + BC_RIDGE * torch.eye(Kbc.shape[0], dtype=Kbc.dtype, device=Kbc.device), target)
-            self.register_buffer("bc_kernel", Kbc)
-            self.bc_weights = nn.Parameter(W)
+            self.latent_map = BackConstrainedLatents(self.manifold, self.Y, X0, self.config["back_constraint_lengthscale"])
+            self.bc_lengthscale = self.latent_map.lengthscale
         else:
-            # the exponential chart at the origin, x = Exp_mu0(V_mu0 v): a global diffeomorphism of H^D
-            # (the identity on R^D), so the latents are unconstrained and plain quasi-Newton applies
-            o = self.manifold.origin(X0.shape[0], dtype=X0.dtype, device=X0.device)
-            self.latent_coords = nn.Parameter(self.manifold.to_local(o, self.manifold.log(o, X0)).detach().clone())
+            self.latent_map = FreeLatents(self.manifold, X0)
 
     def _require_fitted(self):
         if self.dataset is None:
@@ -256,9 +235,7 @@ class GPHDM(nn.Module):
     def latent_matrix(self) -> torch.Tensor:
         """The stacked latent points X [N, A] (a function of the weights when back-constrained)."""
         self._require_fitted()
-        v = self.bc_kernel @ self.bc_weights if self.config["back_constraints"] else self.latent_coords
-        o = self.manifold.origin(v.shape[0], dtype=v.dtype, device=v.device)
-        return self.manifold.exp(o, self.manifold.from_local(o, v))
+        return self.latent_map()
 
     @property
     def latent(self) -> torch.Tensor:
@@ -283,31 +260,12 @@ class GPHDM(nn.Module):
 
     # -- objective ----------------------------------------------------------------------------------
     def objective_terms(self, X: torch.Tensor | None = None) -> dict:
-        """Every term of the MAP objective (unweighted) and 'objective', the weighted total / N.
+        """Every term of the MAP objective (unweighted) and 'objective', the weighted total / N
+        (:func:`gphdm.models.objective.map_objective_terms`).
 
         ``X`` replaces the model's own latent points (an optimizer that works on the points directly).
         """
-        X = self.latent_matrix() if X is None else X
-        N = X.shape[0]
-        c = self.config
-        terms = {}
-        terms["loglik"] = gaussian_log_likelihood(self.kernel_y(X), self.Y, "likelihood kernel matrix", noise=self.noise_y)
-        if self.dynamics:
-            dyn = dynamics_log_prior(self.manifold, self.kernel_x, self.noise_x, X, self.step_src, self.step_dst, self.step_first)
-            terms["log_prior_x"] = dyn["first"] + dyn["gp"] + dyn["volume"]
-        else:
-            terms["log_prior_x"] = standard_wrapped_log_prob(self.manifold, X).sum()
-        terms["stress"] = stress(self.manifold, X[self.anchor_index], self.graph_dist)
-        lp = priors.LENGTHSCALE.log_prob(self.kernel_y.raw_lengthscale) + self.prior_outputscale_y.log_prob(
-            self.kernel_y.raw_outputscale) + self.prior_noise_y.log_prob(self.raw_noise_y)
-        if self.dynamics:
-            lp = lp + priors.LENGTHSCALE.log_prob(self.kernel_x.raw_lengthscale) + self.prior_outputscale_x.log_prob(
-                self.kernel_x.raw_outputscale) + self.prior_noise_x.log_prob(self.raw_noise_x)
-        terms["log_prior_theta"] = lp
-        total = (c["likelihood_weight"] * terms["loglik"] + self.resolved_dynamics_weight * terms["log_prior_x"]
-                 - self.stress_weight * terms["stress"] + lp)
-        terms["objective"] = total / N
-        return terms
+        return map_objective_terms(self, self.latent_matrix() if X is None else X)
 
     def loss(self) -> torch.Tensor:
         """The negated objective, to minimize."""

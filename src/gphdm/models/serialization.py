@@ -19,7 +19,7 @@ from gphdm.errors import GPHDMError, ModelFileError
 
 FORMAT = "gphdm-model"
 CHECKPOINT = "gphdm-checkpoint"
-#: 2: free latents stored in the exponential chart at the origin ("latent_coords"), the training
+#: 2: free latents stored in the exponential chart at the origin ("latent_map.coords"), the training
 #: record ("fit_info") and an L-BFGS optimizer state in checkpoints. Version 1 files are converted.
 VERSION = 2
 
@@ -135,7 +135,7 @@ def _build(payload, path, cls):
         if version < 2 and "latent" in state:  # version 1 kept the points themselves
             X = state.pop("latent").to(torch.float64)
             o = model.manifold.origin(X.shape[0])
-            state["latent_coords"] = model.manifold.to_local(o, model.manifold.log(o, X))
+            state["latent_map.coords"] = model.manifold.to_local(o, model.manifold.log(o, X))
         model.load_state_dict(state, strict=True)
         model.fit_info = meta.get("fit_info")
         model.fitted_iterations = int(meta["fitted_iterations"])
