@@ -279,3 +279,20 @@ def test_argument_validation():
         gphdm.GPHDM(2, stress_weight=-1)
     with pytest.raises(GPHDMError, match="no data"):
         gphdm.GPHDM(2).predict(torch.zeros(1, 3, dtype=F64))
+
+
+def test_kernels_own_their_priors_and_the_objective_survives_a_round_trip(small, tmp_path):
+    from gphdm.kernels import HeatKernel
+    from gphdm.kernels.priors import LogNormalPrior
+
+    k = HeatKernel(2, lengthscale=0.5, outputscale=2.0)
+    assert float(k.log_prior()) == pytest.approx(float(LogNormalPrior(0.0, 1.0).log_prob(torch.tensor(math.log(0.5), dtype=F64))))
+    k.outputscale_prior = LogNormalPrior(1.0, 2.0)
+    manual = LogNormalPrior(0.0, 1.0).log_prob(torch.tensor(math.log(0.5), dtype=F64)) + LogNormalPrior(1.0, 2.0).log_prob(
+        torch.tensor(math.log(2.0), dtype=F64))
+    assert float(k.log_prior()) == pytest.approx(float(manual), rel=1e-12)
+    m = gphdm.GPHDM(2).fit(small, iterations=2, progress=False)
+    assert m.kernel_y.outputscale_prior is not None and m.kernel_x.outputscale_prior is not None
+    m.save(tmp_path / "m.pt")
+    back = gphdm.load(tmp_path / "m.pt")
+    assert float(back.objective_terms()["objective"]) == float(m.objective_terms()["objective"])

@@ -15,7 +15,7 @@ import torch
 from torch import nn
 
 from gphdm._validate import number
-from gphdm.kernels import _fused
+from gphdm.kernels import _fused, priors
 from gphdm.kernels.profiles import HeatProfile, RBFProfile
 from gphdm.manifolds import Euclidean, Lorentz, Manifold
 
@@ -171,6 +171,18 @@ class StationaryKernel(nn.Module):
         self.raw_lengthscale = nn.Parameter(torch.tensor(math.log(number(lengthscale, "lengthscale", allow_zero=False)), dtype=torch.float64))
         self.raw_outputscale = nn.Parameter(torch.tensor(math.log(number(outputscale, "outputscale", allow_zero=False)), dtype=torch.float64))
         self._last_coeff_count = 0
+        #: Log-normal priors on log(lengthscale) and log(outputscale) (None: flat); a model sets the
+        #: outputscale's from its data's scale.
+        self.lengthscale_prior = priors.LENGTHSCALE
+        self.outputscale_prior = None
+
+    def log_prior(self) -> torch.Tensor:
+        """log p(lengthscale) + log p(outputscale), in the log-parameters the optimizer sees."""
+        lp = self.lengthscale_prior.log_prob(self.raw_lengthscale) if self.lengthscale_prior is not None \
+            else self.raw_lengthscale.new_zeros(())
+        if self.outputscale_prior is not None:
+            lp = lp + self.outputscale_prior.log_prob(self.raw_outputscale)
+        return lp
 
     @property
     def dim(self) -> int:

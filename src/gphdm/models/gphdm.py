@@ -96,7 +96,7 @@ class GPHDM(nn.Module):
         self.dataset = None
         self.fitted_iterations = 0
         self.history: list[dict] = []
-        self.prior_locs: dict = {}
+        self._prior_locs: dict = {}
         self.prediction_jitter = 0.0
         self.fit_info: dict | None = None  # the training record of the last fit (gphdm.training.fit)
         self.optimizer_state: dict | None = None
@@ -165,7 +165,7 @@ class GPHDM(nn.Module):
             floor_x = NOISE_FLOOR * var_x
             with torch.no_grad():
                 self.raw_noise_x.fill_(math.log(0.1 * var_x - floor_x))
-            self.prior_locs.update(outputscale_x=math.log(var_x), noise_x=math.log(0.1 * var_x - floor_x),
+            self.prior_locs = dict(self.prior_locs, outputscale_x=math.log(var_x), noise_x=math.log(0.1 * var_x - floor_x),
                                    noise_floor_x=floor_x)
         self.stress_weight = self.config["stress_weight"] if self.config["stress_weight"] is not None else 60.0 * N
         self._cache = None
@@ -204,16 +204,21 @@ class GPHDM(nn.Module):
         self._cache = None
 
     @property
-    def prior_outputscale_y(self):
-        return priors.LogNormalPrior(self.prior_locs["outputscale_y"], 2.0)
+    def prior_locs(self) -> dict:
+        """Data-scale locations of the hyperparameter priors and the noise floors (set at setup, saved)."""
+        return self._prior_locs
+
+    @prior_locs.setter
+    def prior_locs(self, locs: dict) -> None:
+        """Store the locations and give each kernel its outputscale prior (the kernels own their priors)."""
+        self._prior_locs = dict(locs)
+        for kernel, key in ((self.kernel_y, "outputscale_y"), (getattr(self, "kernel_x", None), "outputscale_x")):
+            if kernel is not None and key in self._prior_locs:
+                kernel.outputscale_prior = priors.LogNormalPrior(self._prior_locs[key], 2.0)
 
     @property
     def prior_noise_y(self):
         return priors.LogNormalPrior(self.prior_locs["noise_y"], 2.0)
-
-    @property
-    def prior_outputscale_x(self):
-        return priors.LogNormalPrior(self.prior_locs["outputscale_x"], 2.0)
 
     @property
     def prior_noise_x(self):

@@ -10,7 +10,6 @@ from __future__ import annotations
 import torch
 
 from gphdm.distributions import standard_wrapped_log_prob
-from gphdm.models import priors
 from gphdm.models.dynamics import dynamics_log_prior
 from gphdm.models.gp import gaussian_log_likelihood
 from gphdm.models.stress import stress
@@ -28,11 +27,10 @@ def map_objective_terms(model, X: torch.Tensor) -> dict:
     else:
         terms["log_prior_x"] = standard_wrapped_log_prob(model.manifold, X).sum()
     terms["stress"] = stress(model.manifold, X[model.anchor_index], model.graph_dist)
-    lp = priors.LENGTHSCALE.log_prob(model.kernel_y.raw_lengthscale) + model.prior_outputscale_y.log_prob(
-        model.kernel_y.raw_outputscale) + model.prior_noise_y.log_prob(model.raw_noise_y)
+    # the kernels own their hyperparameters' priors; the noise priors are the model's
+    lp = model.kernel_y.log_prior() + model.prior_noise_y.log_prob(model.raw_noise_y)
     if model.dynamics:
-        lp = lp + priors.LENGTHSCALE.log_prob(model.kernel_x.raw_lengthscale) + model.prior_outputscale_x.log_prob(
-            model.kernel_x.raw_outputscale) + model.prior_noise_x.log_prob(model.raw_noise_x)
+        lp = lp + model.kernel_x.log_prior() + model.prior_noise_x.log_prob(model.raw_noise_x)
     terms["log_prior_theta"] = lp
     total = (model.config["likelihood_weight"] * terms["loglik"] + model.resolved_dynamics_weight * terms["log_prior_x"]
              - model.stress_weight * terms["stress"] + lp)
