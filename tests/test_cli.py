@@ -602,8 +602,12 @@ def test_demo_train_and_api_give_the_same_model(tmp_path, capsys):
     assert code in (0, 1), err
     code, _, err = run_main(["train", "--out", str(tmp_path / "m.pt"), "--iterations", "3"], capsys)
     assert code == 0, err
-    api = gphdm.GPHDM(2).fit(hand_grasps(seed=0), max_iterations=3, seed=0, progress=False)
     demo, train = gphdm.load(tmp_path / "demo" / "model.pt"), gphdm.load(tmp_path / "m.pt")
+    # the same thread count as the CLI chose (it takes one thread on a busy machine): bitwise equality
+    # needs the same order of floating-point reductions
+    assert demo.fit_info["threads"] == train.fit_info["threads"]
+    api = gphdm.GPHDM(2).fit(hand_grasps(seed=0), max_iterations=3, seed=0, progress=False,
+                             threads=train.fit_info["threads"])
     assert demo.config == train.config == api.config
     for (n, p), (_, q), (_, r) in zip(demo.named_parameters(), train.named_parameters(), api.named_parameters()):
         assert torch.equal(p, q) and torch.equal(q, r), n
