@@ -597,17 +597,16 @@ def test_one_colour_per_class_across_the_demo_figures(tiny_model):
 @pytest.mark.slow
 def test_demo_train_and_api_give_the_same_model(tmp_path, capsys):
     """One set of defaults: the demo's model, `gphdm train` on the built-in data and GPHDM(2).fit agree."""
-    code, _, err = run_main(["demo", "--out", str(tmp_path / "demo"), "--iterations", "3",
+    # one thread everywhere (the CLI would take one on a busy machine): bitwise equality needs the same
+    # order of floating-point reductions
+    code, _, err = run_main(["--threads", "1", "demo", "--out", str(tmp_path / "demo"), "--iterations", "3",
                              "--generation-iterations", "2"], capsys)
     assert code in (0, 1), err
-    code, _, err = run_main(["train", "--out", str(tmp_path / "m.pt"), "--iterations", "3"], capsys)
+    code, _, err = run_main(["--threads", "1", "train", "--out", str(tmp_path / "m.pt"), "--iterations", "3"], capsys)
     assert code == 0, err
     demo, train = gphdm.load(tmp_path / "demo" / "model.pt"), gphdm.load(tmp_path / "m.pt")
-    # the same thread count as the CLI chose (it takes one thread on a busy machine): bitwise equality
-    # needs the same order of floating-point reductions
-    assert demo.fit_info["threads"] == train.fit_info["threads"]
-    api = gphdm.GPHDM(2).fit(hand_grasps(seed=0), max_iterations=3, seed=0, progress=False,
-                             threads=train.fit_info["threads"])
+    api = gphdm.GPHDM(2).fit(hand_grasps(seed=0), max_iterations=3, seed=0, progress=False, threads=1)
+    assert demo.fit_info["threads"] == train.fit_info["threads"] == api.fit_info["threads"] == 1
     assert demo.config == train.config == api.config
     for (n, p), (_, q), (_, r) in zip(demo.named_parameters(), train.named_parameters(), api.named_parameters()):
         assert torch.equal(p, q) and torch.equal(q, r), n
