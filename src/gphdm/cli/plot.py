@@ -6,17 +6,11 @@ from gphdm.cli.context import load_model, model_label, output_file
 
 
 def model_colors(model) -> dict:
-    """One colour per grasp class of the model, the same in every figure of it: every class with data
-    except the rest node (the most common start, drawn black as 'start'), unless a motion ends there
-    from elsewhere only as a reversed motion (then it is coloured by its start)."""
-    from collections import Counter
+    """One colour per class of the model, the same in every figure of it: the classes its trajectories
+    are coloured by (:func:`gphdm.plotting.class_keys`; the rest node is drawn black as 'start')."""
+    from gphdm.plotting import class_colors, class_keys
 
-    from gphdm.plotting import class_colors
-
-    rest = Counter(model.start_nodes).most_common(1)[0][0]
-    classes = {e for s, e in zip(model.start_nodes, model.end_nodes) if e != rest}
-    classes |= {s for s, e in zip(model.start_nodes, model.end_nodes) if e == rest and s != rest}
-    return class_colors(classes)
+    return class_colors(class_keys(model.end_nodes, model.start_nodes)[0])
 
 
 def label_colors(labels, palette: dict) -> dict:

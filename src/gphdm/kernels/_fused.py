@@ -33,6 +33,7 @@ ZERO, H3, SPLINE = 0, 1, 2
 LORENTZ, EUCLIDEAN = 0, 1
 
 _POOL = None
+_POOL_SIZE = 0
 
 
 def in_row_blocks(n_rows: int, work, triangular: bool = False):
@@ -41,16 +42,17 @@ def in_row_blocks(n_rows: int, work, triangular: bool = False):
     Returns the list of the blocks' results, in row order. The blocks are fixed by ``n_rows`` and
     the thread count, so the sums they return are added in the same order on every call.
     """
-    global _POOL
+    global _POOL, _POOL_SIZE
     import torch
 
     threads = max(1, min(int(torch.get_num_threads()), 8))
     if threads == 1 or n_rows < 256:
         return [work(0, n_rows)]
-    if _POOL is None or _POOL._max_workers < threads:
+    if _POOL is None or _POOL_SIZE < threads:
         from concurrent.futures import ThreadPoolExecutor
 
         _POOL = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="gphdm-gram")
+        _POOL_SIZE = threads
     if triangular:  # row i holds n - i entries: blocks of equal area
         edges = [n_rows - int(round(n_rows * math.sqrt(1.0 - t / threads))) for t in range(threads + 1)]
     else:

@@ -134,6 +134,8 @@ class HeatProfile:
         self.m = (self.dim - 1) // 2 if self.odd else (self.dim - 2) // 2
         self.h = float(grid_step)
         self.closed_form = self.dim in (1, 3)
+        #: the residual r(rho): zero (H^1), log(rho / sinh rho) (H^3) or the spline (every other dimension)
+        self.residual_kind = {1: "zero", 3: "h3"}.get(self.dim, "spline")
         self.n_coefficients = 6
 
     # -- exact node values ------------------------------------------------------------------
@@ -253,6 +255,7 @@ class RBFProfile:
     """The Euclidean squared exponential exp(-rho^2 / (2 l^2)): zero residual, no spline."""
 
     closed_form = True
+    residual_kind = "zero"
 
     def __init__(self, dim: int):
         self.dim = int(dim)

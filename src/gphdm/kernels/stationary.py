@@ -106,9 +106,8 @@ def use_fused(X: torch.Tensor) -> bool:
 
 
 def _residual_kind(profile) -> int:
-    if getattr(profile, "closed_form", False):
-        return _fused.H3 if getattr(profile, "dim", None) == 3 and isinstance(profile, HeatProfile) else _fused.ZERO
-    return _fused.SPLINE
+    """The fused loops' code for the profile's residual (each profile declares ``residual_kind``)."""
+    return {"zero": _fused.ZERO, "h3": _fused.H3, "spline": _fused.SPLINE}[profile.residual_kind]
 
 
 def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
@@ -141,7 +140,6 @@ def _fused_backward(kernel, g, K, dlogk, rho, n_coeffs):
     G = g.detach().contiguous()
     gq = torch.empty_like(K)
     kind = _residual_kind(kernel.profile)
-    gC = torch.zeros(max(n_coeffs, 1), 6, dtype=torch.float64)
     h = float(getattr(kernel.profile, "h", 1.0))
     Gn, Kn, dn, rn, gqn = G.numpy(), K.numpy(), dlogk.numpy(), rho.numpy(), gq.numpy()
     nc = max(n_coeffs, 1)

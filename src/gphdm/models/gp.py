@@ -80,18 +80,21 @@ def _with_jitter(K, diag, what):
     raise NumericalError(f"Cholesky factorization of the {what} failed even with jitter {JITTERS[-1]:g} x mean diagonal")
 
 
-def _factor_with_noise(K: torch.Tensor, noise: torch.Tensor, what: str):
-    """Cholesky factor of K + noise I in one fresh buffer (K itself untouched)."""
-    if not _finite(K):
-        raise NumericalError(f"{what} has non-finite entries (NaN or inf): the parameters diverged")
+def _plus_noise(K: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+    """A fresh copy of K + noise I (K itself untouched)."""
     A = K.detach().clone()
     A.diagonal().add_(noise.detach())
+    return A
+
+
+def _factor_with_noise(K: torch.Tensor, noise: torch.Tensor, what: str):
+    """Cholesky factor of K + noise I, factored in place in one fresh buffer (K is checked finite by the caller)."""
+    A = _plus_noise(K, noise)
     info = torch.empty((), dtype=torch.int32, device=K.device)
     L, info = torch.linalg.cholesky_ex(A, out=(A, info))
     if int(info) == 0:
         return L, 0.0
-    B = K.detach().clone()
-    B.diagonal().add_(noise.detach())
+    B = _plus_noise(K, noise)  # A was overwritten by the failed factorization
     return _with_jitter(B, B.diagonal().clone(), what)
 
 
@@ -108,6 +111,8 @@ class _GaussianLogLik(torch.autograd.Function):
     @staticmethod
     def forward(ctx, K, Y, noise, what):
         N, D = Y.shape
+        if not _finite(K):
+            raise NumericalError(f"{what} has non-finite entries (NaN or inf): the parameters diverged")
         value = -0.5 * N * D * math.log(2.0 * math.pi)
         factors = []
         for s, cols in _noise_groups(noise, D):
@@ -139,7 +144,7 @@ class _GaussianLogLik(torch.autograd.Function):
                 else:
                     gK.add_(part)
             gK.mul_(g)
-            gnoise = g * torch.stack(gnoise).reshape(ctx.noise_shape) if len(gnoise) > 1 else (g * gnoise[0]).reshape(ctx.noise_shape)
+            gnoise = g * torch.stack(gnoise).reshape(ctx.noise_shape)
         if ctx.needs_input_grad[1]:
             gY = -g * torch.cat([alpha for _, alpha in factors], dim=1)
         ctx.factors = None

@@ -224,13 +224,19 @@ class GPHDM(nn.Module):
     def prior_noise_x(self):
         return priors.LogNormalPrior(self.prior_locs["noise_x"], 2.0)
 
-    def _init_latent_parameters(self, X0: torch.Tensor) -> None:
-        """The latent parametrization (:mod:`gphdm.models.latents`), initialized at the points X0."""
+    def _init_latent_parameters(self, X0: torch.Tensor, bc_lengthscale: float | None = None) -> None:
+        """The latent parametrization (:mod:`gphdm.models.latents`), initialized at the points X0;
+        ``bc_lengthscale`` replaces the configured back-constraint lengthscale (a loaded model's)."""
         if self.config["back_constraints"]:
-            self.latent_map = BackConstrainedLatents(self.manifold, self.Y, X0, self.config["back_constraint_lengthscale"])
-            self.bc_lengthscale = self.latent_map.lengthscale
+            ls = bc_lengthscale if bc_lengthscale is not None else self.config["back_constraint_lengthscale"]
+            self.latent_map = BackConstrainedLatents(self.manifold, self.Y, X0, ls)
         else:
             self.latent_map = FreeLatents(self.manifold, X0)
+
+    @property
+    def bc_lengthscale(self) -> float | None:
+        """The back-constraint map's RBF lengthscale (None for free latents)."""
+        return getattr(getattr(self, "latent_map", None), "lengthscale", None)
 
     def _require_fitted(self):
         if self.dataset is None:

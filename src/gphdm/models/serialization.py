@@ -41,7 +41,7 @@ def _payload(model, kind: str) -> dict:
         "fit_info": getattr(model, "fit_info", None),
         "stress_weight": float(model.stress_weight),
         "prior_locs": model.prior_locs,
-        "bc_lengthscale": getattr(model, "bc_lengthscale", None),
+        "bc_lengthscale": model.bc_lengthscale,
         "gphdm_version": __import__("gphdm").__version__,
     }
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
@@ -127,10 +127,8 @@ def _build(payload, path, cls):
         model.prior_locs = dict(meta["prior_locs"])
         model.stress_weight = float(meta["stress_weight"])
         placeholder = model.manifold.origin(data.shape[0])
-        if cfg["back_constraints"] and meta.get("bc_lengthscale") is not None:
-            model.config = dict(cfg, back_constraint_lengthscale=float(meta["bc_lengthscale"]))
-        model._init_latent_parameters(placeholder)
-        model.config = cfg
+        saved_ls = meta.get("bc_lengthscale")
+        model._init_latent_parameters(placeholder, None if saved_ls is None else float(saved_ls))
         state = dict(payload["state"])
         if version < 2 and "latent" in state:  # version 1 kept the points themselves
             X = state.pop("latent").to(torch.float64)

@@ -12,12 +12,12 @@ imports ``matplotlib.pyplot`` or touches a GUI backend. Save with :func:`save_fi
 """
 
 from gphdm.plotting.hand import JOINT_NAMES, draw_hand, hand_points, palm_center, plot_filmstrip
-from gphdm.plotting.latent import plot_distance_error, plot_latent, plot_latent_grid, plot_path
+from gphdm.plotting.latent import class_keys, plot_distance_error, plot_latent, plot_latent_grid, plot_path
 from gphdm.plotting.motion import joint_index, plot_joint, plot_joints_grid
 from gphdm.plotting.style import as_numpy, class_colors, class_markers, new_figure, save_figure
 
 __all__ = [
-    "JOINT_NAMES", "as_numpy", "class_colors", "class_markers", "draw_hand", "hand_points", "joint_index", "new_figure",
+    "JOINT_NAMES", "as_numpy", "class_colors", "class_keys", "class_markers", "draw_hand", "hand_points", "joint_index", "new_figure",
     "palm_center", "plot_distance_error", "plot_filmstrip", "plot_joint", "plot_joints_grid",
     "plot_latent", "plot_latent_grid", "plot_path", "save_figure",
 ]

@@ -173,7 +173,7 @@ def _scatter(ax, cols, **kw):
     return ax.scatter(*cols, **kw)
 
 
-def _roles(end_nodes, start_nodes):
+def class_keys(end_nodes, start_nodes):
     """Per trajectory: the class it is colored by and whether it is a reversed motion.
 
     A trajectory is colored by its end class, except a reversed motion (one that starts elsewhere and
@@ -190,14 +190,14 @@ def _roles(end_nodes, start_nodes):
 
 
 def _draw_trajectories(ax, coords, D, end_nodes, start_nodes, colors, alpha=1.0, marker_scale=1.0):
-    """Lines, dots and markers of every trajectory, colored by its class (see :func:`_roles`).
+    """Lines, dots and markers of every trajectory, colored by its class (see :func:`class_keys`).
 
     The class point of a trajectory (its end, or its start for a reversed motion, drawn dashed) gets
     a large circle in the class color; its other end a small circle, black unless that node is
     itself a colored class. All dots and markers go into three scatter collections, which keeps
     figures with thousands of points fast to draw.
     """
-    keys, flags = _roles(end_nodes, start_nodes)
+    keys, flags = class_keys(end_nodes, start_nodes)
     dots, dot_cols, small, small_cols, big, big_cols = [], [], [], [], [], []
     for i, c in enumerate(coords):
         col = colors[keys[i]]
@@ -226,7 +226,7 @@ def _draw_trajectories(ax, coords, D, end_nodes, start_nodes, colors, alpha=1.0,
 
 def _class_handles(end_nodes, start_nodes, colors) -> list:
     """Legend entries: one per colored class, then the small (black) marker, then 'reversed'."""
-    keys, flags = _roles(end_nodes, start_nodes)
+    keys, flags = class_keys(end_nodes, start_nodes)
     markers = class_markers(colors)
     handles = [
         Line2D([], [], color=colors[n], lw=1.0, marker=markers.get(n, "o"), markersize=4.5, markeredgecolor="k",
@@ -299,8 +299,8 @@ def plot_latent(latents, geometry, end_nodes, start_nodes=None, title=None, ax=N
     end_nodes = _node_list(end_nodes, len(coords), "end_nodes")
     if start_nodes is not None:
         start_nodes = _node_list(start_nodes, len(coords), "start_nodes")
-    colors = dict(colors) if colors is not None else class_colors(_roles(end_nodes, start_nodes)[0])
-    missing = sorted(set(_roles(end_nodes, start_nodes)[0]) - set(colors))
+    colors = dict(colors) if colors is not None else class_colors(class_keys(end_nodes, start_nodes)[0])
+    missing = sorted(set(class_keys(end_nodes, start_nodes)[0]) - set(colors))
     if missing:
         raise GPHDMError(f"colors: no color for classes {missing}")
     handles = _class_handles(end_nodes, start_nodes, colors)
@@ -358,7 +358,7 @@ def plot_latent_grid(panels, ncols=4, title=None, panel_size=3.0):
             starts = _node_list(starts, len(coords), f"panels[{i}].start_nodes")
         prepared.append((coords, D, geometry, ends, starts, p.get("title")))
     all_ends = [n for q in prepared for n in q[3]]
-    colors = class_colors([k for q in prepared for k in _roles(q[3], q[4])[0]])
+    colors = class_colors([k for q in prepared for k in class_keys(q[3], q[4])[0]])
     any_starts = [q[4] for q in prepared if q[4] is not None]
     starts_for_legend = [n for s in any_starts for n in s] if len(any_starts) == len(prepared) else None
     handles = _class_handles(all_ends, starts_for_legend, colors)
@@ -403,8 +403,8 @@ def plot_path(latents, geometry, end_nodes, paths, path_labels=None, title=None,
     path_labels = [str(s) for s in path_labels]
     if len(path_labels) != len(pcoords):
         raise GPHDMError(f"path_labels: {len(path_labels)} labels for {len(pcoords)} paths")
-    colors = dict(colors) if colors is not None else class_colors(_roles(end_nodes, start_nodes)[0])
-    missing = sorted(set(_roles(end_nodes, start_nodes)[0]) - set(colors))
+    colors = dict(colors) if colors is not None else class_colors(class_keys(end_nodes, start_nodes)[0])
+    missing = sorted(set(class_keys(end_nodes, start_nodes)[0]) - set(colors))
     if missing:
         raise GPHDMError(f"colors: no color for classes {missing}")
 

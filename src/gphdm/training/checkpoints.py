@@ -27,9 +27,7 @@ def load_checkpoint(model, path):
     model.attach(loaded.dataset)
     model.prior_locs = loaded.prior_locs
     model.stress_weight = loaded.stress_weight
-    if model.config["back_constraints"]:
-        model.bc_lengthscale = loaded.bc_lengthscale
-    model._init_latent_parameters(loaded.manifold.origin(loaded.n_points))
+    model._init_latent_parameters(loaded.manifold.origin(loaded.n_points), loaded.bc_lengthscale)
     model.load_state_dict(loaded.state_dict(), strict=True)
     model.fitted_iterations = loaded.fitted_iterations
     model.history = loaded.history
