@@ -610,3 +610,13 @@ def test_demo_train_and_api_give_the_same_model(tmp_path, capsys):
     assert demo.config == train.config == api.config
     for (n, p), (_, q), (_, r) in zip(demo.named_parameters(), train.named_parameters(), api.named_parameters()):
         assert torch.equal(p, q) and torch.equal(q, r), n
+
+
+def test_threads_option_overrides_the_small_problem_choice(small_data, tmp_path, capsys):
+    out = tmp_path / "m.pt"
+    code, _, err = run_main(["--threads", "2", "train", "--data", str(small_data), "--out", str(out),
+                             "--iterations", "1"], capsys)
+    assert code == 0, err
+    assert gphdm.load(out).fit_info["threads"] == 2 and "2 thread(s)" in err
+    code, _, err = run_main(["train", "--data", str(small_data), "--out", str(out), "--iterations", "1"], capsys)
+    assert code == 0 and gphdm.load(out).fit_info["threads"] == 1  # fit()'s own choice below 500 samples

@@ -25,6 +25,8 @@ DEMO_QUICK_ITERATIONS = 60
 #: Set by :func:`gphdm.cli.main.main` when it chose one thread for a busy machine (shown in the log);
 #: read it at call time as ``context.THREADS_NOTE`` (a ``from`` import would copy the old value).
 THREADS_NOTE = ""
+#: The --threads the user gave (None: fit() chooses), set by :func:`gphdm.cli.main.main`.
+THREADS_GIVEN = None
 
 METHOD_TITLES = {"mean": "mean prediction", "conditional": "conditional optimization",
                  "pullback": "pullback-metric geodesic", "geodesic": "hyperbolic geodesic"}
@@ -170,7 +172,7 @@ def fit_model(model, dataset, iterations, seed, log, signals=None, checkpoint_pa
         if signals is not None:
             signals.poll()
 
-    model.fit(dataset, max_iterations=iterations, seed=seed, progress=tty, callback=callback,
+    model.fit(dataset, max_iterations=iterations, seed=seed, progress=tty, callback=callback, threads=THREADS_GIVEN,
               checkpoint_path=checkpoint_path, checkpoint_every=checkpoint_every, resume=resume)
     for line in training_report(model):
         log(line)

@@ -127,6 +127,7 @@ def main(argv=None) -> int:
 
     context.THREADS_NOTE = ""
     threads = getattr(args, "threads", None)
+    context.THREADS_GIVEN = threads  # --threads overrides fit()'s own choice for small problems too
     if threads is None:
         threads, context.THREADS_NOTE = _auto_threads()
     old_threads = None

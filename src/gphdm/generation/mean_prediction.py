@@ -102,6 +102,7 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
             break
     out = torch.stack(path)
     if return_info:
-        return out, {"iterations": int(iterations) * (len(path) - 1), "converged": True, "stop_reason": stop,
+        # each point's MLE is a fixed number of Riemannian Adam steps: convergence is not assessed (None)
+        return out, {"iterations": int(iterations) * (len(path) - 1), "converged": None, "stop_reason": stop,
                      "points": len(path)}
     return out
