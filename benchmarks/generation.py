@@ -63,9 +63,9 @@ def main(argv=None) -> int:
         source = f"trained here ({args.train_iterations} iterations)"
     M = model.manifold
     a, b = model.class_point(args.start), model.class_point(args.goal)
-    model.posterior_cache()
+    model.posterior()
     path0 = geodesic_path(model, a, b, args.steps)
-    coeffs = _spline_coeffs(model, path0, model.posterior_cache()["X"])
+    coeffs = _spline_coeffs(model, path0, model.posterior().inputs)
 
     rows.append((f"expected metric at {args.steps} points (no grad)",
                  _best_of(lambda: expected_metric(model, path0, coeffs), 5)))

@@ -84,9 +84,8 @@ def _fd_moments(model, x, eps=1e-3):
     P = torch.stack([M.exp(x, s * eps * V[:, i]) for i in range(D) for s in (1.0, -1.0)])
     mean, _ = model.predict_differentiable(P)
     mu = ((mean[0::2] - mean[1::2]) / (2 * eps)).T  # [Dy, D]
-    cache = model.posterior_cache()
-    v = torch.linalg.solve_triangular(cache["L"], model.kernel_y(P, cache["X"]).T, upper=False)
-    C = model.kernel_y(P) - v.T @ v  # joint posterior covariance of f at the 2D points
+    post = model.posterior()
+    C = post.covariance(P, model.kernel_y(P), post.cross(P))[0]  # joint posterior covariance of f at the 2D points
     A = torch.zeros(D, 2 * D, dtype=torch.float64)
     for i in range(D):
         A[i, 2 * i], A[i, 2 * i + 1] = 1 / (2 * eps), -1 / (2 * eps)

@@ -98,7 +98,7 @@ def test_dynamics_prior_matches_loop(small, geometry):
         ref += (M.dim - 1) * np.log(r / np.sinh(r)).sum()
     from gphdm.models.dynamics import dynamics_log_prior
 
-    terms = dynamics_log_prior(M, k, m.noise_x, X, m.step_src, m.step_dst, m.step_first)
+    terms = dynamics_log_prior(M, m.gp, k, m.noise_x, X, m.step_src, m.step_dst, m.step_first)
     ours = float((terms["first"] + terms["gp"] + terms["volume"]).detach())
     assert abs(ours - ref) < 1e-8 * abs(ref)
 
@@ -118,7 +118,7 @@ def test_euclidean_gpdm_prior_is_the_classical_one(small):
     ref += multivariate_normal(np.zeros(2), np.eye(2)).logpdf(firsts).sum()
     from gphdm.models.dynamics import dynamics_log_prior
 
-    t = dynamics_log_prior(m.manifold, m.kernel_x, m.noise_x, m.latent_matrix().detach(), m.step_src, m.step_dst, m.step_first)
+    t = dynamics_log_prior(m.manifold, m.gp, m.kernel_x, m.noise_x, m.latent_matrix().detach(), m.step_src, m.step_dst, m.step_first)
     assert abs(float(t["first"] + t["gp"] + t["volume"]) - ref) < 1e-8 * abs(ref)
     assert float(t["volume"]) == 0.0
 
@@ -223,6 +223,42 @@ def test_predict_save_load_round_trip(small, tmp_path):
     assert evaluate(loaded)["mse"]["mean"] == pytest.approx(evaluate(m)["mse"]["mean"], rel=1e-10)
     ms, vs = m.dynamics_step(X[:4])
     assert ms.shape == (4, 3) and (vs > 0).all()
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+def test_posteriors_match_dense_closed_forms(small, geometry):
+    """Posterior mean, variance and joint covariance of both GPs against dense solves of the textbook
+    formulas (k* (K + s I)^-1 Y; k** - k* (K + s I)^-1 k*^T) at random, far and near-training points."""
+    m = _model(small, geometry)
+    M = m.manifold
+    gen = torch.Generator().manual_seed(3)
+    X = m.latent_matrix().detach()
+    far = M.exp(M.origin(3), M.from_local(M.origin(3), 3.0 * torch.randn(3, M.dim, generator=gen, dtype=F64)))
+    near = M.exp(X[:3], M.from_local(X[:3], 1e-7 * torch.randn(3, M.dim, generator=gen, dtype=F64)))
+    rand = M.exp(M.origin(4), M.from_local(M.origin(4), 0.5 * torch.randn(4, M.dim, generator=gen, dtype=F64)))
+    P = torch.cat([rand, far, near])
+    steps = M.to_local(X[m.step_src], M.log(X[m.step_src], X[m.step_dst])).detach()
+    cases = [(m.posterior(), m.kernel_y, X, m.Y, m.noise_y.detach().expand(m.Y.shape[1])),
+             (m.dynamics_posterior(), m.kernel_x, X[m.step_src], steps, m.noise_x.detach())]
+    for post, kernel, inputs, targets, noise in cases:
+        with torch.no_grad():
+            K, ks, kss = kernel(inputs), kernel(P, inputs), kernel(P)
+            eye = torch.eye(K.shape[0], dtype=F64)
+            for c in range(targets.shape[1]):
+                A = K + noise[c] * eye
+                mean_ref = ks @ torch.linalg.solve(A, targets[:, c])
+                cov_ref = kss - ks @ torch.linalg.solve(A, ks.T)
+                g = 0 if post.n_groups == 1 else c
+                assert torch.allclose(post.mean(P)[:, c], mean_ref, rtol=1e-8, atol=1e-10)
+                assert torch.allclose(post.covariance(P, kss, ks)[g], cov_ref, rtol=1e-7, atol=1e-10)
+                assert torch.allclose(post.variance(P)[:, g], cov_ref.diagonal().clamp_min(0), rtol=1e-7, atol=1e-10)
+    # the model's predict and dynamics_step are the posteriors (plus the data mean, plus the step noise)
+    mean, var = m.predict(P)
+    assert torch.allclose(mean, m.posterior().mean(P) + m.y_mean) and torch.allclose(var, m.posterior().variance(P)[:, 0])
+    ms, vs = m.dynamics_step(P)
+    assert torch.allclose(vs, m.dynamics_posterior().variance(P) + m.noise_x.detach())
+    with pytest.raises(GPHDMError, match="unknown gp 'sparse'"):
+        gphdm.GPHDM(2, gp="sparse")
 
 
 def test_back_constrained_latents(small):

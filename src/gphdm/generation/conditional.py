@@ -56,26 +56,23 @@ def _gram_pair(kernel, X: torch.Tensor, Z: torch.Tensor):
 
 def conditional_objective(model, X: torch.Tensor, parts: bool = False):
     """log p(Y* | X*, Y, X) + log p(X* | X) (up to constants of X*) for a path X [M, A]."""
-    cache = model.posterior_cache()
+    post_y, post_x = model.posterior(), model.dynamics_posterior()
     M = model.manifold
     Dy = model.Y.shape[1]
     eye = lambda n: torch.eye(n, dtype=X.dtype, device=X.device)  # noqa: E731
     # the observation term at Y* = posterior mean: -Dy/2 log|Sigma_Y(X*)|
-    Kyy, ks = _gram_pair(model.kernel_y, X, cache["X"])
-    v = torch.linalg.solve_triangular(cache["L"], ks.T, upper=False)
-    Sy = Kyy - v.T @ v + model.noise_y.detach() * eye(X.shape[0])
+    Kyy, ks = _gram_pair(model.kernel_y, X, post_y.inputs)
+    Sy = post_y.covariance(X, Kyy, ks)[0] + post_y.noise * eye(X.shape[0])
     obs = -0.5 * Dy * _logdet(0.5 * (Sy + Sy.T), "predictive covariance of the path")
     # the conditional dynamics prior of the M - 1 steps
     Xin = X[:-1]
     steps = local_steps(M, Xin, X[1:])
-    Kss, kx = _gram_pair(model.kernel_x, Xin, cache["X_in"])  # [M-1, M-1], [M-1, S]
-    noise = model.noise_x.detach()
+    Kss, kx = _gram_pair(model.kernel_x, Xin, post_x.inputs)  # [M-1, M-1], [M-1, S]
+    means = post_x.mean(Xin, kx)
     dyn = X.new_zeros(())
-    for d, (Ld, alpha) in enumerate(zip(cache["dyn_L"], cache["dyn_alpha"])):
-        mean = (kx @ alpha)[:, 0]
-        w = torch.linalg.solve_triangular(Ld, kx.T, upper=False)
-        cov = Kss - w.T @ w + noise[d] * eye(Xin.shape[0])
-        dyn = dyn + _gaussian_logpdf(steps[:, d], mean, 0.5 * (cov + cov.T), "conditional dynamics covariance")
+    for d, cov in enumerate(post_x.covariance(Xin, Kss, kx)):
+        cov = cov + post_x.noise[d] * eye(Xin.shape[0])
+        dyn = dyn + _gaussian_logpdf(steps[:, d], means[:, d], 0.5 * (cov + cov.T), "conditional dynamics covariance")
     r = torch.sqrt((steps * steps).sum(-1) + 1e-300)
     vol = M.volume_log_ratio(r).sum()
     total = obs + dyn + vol

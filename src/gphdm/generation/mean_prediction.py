@@ -81,7 +81,7 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
     iterations = integer(iterations, "iterations")
     lr, tol = number(lr, "lr"), number(tol, "tol")
     M = model.manifold
-    median_step = float(model.posterior_cache()["steps"].norm(dim=-1).median())
+    median_step = float(model.dynamics_posterior().targets.norm(dim=-1).median())
     if goal is not None and goal_tol is None:
         goal_tol = median_step
     rest = max(float(tol), REST_FRACTION * median_step)

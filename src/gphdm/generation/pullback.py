@@ -83,8 +83,7 @@ def _kernel_value_and_dq(kernel, q: torch.Tensor, coeffs):
 
 def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
     """(k(X, X_train) [M, N], J_k [M, N, D]) with J_k[m, n] the local-coordinate gradient of k(x_m, x_n)."""
-    cache = model.posterior_cache()
-    Xt = cache["X"]
+    Xt = model.posterior().inputs
     M = model.manifold
     q = M.half_chordal_sq(X, Xt)  # [M, N]
     if coeffs is None and not model.kernel_y.profile.closed_form:
@@ -97,12 +96,12 @@ def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
 
 def jacobian_moments(model, X: torch.Tensor, coeffs=None):
     """(mu_J [M, Dy, D], Sigma_J [M, D, D]) of the GP's Jacobian at points X [M, A], local coordinates."""
-    cache = model.posterior_cache()
+    post = model.posterior()
     _, J = _kernel_jacobian(model, X, coeffs)  # [M, N, D]
     Mn, N, D = J.shape
-    mu = torch.einsum("mnd,nj->mjd", J, cache["alpha"])
-    W = torch.linalg.solve_triangular(cache["L"], J.permute(1, 0, 2).reshape(N, Mn * D), upper=False)
-    W = W.reshape(N, Mn, D)
+    mu = torch.einsum("mnd,nj->mjd", J, post.weights)
+    W = post.reduce(J.permute(0, 2, 1).reshape(Mn * D, N))  # [R, M D]: the reduction of the Jacobian's covariance
+    W = W.reshape(-1, Mn, D)
     k2 = model.kernel_y.k2_at_zero()  # dk/dq at q = 0 (negative)
     eye = torch.eye(D, dtype=X.dtype, device=X.device)
     Sigma = -k2 * eye - torch.einsum("nmd,nme->mde", W, W)
@@ -126,7 +125,7 @@ def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int) -> torch.Tensor
     squeeze = X.dim() == 1
     X = X.reshape(-1, X.shape[-1])
     if coeffs is None:
-        coeffs = _spline_coeffs(model, X, model.posterior_cache()["X"])
+        coeffs = _spline_coeffs(model, X, model.posterior().inputs)
     Dy = model.Y.shape[1]
     out = []
     for s in range(0, X.shape[0], chunk):
@@ -188,8 +187,7 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
         raise GPHDMError(f"init has {path0.shape[0]} points, expected steps={steps}")
     path0 = path0.detach().clone()
     path0[0], path0[-1] = start, goal
-    cache = model.posterior_cache()
-    train = cache["X"]
+    train = model.posterior().inputs
     coeffs = _spline_coeffs(model, path0, train)
     # radius that the spline covers (a path wandering further would need a new spline)
     with torch.no_grad():

@@ -39,10 +39,9 @@ def mean_squared_jerk(manifold, X: torch.Tensor) -> float:
 
 def reconstruction_errors(model) -> torch.Tensor:
     """The MSE of each training trajectory's decoded posterior mean against its data."""
-    cache = model.posterior_cache()
+    post = model.posterior()
     with torch.no_grad():
-        K = model.kernel_y(cache["X"])
-        mean = K @ cache["alpha"]
+        mean = post.mean(post.inputs)
         err = ((mean - model.Y) ** 2).mean(-1)
     return torch.stack([e.mean() for e in torch.split(err, model.lengths)])
 

@@ -27,10 +27,11 @@ from gphdm.errors import GPHDMError
 from gphdm.kernels import make_kernel
 from gphdm.manifolds import make_manifold
 from gphdm.models import priors
-from gphdm.models.dynamics import dynamics_conditional, local_steps, step_indices
-from gphdm.models.gp import cholesky_with_jitter, with_noise
+from gphdm.models.dynamics import local_steps, step_indices
+from gphdm.models.gp import record_jitter
 from gphdm.models.latents import BackConstrainedLatents, FreeLatents
 from gphdm.models.objective import map_objective_terms
+from gphdm.models.posterior import make_gaussian_process
 from gphdm.models.stress import anchors, graph_distance_matrix
 
 MODEL_NAMES = {("euclidean", False): "GPLVM", ("euclidean", True): "GPDM",
@@ -66,13 +67,16 @@ class GPHDM(nn.Module):
     graph_radius : float or None
         Rescale the taxonomy distances so that the largest equals this (None keeps them). The default 5
         is the value of the GPHLVM authors' grasp experiments.
+    gp : "exact"
+        How the likelihood and the dynamics prior are computed (:mod:`gphdm.models.posterior`); the
+        exact GP is the one implementation today.
     device : torch device for every tensor of the model (default cpu).
     """
 
     def __init__(self, latent_dim: int, geometry: str = "hyperbolic", dynamics: bool = True,
                  back_constraints: bool = False, likelihood_weight: float = 1.0, dynamics_weight="balanced",
                  stress_weight: float | None = None, graph_radius: float | None = 5.0,
-                 back_constraint_lengthscale: float | None = None, device="cpu"):
+                 back_constraint_lengthscale: float | None = None, gp: str = "exact", device="cpu"):
         super().__init__()
         latent_dim = integer(latent_dim, "latent_dim", 1)
         self.config = {
@@ -85,7 +89,9 @@ class GPHDM(nn.Module):
             "graph_radius": None if graph_radius is None else number(graph_radius, "graph_radius", allow_zero=False),
             "back_constraint_lengthscale": None if back_constraint_lengthscale is None
             else number(back_constraint_lengthscale, "back_constraint_lengthscale", allow_zero=False),
+            "gp": str(gp).strip().lower(),
         }
+        self.gp = make_gaussian_process(self.config["gp"])
         self.manifold = make_manifold(geometry, int(latent_dim))
         self.device = torch.device(device)
         self.kernel_y = make_kernel(self.manifold)
@@ -287,29 +293,34 @@ class GPHDM(nn.Module):
         """Forget cached factorizations (call after changing parameters by hand)."""
         self._cache = None
 
-    def posterior_cache(self) -> dict:
-        """Cholesky factors and weights of the trained GPs, computed once (no grad)."""
+    def _posteriors(self):
+        """(likelihood posterior, dynamics posterior or None), computed once (no grad)."""
         self._require_fitted()
         if self._cache is None:
-            from gphdm.models.gp import record_jitter
-
             with torch.no_grad(), record_jitter() as jitter:
                 X = self.latent_matrix().detach().clone()
-                L, _ = cholesky_with_jitter(with_noise(self.kernel_y(X), self.noise_y), "likelihood kernel matrix")
-                cache = {"X": X, "L": L, "alpha": torch.cholesky_solve(self.Y, L)}
+                post_y = self.gp.posterior(self.kernel_y, X, self.Y, self.noise_y, "likelihood kernel matrix")
+                post_x = None
                 if self.dynamics:
                     X_in = X[self.step_src]
                     steps = local_steps(self.manifold, X_in, X[self.step_dst])
-                    Kx = self.kernel_x(X_in)
-                    cache["X_in"], cache["steps"] = X_in, steps
-                    cache["dyn_L"] = [cholesky_with_jitter(with_noise(Kx, self.noise_x[d]), "dynamics kernel matrix")[0]
-                                      for d in range(self.latent_dim)]
-                    # the weights (K_X + sigma_{x,d}^2 I)^-1 X~_d of the conditional means, once
-                    cache["dyn_alpha"] = [torch.cholesky_solve(steps[:, d : d + 1], L) for d, L in enumerate(cache["dyn_L"])]
+                    post_x = self.gp.posterior(self.kernel_x, X_in, steps, self.noise_x, "dynamics kernel matrix")
             # jitter the prediction's factorizations needed (0 when none): the CLI reports it
             self.prediction_jitter = jitter.max
-            self._cache = cache
+            self._cache = (post_y, post_x)
         return self._cache
+
+    def posterior(self):
+        """The likelihood GP's posterior (:class:`gphdm.models.posterior.Posterior`): training latents
+        ``.inputs`` [N, A], centered data ``.targets``; mean and variance at new latent points."""
+        return self._posteriors()[0]
+
+    def dynamics_posterior(self):
+        """The dynamics prior's posterior: inputs x_t [S, A], targets the local steps [S, D], one noise
+        group per latent dimension (Eq. (24), Sec. IV-A)."""
+        if not self.dynamics:
+            raise GPHDMError(f"{self.name} has no dynamics prior: train with dynamics=True to predict steps")
+        return self._posteriors()[1]
 
     def check_latent_points(self, X, name: str = "X") -> torch.Tensor:
         """Validate latent points given by a user (shape, finiteness, on the manifold)."""
@@ -318,40 +329,37 @@ class GPHDM(nn.Module):
         return X
 
     def predict(self, X, include_noise: bool = False):
-        """GP posterior mean [M, Dy] (data mean added back) and variance [M] of y at latent points X [M, A]."""
-        cache = self.posterior_cache()
+        """GP posterior mean [M, Dy] (data mean added back) and variance [M] of y at latent points X [M, A]
+        (the GP posterior, Sec. II; docs/math.md Sec. 4)."""
+        post = self.posterior()
         X = self.check_latent_points(X)
         squeeze = X.dim() == 1
         X = X.reshape(-1, X.shape[-1])
         with torch.no_grad():
-            ks = self.kernel_y(X, cache["X"])
-            mean = ks @ cache["alpha"] + self.y_mean
-            v = torch.linalg.solve_triangular(cache["L"], ks.T, upper=False)
-            var = (self.kernel_y.diag(X) - (v * v).sum(0)).clamp_min(0.0)
+            ks = post.cross(X)
+            mean = post.mean(X, ks) + self.y_mean
+            var = post.variance(X, ks)[:, 0]
             if include_noise:
                 var = var + self.noise_y
         return (mean[0], var[0]) if squeeze else (mean, var)
 
     def predict_differentiable(self, X: torch.Tensor):
         """Posterior mean (centered) and variance of y at X, differentiable in X (for generation)."""
-        cache = self.posterior_cache()
-        ks = self.kernel_y(X, cache["X"])
-        mean = ks @ cache["alpha"]
-        v = torch.linalg.solve_triangular(cache["L"], ks.T, upper=False)
-        return mean, (self.kernel_y.diag(X) - (v * v).sum(0)).clamp_min(0.0)
+        post = self.posterior()
+        ks = post.cross(X)
+        return post.mean(X, ks), post.variance(X, ks)[:, 0]
 
     def dynamics_step(self, x, differentiable: bool = False):
-        """Conditional mean m~* [M, D] and variance [M, D] of the next local step at x [M, A]."""
-        if not self.dynamics:
-            raise GPHDMError(f"{self.name} has no dynamics prior: train with dynamics=True to predict steps")
-        cache = self.posterior_cache()
+        """Conditional mean m~* [M, D] and variance [M, D] (noise included) of the next local step at
+        x [M, A] (as in Eq. (24), Sec. IV-A)."""
+        post = self.dynamics_posterior()
         if not differentiable:
             x = self.check_latent_points(x, "x")
         x = x.reshape(-1, x.shape[-1])
         ctx = torch.enable_grad() if differentiable else torch.no_grad()
         with ctx:
-            return dynamics_conditional(self.kernel_x, self.noise_x, cache["X_in"], cache["dyn_L"],
-                                        cache["dyn_alpha"], x)
+            ks = post.cross(x)
+            return post.mean(x, ks), post.variance(x, ks) + post.noise
 
     # -- files -----------------------------------------------------------------------------------------
     def save(self, path) -> None:

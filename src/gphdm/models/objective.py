@@ -11,17 +11,15 @@ import torch
 
 from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.models.dynamics import dynamics_log_prior
-from gphdm.models.gp import gaussian_log_likelihood
 from gphdm.models.stress import stress
 
 
 def map_objective_terms(model, X: torch.Tensor) -> dict:
     """Every term of the objective at latent points X [N, A] (unweighted) and 'objective', the total / N."""
     N = X.shape[0]
-    terms = {"loglik": gaussian_log_likelihood(model.kernel_y(X), model.Y, "likelihood kernel matrix",
-                                               noise=model.noise_y)}
+    terms = {"loglik": model.gp.log_marginal(model.kernel_y, X, model.Y, model.noise_y, "likelihood kernel matrix")}
     if model.dynamics:
-        dyn = dynamics_log_prior(model.manifold, model.kernel_x, model.noise_x, X, model.step_src, model.step_dst,
+        dyn = dynamics_log_prior(model.manifold, model.gp, model.kernel_x, model.noise_x, X, model.step_src, model.step_dst,
                                  model.step_first)
         terms["log_prior_x"] = dyn["first"] + dyn["gp"] + dyn["volume"]
     else:

@@ -6,7 +6,6 @@ that importing or using :mod:`gphdm.plotting` never selects or touches a GUI bac
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
