@@ -66,7 +66,7 @@ def cache_key(recipe: dict) -> str:
     h = hashlib.sha256()
     for f in sorted(SRC.rglob("*.py")):
         rel = f.relative_to(SRC).as_posix()
-        if rel.startswith(("generation/", "plotting/", "cli/", "metrics/")):
+        if rel.startswith(("generation/", "plotting/", "explorer/", "cli/", "metrics/")):
             continue  # not used by training
         h.update(rel.encode())
         h.update(f.read_bytes())

@@ -167,6 +167,12 @@ def cmd_demo(args, signals) -> int:
                                    labels=[METHOD_TITLES[k] for k, _ in strip],
                                    title=f"Decoded hand motion {args.start} → {args.goal}"), out / "filmstrip.png")
         log("wrote filmstrip.png")
+    if "pullback" in motions:
+        from gphdm.cli.plot import save_motion_animation
+
+        save_motion_animation(model, motions["pullback"], out / "motion.gif",
+                              title=f"{METHOD_TITLES['pullback'].capitalize()}: {args.start} → {args.goal}")
+        log("wrote motion.gif")
 
     # metrics.json + report --------------------------------------------------------------------------
     timings["total_s"] = log.elapsed

@@ -13,6 +13,7 @@ def cmd_generate(args, signals) -> int:
     from gphdm.metrics import motion_summary
 
     out = output_file(args.out, (".csv", ".npz"))
+    animate = None if args.animate is None else output_file(args.animate, (".gif", ".mp4"), "--animate")
     log = Log("generate")
     model = load_model(args.model)
     start = parse_endpoint(model, args.start, "--start")
@@ -40,6 +41,11 @@ def cmd_generate(args, signals) -> int:
         log(f"note: {motion.info.get('stop_reason')}")
     if model.prediction_jitter:
         log(f"note: the model's kernel matrices needed Cholesky jitter {model.prediction_jitter:.2g} for prediction")
+    if animate is not None:
+        from gphdm.cli.plot import save_motion_animation
+
+        save_motion_animation(model, motion, animate)
+        log(f"wrote {animate}")
     log("done")
     print(f"wrote {out}: {s['points']} points of {len(motion.joint_names)} joints, latent path length "
           f"{s['latent_length']:.3f}, predictive std mean {s['std_mean']:.4f} / max {s['std_max']:.4f}")

@@ -259,6 +259,34 @@ def build_parser() -> argparse.ArgumentParser:
                    help="goal class (or latent point); needed by conditional, pullback and geodesic")
     p.add_argument("--steps", type=steps_int, default=50, metavar="M", help="points of the motion (default 50)")
     p.add_argument("--out", required=True, metavar="FILE", help="output file, .csv or .npz")
+    p.add_argument("--animate", default=None, metavar="FILE",
+                   help="also write the decoded motion as an animated hand beside its latent path (.gif; .mp4 "
+                        "where ffmpeg is installed)")
+    _debug_option(p, top=False)
+
+    # explore -------------------------------------------------------------------------------------
+    p = sub.add_parser(
+        "explore", formatter_class=fmt, help="an interactive HTML page: the latent space, the pose under the pointer, motions",
+        description="Write one self-contained HTML file (no server, no network) that shows the model's latent "
+                    "space with its training trajectories by class; under the pointer, the decoded hand pose "
+                    "(the GP posterior mean, computed exactly in the page) and its predictive std (from a grid, "
+                    "its error stated on the page); and generated motions between class pairs, played as an "
+                    "animated hand beside their path. 3-D models show three linked slices of the Poincare ball.")
+    p.add_argument("model", metavar="MODEL", help="a trained model file")
+    p.add_argument("--out", required=True, metavar="FILE", help="output page, .html")
+    p.add_argument("--pairs", default=None, metavar="A:B,C:D",
+                   help="class pairs to generate motions for (default: the 3 pairs farthest apart in the taxonomy)")
+    p.add_argument("--all-pairs", action="store_true", help="every ordered pair of classes with data")
+    p.add_argument("--methods", default="pullback,geodesic", metavar="M1,M2",
+                   help=f"generation methods, comma-separated, from {', '.join(METHODS)} (default pullback,geodesic)")
+    p.add_argument("--steps", type=steps_int, default=40, metavar="M", help="points per motion (default 40)")
+    p.add_argument("--grid", type=positive_int, default=61, metavar="G",
+                   help="points per side of the predictive-std grid of each panel (default 61)")
+    p.add_argument("--std", choices=("auto", "exact", "grid"), default="auto",
+                   help="the std under the pointer: exact (the Cholesky factor inlined, N^2/2 numbers), from the "
+                        "grid (its error printed), or auto: exact up to 2,000 training points (default)")
+    p.add_argument("--save-motions", default=None, metavar="DIR",
+                   help="also write each motion as DIR/<start>-<goal>-<method>.csv")
     _debug_option(p, top=False)
 
     # plot ----------------------------------------------------------------------------------------

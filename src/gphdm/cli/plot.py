@@ -35,6 +35,16 @@ def distance_error_figure(model, title=None):
                                f"{model.name}: class-mean latent vs taxonomy distance")
 
 
+def save_motion_animation(model, motion, path, title=None):
+    """The decoded ``motion`` as an animated hand beside its latent path (.gif, or .mp4 with ffmpeg)."""
+    from gphdm.plotting.animation import animate_motion, save_animation
+
+    anim = animate_motion(motion.mean, motion.joint_names, motion.latent, model.latents, model.geometry,
+                          model.end_nodes, start_nodes=model.start_nodes, colors=model_colors(model),
+                          title=title or f"{motion.method}: {motion.start} → {motion.goal}")
+    return save_animation(anim, path)
+
+
 def cmd_plot(args, signals) -> int:
     from gphdm.plotting import save_figure
 

@@ -39,7 +39,7 @@ def data_uri(path) -> str:
     """The file at ``path`` as a base64 ``data:`` URI (PNG, SVG, JPEG or generic bytes)."""
     path = Path(path)
     mime = {".png": "image/png", ".svg": "image/svg+xml", ".jpg": "image/jpeg",
-            ".jpeg": "image/jpeg"}.get(path.suffix.lower(), "application/octet-stream")
+            ".jpeg": "image/jpeg", ".gif": "image/gif"}.get(path.suffix.lower(), "application/octet-stream")
     return f"data:{mime};base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
@@ -247,6 +247,11 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
                    "geodesic. The pullback motion should pass through plausible poses from the start grasp to the "
                    "goal grasp; the hyperbolic geodesic's middle frames show the poses of the data-free region it "
                    "crosses.", anchor="fig-filmstrip")
+    if (out / "motion.gif").exists():
+        rep.figure(out / "motion.gif", f"The pullback motion from {args.start} to {args.goal}, animated.",
+                   "The decoded hand frame by frame (right) and where the path is in the latent space (left, red "
+                   "dot). Also: `gphdm generate MODEL ... --animate motion.gif`, and `gphdm explore MODEL` for an "
+                   "interactive page.", anchor="fig-animation")
     rep.heading("Reproduce", "reproduce")
     cmd = f"gphdm demo --out {out}" + (" --quick" if args.quick else "")
     for opt, value, default in (("--iterations", args.iterations, None), ("--seed", args.seed, 0),

@@ -28,8 +28,8 @@ from matplotlib.patches import Polygon
 from gphdm.errors import GPHDMError
 from gphdm.plotting.style import SMALL, TINY, as_numpy, new_figure
 
-__all__ = ["JOINT_NAMES", "FINGERS", "hand_points", "palm_center", "draw_hand", "plot_filmstrip",
-           "DEFAULT_VIEW"]
+__all__ = ["JOINT_NAMES", "FINGERS", "HAND_GEOMETRY", "joint_roles", "hand_points", "palm_center", "draw_hand",
+           "plot_filmstrip", "camera", "DEFAULT_VIEW"]
 
 #: The 24 degrees of freedom of the MMM right hand, in the order of the KIT grasp recordings.
 JOINT_NAMES = (
@@ -57,25 +57,46 @@ _FINGER_RE = re.compile(r"^RightFingerJoint([1-5])([0-3])([xyz])(?:_joint)?$")
 _WRIST_RE = re.compile(r"^RW([xy])(?:_joint)?$")
 
 # --- geometry (units: palm length) --------------------------------------------------------------------
-_MCP = {"index": (0.36, 0.95), "middle": (0.12, 1.00), "ring": (-0.12, 0.96), "little": (-0.34, 0.86)}
-_SPLAY = {"index": 0.10, "middle": 0.0, "ring": -0.10, "little": -0.22}  # rest spread (rad)
-_LENGTHS = {
-    "thumb": (0.42, 0.33, 0.26),  # metacarpal, proximal, distal
-    "index": (0.45, 0.26, 0.19),
-    "middle": (0.49, 0.30, 0.20),
-    "ring": (0.45, 0.29, 0.20),
-    "little": (0.36, 0.21, 0.18),
+#: The one description of the drawn hand: joint positions, segment lengths and rest angles. The Python
+#: drawing (:func:`hand_points`) and the interactive explorer's page (which receives it as JSON, with
+#: :func:`joint_roles`) both draw from it; the explorer's tests compare the two drawings point by point.
+HAND_GEOMETRY = {
+    "fingers": {  # MMM finger number, knuckle (MCP) position, rest spread (rad), segment lengths
+        "index": {"number": 2, "mcp": (0.36, 0.95), "splay": 0.10, "lengths": (0.45, 0.26, 0.19), "arch_base": None},
+        "middle": {"number": 3, "mcp": (0.12, 1.00), "splay": 0.0, "lengths": (0.49, 0.30, 0.20), "arch_base": None},
+        # the ring and little metacarpals flex about their carpal bases (the palm's arch)
+        "ring": {"number": 4, "mcp": (-0.12, 0.96), "splay": -0.10, "lengths": (0.45, 0.29, 0.20),
+                 "arch_base": (-0.08, 0.06)},
+        "little": {"number": 5, "mcp": (-0.34, 0.86), "splay": -0.22, "lengths": (0.36, 0.21, 0.18),
+                   "arch_base": (-0.20, 0.08)},
+    },
+    "thumb": {"number": 1, "cmc": (0.25, 0.13, 0.0), "lengths": (0.42, 0.33, 0.26),
+              "rest": math.radians(42.0),  # angle of the thumb from the fingers' direction in the open hand
+              "tilt": math.radians(35.0)},  # its flexion plane, tilted out of the palm plane toward +z
+    "wrist_corners": ((-0.24, 0.0), (0.18, 0.0)),  # ulnar, radial
+    "palm_offsets": {"little": (-0.08, -0.06), "index": (0.07, -0.10)},  # outline corners beside the knuckles
+    "forearm": 0.75,
+    "colors": {"skin": "#f3d3b8", "edge": "#7a4e3a", "palm": "#ecc6a6"},
 }
-_ARCH_BASE = {"ring": (-0.08, 0.06), "little": (-0.20, 0.08)}  # where the flexing metacarpals start
-_THUMB_CMC = (0.25, 0.13, 0.0)
-_THUMB_REST = math.radians(42.0)  # angle of the thumb from the fingers' direction in the open hand
-_THUMB_TILT = math.radians(35.0)  # its flexion plane, tilted out of the palm plane toward +z
-_WRIST_CORNERS = ((-0.24, 0.0), (0.18, 0.0))
-_FOREARM = 0.75
 
-_SKIN = "#f3d3b8"
-_EDGE = "#7a4e3a"
-_PALM = "#ecc6a6"
+_SKIN = HAND_GEOMETRY["colors"]["skin"]
+_EDGE = HAND_GEOMETRY["colors"]["edge"]
+_PALM = HAND_GEOMETRY["colors"]["palm"]
+
+
+def joint_roles(joint_names) -> list:
+    """What each named joint drives in the drawing: ``[finger number, joint, axis]`` for
+    ``RightFingerJoint<f><j><axis>``, ``["wrist", axis]`` for ``RW<axis>``, None for a name the hand
+    does not use (ignored)."""
+    roles = []
+    for n in joint_names:
+        m = _FINGER_RE.match(str(n))
+        if m:
+            roles.append([int(m.group(1)), int(m.group(2)), m.group(3)])
+            continue
+        m = _WRIST_RE.match(str(n))
+        roles.append(["wrist", m.group(1)] if m else None)
+    return roles
 
 
 def _read_angles(angles, joint_names) -> dict:
@@ -85,16 +106,7 @@ def _read_angles(angles, joint_names) -> dict:
         raise GPHDMError(f"joint_names: {len(names)} names for {a.shape[0]} angles")
     if not np.all(np.isfinite(a)):
         raise GPHDMError("angles: contains non-finite values")
-    out = {}
-    for n, v in zip(names, a):
-        m = _FINGER_RE.match(n)
-        if m:
-            out[(int(m.group(1)), int(m.group(2)), m.group(3))] = float(v)
-            continue
-        m = _WRIST_RE.match(n)
-        if m:
-            out[("wrist", m.group(1))] = float(v)
-    return out
+    return {tuple(role): float(v) for role, v in zip(joint_roles(names), a) if role is not None}
 
 
 def _bend(f: np.ndarray, b: np.ndarray, phi: float) -> np.ndarray:
@@ -125,37 +137,41 @@ def hand_points(angles, joint_names) -> dict:
     out = {}
     mcp = {}
 
-    for k, finger in enumerate(("index", "middle", "ring", "little"), start=2):
-        x, y = _MCP[finger]
+    for finger, spec in HAND_GEOMETRY["fingers"].items():
+        k = spec["number"]
+        x, y = spec["mcp"]
         p = np.array([x, y, 0.0])
-        arch = g(k, 0, "y") if finger in _ARCH_BASE else 0.0
-        if finger in _ARCH_BASE:  # the metacarpal flexes about its carpal base: the palm cups
-            base = np.array([*_ARCH_BASE[finger], 0.0])
+        arch = g(k, 0, "y") if spec["arch_base"] is not None else 0.0
+        if spec["arch_base"] is not None:  # the metacarpal flexes about its carpal base: the palm cups
+            base = np.array([*spec["arch_base"], 0.0])
             v = p - base
             L = float(np.linalg.norm(v))
             p = base + L * _bend(v / L, n, arch)
         mcp[finger] = p
-        a = _SPLAY[finger] + g(k, 1, "x")
+        a = spec["splay"] + g(k, 1, "x")
         f = np.array([math.sin(a), math.cos(a), 0.0])
-        out[finger] = _chain(p, f, n, _LENGTHS[finger], (arch + g(k, 1, "y"), g(k, 2, "y"), g(k, 3, "y")))
+        out[finger] = _chain(p, f, n, spec["lengths"], (arch + g(k, 1, "y"), g(k, 2, "y"), g(k, 3, "y")))
 
     # thumb: rest direction in the palm plane, flexion plane tilted toward the palm, opposition (11z)
     # swings both about the hand's long axis (+x toward +z)
-    f0 = np.array([math.sin(_THUMB_REST), math.cos(_THUMB_REST), 0.0])
-    b_in = np.array([-math.cos(_THUMB_REST), math.sin(_THUMB_REST), 0.0])
-    b0 = b_in * math.cos(_THUMB_TILT) + n * math.sin(_THUMB_TILT)
+    thumb = HAND_GEOMETRY["thumb"]
+    rest, tilt, t = thumb["rest"], thumb["tilt"], thumb["number"]
+    f0 = np.array([math.sin(rest), math.cos(rest), 0.0])
+    b_in = np.array([-math.cos(rest), math.sin(rest), 0.0])
+    b0 = b_in * math.cos(tilt) + n * math.sin(tilt)
     b0 = b0 - f0 * float(f0 @ b0)
     b0 /= np.linalg.norm(b0)
-    th = g(1, 1, "z")
+    th = g(t, 1, "z")
     rot = np.array([[math.cos(th), 0.0, -math.sin(th)], [0.0, 1.0, 0.0], [math.sin(th), 0.0, math.cos(th)]])
     f, b = rot @ f0, rot @ b0
-    cmc = np.array(_THUMB_CMC)
-    out["thumb"] = _chain(cmc, f, b, _LENGTHS["thumb"], (g(1, 1, "y"), g(1, 2, "y"), g(1, 3, "y")))
+    cmc = np.array(thumb["cmc"])
+    out["thumb"] = _chain(cmc, f, b, thumb["lengths"], (g(t, 1, "y"), g(t, 2, "y"), g(t, 3, "y")))
 
-    (ux, uy), (rx, ry) = _WRIST_CORNERS
+    (ux, uy), (rx, ry) = HAND_GEOMETRY["wrist_corners"]
+    off = HAND_GEOMETRY["palm_offsets"]
     out["palm"] = np.array([  # outline: ulnar wrist corner, up the little-finger edge, the knuckles, down
-        [ux, uy, 0.0], mcp["little"] + [-0.08, -0.06, 0.0], mcp["little"], mcp["ring"], mcp["middle"],
-        mcp["index"], mcp["index"] + [0.07, -0.10, 0.0], [rx, ry, 0.0],
+        [ux, uy, 0.0], mcp["little"] + [*off["little"], 0.0], mcp["little"], mcp["ring"], mcp["middle"],
+        mcp["index"], mcp["index"] + [*off["index"], 0.0], [rx, ry, 0.0],
     ])
 
     # wrist: flexion RWy (fingers toward +z), deviation RWx (about the palm normal, toward the thumb)
@@ -164,7 +180,7 @@ def hand_points(angles, joint_names) -> dict:
     r_dev = np.array([[math.cos(wd), math.sin(wd), 0.0], [-math.sin(wd), math.cos(wd), 0.0], [0.0, 0.0, 1.0]])
     R = r_dev @ r_flex
     out = {k: v @ R.T for k, v in out.items()}
-    out["forearm"] = np.array([[0.0, -_FOREARM, 0.0], [0.0, 0.0, 0.0]])
+    out["forearm"] = np.array([[0.0, -HAND_GEOMETRY["forearm"], 0.0], [0.0, 0.0, 0.0]])
     return out
 
 
@@ -173,7 +189,7 @@ def palm_center(points: dict) -> np.ndarray:
     return points["palm"].mean(axis=0)
 
 
-def _camera(view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def camera(view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Orthonormal (right, up, toward-viewer) axes for a view (azimuth, elevation) in degrees."""
     try:
         az, el = (float(v) for v in view)
@@ -194,12 +210,12 @@ _LIMITS = ((-1.15, 1.15), (-0.55, 2.05))
 def _projected_extent(angles, joint_names, view) -> np.ndarray:
     """[[xmin, ymin], [xmax, ymax]] of a pose's projected joints (forearm excluded)."""
     pts = hand_points(angles, joint_names)
-    right, up, _ = _camera(view)
+    right, up, _ = camera(view)
     xy = np.concatenate([v for k, v in pts.items() if k != "forearm"]) @ np.stack([right, up], axis=1)
     return np.stack([xy.min(0), xy.max(0)])
 
 
-def _limits_for(poses, joint_names, view):
+def pose_limits(poses, joint_names, view):
     """Axis limits, the same for all poses: the default box, grown to hold every pose."""
     lo = np.array([_LIMITS[0][0], _LIMITS[1][0]])
     hi = np.array([_LIMITS[0][1], _LIMITS[1][1]])
@@ -221,11 +237,11 @@ def draw_hand(ax, angles, joint_names, view=DEFAULT_VIEW, color=_SKIN, linewidth
     axes' size. Returns the dict of :func:`hand_points`.
     """
     pts = hand_points(angles, joint_names)
-    right, up, c = _camera(view)
+    right, up, c = camera(view)
     proj = lambda p: np.stack([p @ right, p @ up], axis=-1)  # noqa: E731
     depth = lambda p: float(np.mean(p @ c))  # noqa: E731
     if limits is None:
-        limits = _limits_for([angles], joint_names, view)
+        limits = pose_limits([angles], joint_names, view)
     (x0, x1), (y0, y1) = limits
     if linewidth is None:
         pos = ax.get_position()
@@ -317,7 +333,7 @@ def plot_filmstrip(trajectory, joint_names, n_frames=6, title=None, labels=None,
     for a in trajs:
         M = a.shape[0]
         frames.append(np.round(np.linspace(0, M - 1, n_frames)).astype(int) if M > 1 else np.zeros(n_frames, int))
-    limits = _limits_for([a[i] for a, idx in zip(trajs, frames) for i in idx], joint_names, view)
+    limits = pose_limits([a[i] for a, idx in zip(trajs, frames) for i in idx], joint_names, view)
     head = 0.35 if title else 0.0
     ratio = (limits[1][1] - limits[1][0]) / (limits[0][1] - limits[0][0])
     fig = new_figure(frame_size * n_frames + (0.35 if labels else 0.0), (frame_size * ratio + 0.2) * rows + head)

@@ -1,0 +1,202 @@
+"""What the explorer page needs from a trained model, as plain JSON-ready values.
+
+The page decodes the pose under the pointer itself, exactly: the GP posterior mean
+k(x*, X) alpha + mean(Y) (docs/math.md Sec. 4) from the training latents X, the weights alpha and the
+kernel's profile. The profile k(rho) = s^2 exp(r(rho) - rho^2 / (2 l^2)) is given by its residual r on a
+table of distances with its derivative (a cubic Hermite interpolant in the page; closed-form kernels
+have r = 0 or log(rho / sinh rho), tabulated the same way). The predictive standard deviation
+sqrt(k** - |L^-1 k*|^2) is computed exactly too (``std="exact"``), from the Cholesky factor L of the
+likelihood's kernel matrix: N (N + 1) / 2 numbers in the page (~10 MB at N = 1,346), so above
+:data:`EXACT_STD_MAX` points (``std="auto"``) or with ``std="grid"`` it is interpolated bilinearly from
+a grid over each panel instead, and its largest error at the cells' centres (the worst place for a
+bilinear interpolant) against ``model.predict`` is measured here and shown on the page. The panels'
+shading (the std) always comes from that grid.
+
+Panels: a 2-D model has one, its latent plane (the Poincare disk, or the Euclidean plane); a 3-D model
+has three, the coordinate planes through the origin of the Poincare ball (or of R^3), linked: a point
+hovered in one is marked in all.
+"""
+
+from __future__ import annotations
+
+import base64
+import math
+
+import numpy as np
+import torch
+
+from gphdm.errors import GPHDMError
+from gphdm.plotting import class_colors, class_keys
+from gphdm.plotting.hand import DEFAULT_VIEW, HAND_GEOMETRY, joint_roles
+
+#: Distance step of the kernel-profile table (the interpolant's error is O(step^4), ~1e-12 here).
+PROFILE_STEP = 0.01
+#: Hyperbolic models: the hover region reaches this far (geodesic distance) beyond the farthest
+#: training latent; the page's panels show the disk up to there.
+VIEW_MARGIN = 0.75
+#: ``std="auto"`` computes the std exactly in the page up to this many training points (the factor's
+#: size grows as N^2: ~20 MB of page at this N), from the grid above it.
+EXACT_STD_MAX = 2000
+STD_MODES = ("auto", "exact", "grid")
+
+
+def _b64(a) -> str:
+    """Little-endian float64 bytes, base64 (the page decodes them into a Float64Array)."""
+    return base64.b64encode(np.ascontiguousarray(np.asarray(a, dtype="<f8")).tobytes()).decode("ascii")
+
+
+def _hex(rgb) -> str:
+    return "#" + "".join(f"{int(round(255 * float(c))):02x}" for c in rgb[:3])
+
+
+def _display(model, X: torch.Tensor) -> np.ndarray:
+    """Panel coordinates of latent points: Poincare coordinates (hyperbolic) or the points (Euclidean)."""
+    return model.manifold.to_poincare(X).detach().cpu().numpy()
+
+
+def _from_display(model, P: np.ndarray) -> torch.Tensor:
+    return model.manifold.from_poincare(torch.as_tensor(P, dtype=torch.float64, device=model.device))
+
+
+def _view_radius(model, P: np.ndarray) -> float:
+    """Half-width of every panel in display coordinates."""
+    r = float(np.linalg.norm(P, axis=1).max()) if P.size else 0.0
+    if model.geometry == "hyperbolic":
+        d = 2.0 * math.atanh(min(r, 1 - 1e-12)) + VIEW_MARGIN  # geodesic distance from the origin
+        return math.tanh(d / 2.0)
+    return 1.15 * max(r, 1e-6)
+
+
+def kernel_table(model, rho_max: float) -> dict:
+    """The likelihood kernel's residual r(rho) and dr/drho on [0, rho_max] (see the module)."""
+    kernel, M = model.kernel_y, model.manifold
+    n = int(math.ceil(rho_max / PROFILE_STEP)) + 1
+    with torch.no_grad():
+        rho = torch.arange(n, dtype=torch.float64) * PROFILE_STEP
+        q = M.q_of_dist(rho)
+        r_rho, w = M.radial(q)
+        coeffs = kernel.spline(float(rho[-1]))
+        r, dr = kernel.profile.residual(r_rho, w, kernel.lengthscale, coeffs)
+        r = torch.as_tensor(r, dtype=torch.float64).expand(n).clone()
+        dr = torch.as_tensor(dr, dtype=torch.float64).expand(n).clone()
+    return {"step": PROFILE_STEP, "n": n, "r": _b64(r), "dr": _b64(dr),
+            "outputscale": float(kernel.outputscale.detach()), "lengthscale": float(kernel.lengthscale.detach())}
+
+
+def _planes(D: int) -> list[tuple[int, int]]:
+    return [(0, 1)] if D == 2 else [(0, 1), (0, 2), (1, 2)]
+
+
+def _std_at(model, P: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    out = []
+    for s in range(0, P.shape[0], chunk):
+        _, var = model.predict(_from_display(model, P[s:s + chunk]))
+        out.append(var.sqrt().cpu().numpy())
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def std_grids(model, radius: float, grid: int) -> tuple[list[dict], float]:
+    """One grid of the predictive std per panel, and the largest bilinear error at the cell centres."""
+    D = model.latent_dim
+    ticks = np.linspace(-radius, radius, grid)
+    mids = 0.5 * (ticks[1:] + ticks[:-1])
+    inside = (lambda P: (P * P).sum(1) < radius * radius) if model.geometry == "hyperbolic" else (lambda P: np.ones(len(P), bool))
+    panels, worst = [], 0.0
+    for a, b in _planes(D):
+        def plane(u, v):
+            U, V = np.meshgrid(u, v, indexing="xy")
+            P = np.zeros((U.size, D))
+            P[:, a], P[:, b] = U.ravel(), V.ravel()
+            return P
+
+        P = plane(ticks, ticks)
+        ok = inside(P)
+        std = np.full(P.shape[0], np.nan)
+        std[ok] = _std_at(model, P[ok])
+        S = std.reshape(grid, grid)  # [row = v index, column = u index]
+        # the bilinear interpolant at the cell centres against the exact std there
+        C = plane(mids, mids)
+        corners = (S[:-1, :-1] + S[:-1, 1:] + S[1:, :-1] + S[1:, 1:]) / 4.0
+        valid = np.isfinite(corners).ravel() & inside(C)
+        if valid.any():
+            exact = _std_at(model, C[valid])
+            worst = max(worst, float(np.abs(corners.ravel()[valid] - exact).max()))
+        panels.append({"axes": [a, b], "std": _b64(std)})
+    return panels, worst
+
+
+def _motion_entry(model, motion, start: str, goal: str, method: str) -> dict:
+    return {"start": start, "goal": goal, "method": method,
+            "points": _display(model, motion.latent).round(12).tolist(),
+            "mean": _b64(motion.mean.numpy()), "std": _b64(motion.var.clamp_min(0).sqrt().numpy()),
+            "frames": int(motion.latent.shape[0]), "info": motion.info_line() if motion.info else ""}
+
+
+def _packed_factor(post) -> str | None:
+    """The rows of the lower Cholesky factor, concatenated (row i: i + 1 numbers), or None when the
+    posterior has no single factor (a GP other than the exact one)."""
+    factors = getattr(post, "factors", None)
+    if not factors or len(factors) != 1:
+        return None
+    L = factors[0].cpu().numpy()
+    return _b64(L[np.tril_indices(L.shape[0])])
+
+
+def explorer_data(model, pairs=(), methods=("pullback",), steps: int = 40, grid: int = 61, std: str = "auto",
+                  on_motion=None) -> dict:
+    """Everything the page shows, for a trained model: training trajectories by class, the decoder
+    (training latents, weights, kernel table), the std grids and their error, and one motion per
+    (pair, method). ``on_motion(motion, start, goal, method)`` is called for each motion made (the CLI
+    saves them and counts); a pair that a method cannot make is listed with its error under
+    ``"failed"``."""
+    model._require_fitted()
+    if model.latent_dim not in (2, 3):
+        raise GPHDMError(f"the explorer shows 2-D and 3-D latent spaces; this model has D = {model.latent_dim}")
+    if grid < 3:
+        raise GPHDMError(f"grid must be at least 3 points per side, got {grid}")
+    if std not in STD_MODES:
+        raise GPHDMError(f"std must be one of {', '.join(STD_MODES)}, got {std!r}")
+    post = model.posterior()
+    factor = None
+    if std == "exact" or (std == "auto" and post.inputs.shape[0] <= EXACT_STD_MAX):
+        factor = _packed_factor(post)
+        if factor is None and std == "exact":
+            raise GPHDMError(f"std='exact' needs the exact GP's Cholesky factor; this model's GP is {model.gp.name!r}")
+    X = post.inputs
+    P = _display(model, X)
+    radius = _view_radius(model, P)
+    M = model.manifold
+    with torch.no_grad():
+        o = M.origin(1, dtype=X.dtype, device=X.device)
+        far = float(M.pointwise_dist(X, o.expand_as(X)).max())
+        edge = _from_display(model, np.array([[radius] + [0.0] * (model.latent_dim - 1)]))
+        view = float(M.pointwise_dist(edge, o))
+    keys, reversed_flags = class_keys(model.end_nodes, model.start_nodes)
+    colors = {k: _hex(c) for k, c in class_colors(keys).items()}
+    trajectories = [{"class": k, "reversed": bool(f), "points": p.round(10).tolist()}
+                    for k, f, p in zip(keys, reversed_flags, np.split(P, np.cumsum(model.lengths)[:-1]))]
+    panels, std_error = std_grids(model, radius, grid)
+    motions, failed = [], []
+    for start, goal in pairs:
+        for method in methods:
+            try:
+                motion = model.generate(method, start, goal=goal, steps=steps)
+            except GPHDMError as exc:
+                failed.append({"start": start, "goal": goal, "method": method, "error": str(exc)})
+                continue
+            motions.append(_motion_entry(model, motion, start, goal, method))
+            if on_motion is not None:
+                on_motion(motion, start, goal, method)
+    return {
+        "model": model.name, "geometry": model.geometry, "latent_dim": model.latent_dim,
+        "n_points": int(X.shape[0]), "joint_names": list(model.dataset.joint_names),
+        "joint_roles": joint_roles(model.dataset.joint_names),
+        "hand": HAND_GEOMETRY, "view": list(DEFAULT_VIEW),
+        "radius": radius, "classes": colors, "trajectories": trajectories,
+        "decoder": {"latent": _b64(X.cpu().numpy()), "ambient": int(X.shape[1]), "weights": _b64(post.weights.cpu().numpy()),
+                    "y_mean": _b64(model.y_mean.cpu().numpy()), "kernel": kernel_table(model, far + view + 1.0),
+                    "cholesky": factor},
+        "std": "exact" if factor is not None else "grid",
+        "grid": {"size": grid, "panels": panels, "std_error": std_error},
+        "motions": motions, "failed": failed,
+    }
