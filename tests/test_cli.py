@@ -308,7 +308,7 @@ def test_report_escapes_and_embeds(tmp_path):
 
 # ------------------------------------------------------------------------------------ end to end (slow)
 DEMO_FILES = ["model.pt", "metrics.json", "latent.png", "latent.pdf", "distance_error.png", "filmstrip.png",
-              "report.html"] + [f"{kind}_{m}.{ext}" for m in ("mean", "conditional", "pullback", "geodesic")
+              "motion.gif", "report.html"] + [f"{kind}_{m}.{ext}" for m in ("mean", "conditional", "pullback", "geodesic")
                                 for kind, ext in (("path", "png"), ("joint", "png"), ("motion", "csv"))]
 
 
@@ -346,6 +346,7 @@ def test_demo_quick_end_to_end(tmp_path):
         if name.endswith(".png"):
             assert f'data-file="{name}"' in html, name
     assert html.count("data:image/png;base64,") == sum(n.endswith(".png") for n in DEMO_FILES)
+    assert html.count("data:image/gif;base64,") == 1 and 'data-file="motion.gif"' in html
     assert "stress" in html and "MSJ" in html and "<table>" in html
     assert gphdm.load(out / "model.pt").fitted_iterations == 3
     print(f"demo --quick --iterations 3: {elapsed:.1f} s")

@@ -244,3 +244,27 @@ def test_explorer_in_chromium_3d_grid_std(trained_paths, trained_models, tmp_pat
         assert _errors(driver) == []
     finally:
         driver.quit()
+
+
+# ---------------------------------------------------------------------------------------- animations
+def test_generate_animate_writes_one_frame_per_point(tiny, tmp_path, capsys):
+    from PIL import Image
+
+    _, path = tiny
+    gif = tmp_path / "m.gif"
+    assert main(["generate", str(path), "--method", "geodesic", "--start", "La", "--goal", "St", "--steps", "6",
+                 "--out", str(tmp_path / "m.csv"), "--animate", str(gif)]) == 0
+    with Image.open(gif) as im:
+        assert im.n_frames == 6 and im.size[0] > 300
+        first = np.asarray(im.convert("RGB")).copy()
+        im.seek(5)
+        last = np.asarray(im.convert("RGB"))
+    assert np.abs(first.astype(int) - last).sum() > 0  # the hand moves
+    capsys.readouterr()
+    assert main(["generate", str(path), "--method", "geodesic", "--start", "La", "--goal", "St",
+                 "--out", str(tmp_path / "m.csv"), "--animate", str(tmp_path / "m.avi")]) == 2
+    assert "--animate" in capsys.readouterr().err
+    if shutil.which("ffmpeg") is None:
+        assert main(["generate", str(path), "--method", "geodesic", "--start", "La", "--goal", "St",
+                     "--out", str(tmp_path / "m.csv"), "--animate", str(tmp_path / "m.mp4")]) == 2
+        assert "needs ffmpeg" in capsys.readouterr().err

@@ -13,7 +13,14 @@ def cmd_generate(args, signals) -> int:
     from gphdm.metrics import motion_summary
 
     out = output_file(args.out, (".csv", ".npz"))
-    animate = None if args.animate is None else output_file(args.animate, (".gif", ".mp4"), "--animate")
+    animate = None
+    if args.animate is not None:
+        from gphdm.plotting.animation import check_animation_path
+
+        try:
+            animate = check_animation_path(output_file(args.animate, (".gif", ".mp4"), "--animate"))
+        except GPHDMError as exc:
+            raise GPHDMError(f"--animate {exc}") from None
     log = Log("generate")
     model = load_model(args.model)
     start = parse_endpoint(model, args.start, "--start")

@@ -163,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog=PROG, formatter_class=_Formatter, epilog=_EPILOG,
         description="Gaussian Process Hyperbolic Dynamical Models: taxonomy-aware motion embedding and "
-                    "generation (train, evaluate, generate, plot, compare, or run the whole demo).")
+                    "generation (train, evaluate, generate, plot, explore, compare, or run the whole demo).")
     parser.add_argument("--version", action="version", version=f"gphdm {__version__}")
     _debug_option(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

@@ -110,7 +110,9 @@ def std_grids(model, radius: float, grid: int) -> tuple[list[dict], float]:
             return P
 
         P = plane(ticks, ticks)
-        ok = inside(P)
+        # every node the page's shading may touch: the view disk and a ring of cells around it
+        ok = inside(P) if model.geometry == "euclidean" else (P * P).sum(1) < min(
+            (radius + 2.0 * (ticks[1] - ticks[0])) ** 2, 1.0 - 1e-9)
         std = np.full(P.shape[0], np.nan)
         std[ok] = _std_at(model, P[ok])
         S = std.reshape(grid, grid)  # [row = v index, column = u index]

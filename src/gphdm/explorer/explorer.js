@@ -191,23 +191,31 @@
     return [s + (u / RADIUS) * s, s - (v / RADIUS) * s];
   }
 
+  const shades = [];
+  function shade(k, size) {  // the std as a shade (darker: more uncertain), per pixel from the grid, once
+    if (shades[k]) return shades[k];
+    const c = document.createElement("canvas");
+    c.width = c.height = size;
+    const g = c.getContext("2d"), img = g.createImageData(size, size), s = PANELS[k].std;
+    let smax = 0;
+    for (const v of s) if (v > smax) smax = v;
+    for (let py = 0; py < size; py++) for (let px = 0; px < size; px++) {
+      const u = ((px + 0.5) / size * 2 - 1) * RADIUS, v = (1 - (py + 0.5) / size * 2) * RADIUS;
+      if (hyperbolic && u * u + v * v >= RADIUS * RADIUS) continue;
+      const val = gridStd(PANELS[k], u, v);
+      if (!(val >= 0)) continue;
+      const t = smax > 0 ? val / smax : 0, o = (py * size + px) * 4;
+      img.data[o] = 255 - 70 * t; img.data[o + 1] = 255 - 60 * t; img.data[o + 2] = 255 - 30 * t; img.data[o + 3] = 255;
+    }
+    g.putImageData(img, 0, 0);
+    PANELS[k].smax = smax;
+    return (shades[k] = c);
+  }
+
   function drawPanel(k) {
     const canvas = panelCanvases[k], ctx = canvas.getContext("2d"), size = canvas.width, [a, b] = PANELS[k].axes;
     ctx.clearRect(0, 0, size, size);
-    // the std as a shade (darker: more uncertain), from the same grid the readout interpolates
-    const img = ctx.createImageData(G, G), s = PANELS[k].std;
-    let smax = 0;
-    for (const v of s) if (v > smax) smax = v;
-    for (let j = 0; j < G; j++) for (let i = 0; i < G; i++) {
-      const v = s[j * G + i], o = ((G - 1 - j) * G + i) * 4;
-      if (!(v >= 0)) continue;
-      const t = smax > 0 ? v / smax : 0;
-      img.data[o] = 255 - 70 * t; img.data[o + 1] = 255 - 60 * t; img.data[o + 2] = 255 - 30 * t; img.data[o + 3] = 255;
-    }
-    const tmp = document.createElement("canvas");
-    tmp.width = G; tmp.height = G; tmp.getContext("2d").putImageData(img, 0, 0);
-    ctx.imageSmoothingEnabled = true;
-    ctx.drawImage(tmp, 0, 0, size, size);
+    ctx.drawImage(shade(k, size), 0, 0);
     if (hyperbolic) {
       ctx.beginPath(); ctx.arc(size / 2, size / 2, size / 2 / RADIUS, 0, 2 * Math.PI);
       ctx.strokeStyle = "#999"; ctx.lineWidth = 1; ctx.stroke();
@@ -308,6 +316,8 @@
     $("std-method").textContent = CHOL ? "computed exactly in the page (the Cholesky factor is inlined)"
       : `interpolated from a ${G} x ${G} grid per panel; largest error at the cells' centres ${DATA.grid.std_error.toExponential(2)}`;
     $("title").textContent = `${DATA.model}, D = ${D}, ${DATA.n_points} training points`;
+    PANELS.forEach((_, k) => shade(k, panelCanvases[k].width));
+    $("shade-max").textContent = Math.max(...PANELS.map((p) => p.smax)).toFixed(3);
     DATA.failed.forEach((f) => { const li = document.createElement("li"); li.textContent = `${f.method} ${f.start} \u2192 ${f.goal}: ${f.error}`; $("failed").append(li); });
     if (MOTIONS.length) selectMotion(); else { showPose(meanAt(new Array(D).fill(0)), CHOL ? exactStd(new Array(D).fill(0)) : gridStd(PANELS[0], 0, 0), "decoded at the origin"); redraw(); }
   }

@@ -24,11 +24,11 @@ _TEMPLATE = """<!DOCTYPE html>
     <div id="panels"></div>
     <p class="note">Move the pointer over the latent space: the hand shows the pose the model decodes there
     (the GP posterior mean, computed exactly in the page) and its predictive standard deviation
-    (<span id="std-method"></span>). Dashed: reversed motions. Shade: predictive std (darker: higher), from a
-    {grid} x {grid} grid.</p>
+    (<span id="std-method"></span>). Dashed: reversed motions. Shade: predictive std, white 0 to darkest
+    <span id="shade-max"></span> (bilinear from a {grid} x {grid} grid).</p>
   </div>
-  <div>
-    <canvas id="hand" width="300" height="340"></canvas>
+  <div id="side">
+    <canvas id="hand" width="300" height="320"></canvas>
     <div id="pose-label"></div>
     <div>latent point (display coordinates): <span id="coords">-</span></div>
     <div>predictive std: <span id="std">-</span></div>
@@ -40,8 +40,8 @@ _TEMPLATE = """<!DOCTYPE html>
       <div id="motion-info" class="note"></div>
       <ul id="failed" class="note"></ul>
     </div>
+    <table id="joints"></table>
   </div>
-  <table id="joints"></table>
 </div>
 <script id="gphdm-data" type="application/json">{data}</script>
 <script>

@@ -18,7 +18,7 @@ from gphdm.plotting.hand import DEFAULT_VIEW, pose_limits, draw_hand
 from gphdm.plotting.latent import _add_axes, _is_3d, _xy, plot_path, to_plot_coordinates
 from gphdm.plotting.style import SMALL, as_numpy, new_figure
 
-__all__ = ["animate_motion", "save_animation", "ANIMATION_SUFFIXES"]
+__all__ = ["animate_motion", "check_animation_path", "save_animation", "ANIMATION_SUFFIXES"]
 
 ANIMATION_SUFFIXES = (".gif", ".mp4")
 
@@ -63,17 +63,24 @@ def animate_motion(angles, joint_names, path, latents, geometry, end_nodes, star
     return FuncAnimation(fig, frame, frames=a.shape[0], interval=1000.0 / fps, blit=False)
 
 
-def save_animation(anim, path, fps: int = 12, dpi: int = 80) -> Path:
-    """Write the animation to ``path`` (.gif with Pillow; .mp4 with ffmpeg, which must be installed),
-    atomically (a temporary file in the same folder, then renamed)."""
-    from matplotlib.animation import FFMpegWriter, PillowWriter
-
+def check_animation_path(path) -> Path:
+    """``path`` as a Path if an animation can be written there (.gif; .mp4 only with ffmpeg installed)."""
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix not in ANIMATION_SUFFIXES:
         raise GPHDMError(f"{path}: unsupported animation suffix {path.suffix or '(none)'!r} (use .gif or .mp4)")
     if suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise GPHDMError(f"{path}: an MP4 needs ffmpeg, which is not installed; write a .gif instead")
+    return path
+
+
+def save_animation(anim, path, fps: int = 12, dpi: int = 80) -> Path:
+    """Write the animation to ``path`` (.gif with Pillow; .mp4 with ffmpeg, which must be installed),
+    atomically (a temporary file in the same folder, then renamed)."""
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    path = check_animation_path(path)
+    suffix = path.suffix.lower()
     writer = PillowWriter(fps=fps) if suffix == ".gif" else FFMpegWriter(fps=fps)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=suffix, dir=path.parent)
