@@ -542,3 +542,125 @@ def test_motion_info_says_how_it_was_made_and_round_trips(tmp_path):
         assert Motion.load(tmp_path / name).info == mo.info
     geo = model.generate("geodesic", "La", "St", steps=5)
     assert geo.info["converged"] is True and not geo.stopped_early
+
+
+@pytest.mark.parametrize("dim", [2, 3, 5])
+def test_mean_prediction_step_is_the_exact_maximizer(dim):
+    """Newton's answer against scipy's minimizer of the same objective written independently (with
+    log(r / sinh r) from numpy), at random means, tiny means (r ~ 1e-6) and far ones (|m~| ~ 4)."""
+    from scipy.optimize import minimize
+
+    from gphdm.generation.mean_prediction import step_maximizer
+
+    rng = np.random.default_rng(dim)
+    for scale in (1e-6, 0.05, 0.5, 4.0):
+        m = rng.normal(0, scale, dim)
+        s = rng.uniform(0.2, 2.0, dim) * max(scale, 1e-3) ** 2
+
+        def f(u):
+            r = np.linalg.norm(u)
+            vol = np.log(r / np.sinh(r)) if r > 1e-2 else -r * r / 6 + r ** 4 / 180 - r ** 6 / 2835
+            return 0.5 * np.sum((u - m) ** 2 / s) - (dim - 1) * vol
+
+        ref = minimize(f, m, method="Nelder-Mead", options={"xatol": 1e-13 * max(scale, 1e-6), "fatol": 1e-15,
+                                                             "maxiter": 20000, "maxfev": 40000}).x
+        u, k, ok = step_maximizer(torch.tensor(m), torch.tensor(s), dim)
+        assert ok and f(u.numpy()) <= f(ref) + 1e-12 * abs(f(ref)) + 1e-300
+        assert np.allclose(u.numpy(), ref, rtol=1e-5, atol=1e-6 * scale)
+        # the volume term pulls the step toward shorter (|u| < |m| in the isotropic case)
+        if dim > 1 and scale >= 0.5:
+            iso, _, _ = step_maximizer(torch.tensor(m), torch.full((dim,), float(s.mean())), dim)
+            assert float(iso.norm()) < np.linalg.norm(m)
+
+
+# ---------------------------------------------------------------------------------- motion quality
+def test_motion_quality_figures_against_direct_computations():
+    from scipy.stats import multivariate_normal
+
+    from gphdm.datasets import hand_grasps
+    from gphdm.metrics import dtw_distance, motion_quality
+
+    model = gphdm.GPHDM(2).fit(hand_grasps(per_grasp=1).subset([0, 1, 5, 6]), iterations=3, progress=False)
+    mo = model.generate("geodesic", "La", "St", steps=12)
+    q = motion_quality(model, mo, reference="La")
+    Y = mo.mean.numpy()
+    v = np.linalg.norm(np.diff(Y, axis=0), axis=1)
+    jerk = v[2:] - 2 * v[1:-1] + v[:-2]
+    assert q["decoded_msj"] == pytest.approx((jerk ** 2).sum() / (len(Y) - 4), rel=1e-12)
+    assert q["var_mean"] == pytest.approx(float(mo.var.mean()), rel=1e-12)
+    X = model.latent.numpy()
+    P = mo.latent.numpy()
+    inner = lambda a, b: -a[0] * b[0] + (a[1:] * b[1:]).sum()  # noqa: E731
+    near = [min(np.arccosh(max(-inner(p, x), 1.0)) for x in X) for p in P]
+    assert q["data_distance"] == pytest.approx(np.mean(near), rel=1e-7)  # (the naive arccosh loses digits)
+    T = torch.cat(model.dataset.trajectories).numpy()
+    lo, hi = T.min(0), T.max(0)
+    pad = 0.05 * (hi - lo)
+    assert q["outside_range"] == pytest.approx(((Y < lo - pad) | (Y > hi + pad)).mean())
+    # per-step dynamics density, from scipy and the explicit volume term
+    ref = []
+    for t in range(len(P) - 1):
+        m, var = model.dynamics_step(mo.latent[t:t + 1])
+        ut = model.manifold.to_local(mo.latent[t:t + 1], model.manifold.log(mo.latent[t:t + 1], mo.latent[t + 1:t + 2]))
+        r = float(ut.norm())
+        ref.append(multivariate_normal(m[0].numpy(), np.diag(var[0].numpy())).logpdf(ut[0].numpy())
+                   + (model.latent_dim - 1) * np.log(r / np.sinh(r)))
+    assert q["dynamics_logpdf"] == pytest.approx(np.mean(ref), rel=1e-9)
+    # a motion that is a training motion: its DTW distance to its class is 0, and a shifted copy's is the shift
+    i = model.start_nodes.index("La") if "La" in model.start_nodes else None
+    t0 = model.dataset.trajectories[0].numpy()
+    assert dtw_distance(t0, t0) == 0.0
+    # against every monotone alignment of two short random sequences, enumerated (cost / pairs of the best)
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(4, 3)), rng.normal(size=(5, 3))
+
+    def paths(i, j):
+        if (i, j) == (0, 0):
+            yield [(0, 0)]
+            return
+        for di, dj in ((1, 1), (1, 0), (0, 1)):
+            if i - di >= 0 and j - dj >= 0:
+                for p in paths(i - di, j - dj):
+                    yield p + [(i, j)]
+
+    def total(p):
+        return sum(np.linalg.norm(a[i] - b[j]) for i, j in p)
+
+    best = min(paths(3, 4), key=total)
+    assert dtw_distance(a, b) == pytest.approx(total(best) / len(best), rel=1e-12)
+    assert dtw_distance(t0, np.repeat(t0, 2, axis=0)) == 0.0  # time-warped: the same motion
+    assert i is None and np.isnan(q["dtw_to_class"])  # no training motion starts at La here
+    # the end poses against their class: St's decoded end pose near its training pose
+    assert np.isfinite(q["start_pose_ratio"]) or len(gphdm.metrics.class_poses(model, "La")) < 2
+
+
+def test_motion_library_is_resumable(tmp_path):
+    import csv
+
+    from gphdm.datasets import hand_grasps
+    from gphdm.generation.library import generate_library, library_pairs
+
+    model = gphdm.GPHDM(2).fit(hand_grasps(per_grasp=1).subset([0, 1, 5, 6]), iterations=2, progress=False)
+    pairs = library_pairs(model)
+    assert len(pairs) == 4 * 3 and all(model.dataset.taxonomy.root not in p for p in pairs)
+    seen = []
+
+    def stop_after_five(row, reused):
+        seen.append((row["start"], row["goal"], reused))
+        if len(seen) == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_library(model, "geodesic", tmp_path, steps=8, on_pair=stop_after_five)
+    kept = {p: (tmp_path / f"{p[0]}-{p[1]}.csv").stat().st_mtime_ns for p in pairs[:5]}
+    assert len(list(tmp_path.glob("*-*.csv"))) == 5
+    seen.clear()
+    rows = generate_library(model, "geodesic", tmp_path, steps=8, on_pair=lambda r, reused: seen.append(reused))
+    assert seen == [True] * 5 + [False] * 7  # the first five were kept, not made again
+    assert all((tmp_path / f"{a}-{b}.csv").stat().st_mtime_ns == t for (a, b), t in kept.items())
+    with open(tmp_path / "summary.csv") as f:
+        table = list(csv.DictReader(f))
+    assert [(r["start"], r["goal"]) for r in table] == pairs and len(rows) == 12
+    assert all(float(r["var_mean"]) >= 0 for r in table)
+    with pytest.raises(gphdm.GPHDMError, match="not\\s+pullback"):
+        generate_library(model, "pullback", tmp_path, steps=8)

@@ -11,7 +11,7 @@ from gphdm.datasets import hand_grasps
 from gphdm.kernels import HeatKernel, RBFKernel, stationary
 from gphdm.manifolds import Lorentz
 from gphdm.training.fit import DEFAULT_MAX_ITERATIONS, FTOL
-from gphdm.training.lbfgs import LBFGS
+from gphdm.optim.lbfgs import LBFGS
 
 F64 = torch.float64
 

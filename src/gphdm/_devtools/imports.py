@@ -16,7 +16,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Subpackages that must import none of HIGH.
-LOW = ("manifolds", "kernels", "distributions", "taxonomy", "datasets")
+LOW = ("manifolds", "kernels", "distributions", "taxonomy", "datasets", "optim")
 HIGH = ("models", "training", "generation", "plotting", "explorer", "cli", "estimator")
 
 

@@ -50,7 +50,7 @@ def cmd_demo(args, signals) -> int:
     import gphdm
     from gphdm.cli.report import demo_report
     from gphdm.datasets import hand_grasps
-    from gphdm.metrics import class_distance_matrices, class_pose, evaluate, motion_summary
+    from gphdm.metrics import class_distance_matrices, class_pose, evaluate, motion_quality, motion_summary
     from gphdm.metrics.summaries import _rms
     from gphdm.plotting import plot_filmstrip, plot_joint, plot_path, save_figure
     from gphdm.taxonomy import depth_first_order
@@ -140,6 +140,7 @@ def cmd_demo(args, signals) -> int:
         else:
             s["start_rms"] = _rms(m0, start_pose)
         s["goal_rms"] = _rms(m1, goal_pose)
+        s["quality"] = motion_quality(model, motion)
         summaries[method] = s
         if method == "mean" and mid_traj is not None:
             title = f"Mean prediction from the middle of a {args.goal} motion"

@@ -7,11 +7,67 @@ from gphdm.cli.context import METHOD_TITLES, Log, load_model, model_label, outpu
 from gphdm.errors import GPHDMError
 
 
+def quality_line(q: dict) -> str:
+    """The quality figures of a motion (:func:`gphdm.metrics.motion_quality`) in one line."""
+    return (f"quality: decoded MSJ {q['decoded_msj']:.4g}, mean variance {q['var_mean']:.3g}, distance to data "
+            f"{q['data_distance']:.3f}, outside joint ranges {100 * q['outside_range']:.1f} %, end poses / class "
+            f"spread {q['start_pose_ratio']:.2f} and {q['goal_pose_ratio']:.2f}, dynamics log-density per step "
+            f"{q['dynamics_logpdf']:.2f}")
+
+
+def _all_pairs(args) -> int:
+    import sys
+    from pathlib import Path
+
+    from gphdm.generation.library import generate_library, library_pairs, worst_pairs
+
+    for opt, given in (("--start", args.start), ("--goal", args.goal), ("--animate", args.animate)):
+        if given is not None:
+            raise GPHDMError(f"--all-pairs makes every pair: leave out {opt}")
+    if args.method == "mean":
+        raise GPHDMError("--all-pairs needs a method that aims at a goal (conditional, pullback or geodesic)")
+    folder = Path(args.out)
+    if folder.suffix.lower() in (".csv", ".npz"):
+        raise GPHDMError(f"--out {folder}: with --all-pairs, --out is a folder (one CSV per pair and summary.csv)")
+    log = Log("generate")
+    model = load_model(args.model)
+    pairs = library_pairs(model)
+    done = sum((folder / f"{a}-{b}.csv").exists() for a, b in pairs)
+    log(f"{METHOD_TITLES[args.method]} library: {len(pairs)} ordered pairs of {args.steps} points with "
+        f"{model_label(model)}" + (f"; {done} already in {folder}, kept" if done else ""))
+    early = []
+
+    def on_pair(row, reused):
+        if not reused and row["converged"] is False:
+            early.append(f"{row['start']}-{row['goal']}")
+
+    t0 = __import__("time").perf_counter()
+    rows = generate_library(model, args.method, folder, pairs=pairs, steps=args.steps, progress=sys.stderr.isatty(),
+                            on_pair=on_pair)
+    took = __import__("time").perf_counter() - t0
+    if early:
+        log(f"warning: {len(early)} of {len(pairs)} paths stopped before converging: {', '.join(early[:8])}"
+            + (" ..." if len(early) > 8 else "") + " (summary.csv, column stop_reason)")
+    log("done")
+    made = [r for r in rows if r["seconds"] == r["seconds"]]
+    per = f", {took / len(made):.2f} s per pair" if made else ""
+    print(f"wrote {len(rows)} motions and {folder / 'summary.csv'} in {took:.0f} s{per}")
+    for field, label in (("var_mean", "highest mean variance"), ("decoded_msj", "highest decoded MSJ"),
+                         ("outside_range", "most decoded values outside the joint ranges")):
+        worst = worst_pairs(rows, field)
+        print(f"worst pairs, {label}: " + ", ".join(f"{r['start']}->{r['goal']} {r[field]:.3g}" for r in worst))
+    return 0
+
+
 def cmd_generate(args, signals) -> int:
     import torch
 
-    from gphdm.metrics import motion_summary
+    from gphdm.metrics import motion_quality, motion_summary
 
+    if args.all_pairs:
+        return _all_pairs(args)
+    if args.start is None:
+        raise GPHDMError("--start CLASS is needed (or --all-pairs for every pair of classes)")
     out = output_file(args.out, (".csv", ".npz"))
     animate = None
     if args.animate is not None:
@@ -56,4 +112,5 @@ def cmd_generate(args, signals) -> int:
     log("done")
     print(f"wrote {out}: {s['points']} points of {len(motion.joint_names)} joints, latent path length "
           f"{s['latent_length']:.3f}, predictive std mean {s['std_mean']:.4f} / max {s['std_max']:.4f}")
+    print(quality_line(motion_quality(model, motion)))
     return 0

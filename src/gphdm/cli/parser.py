@@ -254,11 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
                     "point; .npz: latent, mean, var, joint_names).")
     p.add_argument("model", metavar="MODEL", help="a trained model file")
     p.add_argument("--method", required=True, choices=METHODS, help="generation method (see above)")
-    p.add_argument("--start", required=True, metavar="CLASS", help="start class (or latent point)")
+    p.add_argument("--start", default=None, metavar="CLASS", help="start class (or latent point); needed unless --all-pairs")
     p.add_argument("--goal", default=None, metavar="CLASS",
                    help="goal class (or latent point); needed by conditional, pullback and geodesic")
     p.add_argument("--steps", type=steps_int, default=50, metavar="M", help="points of the motion (default 50)")
-    p.add_argument("--out", required=True, metavar="FILE", help="output file, .csv or .npz")
+    p.add_argument("--out", required=True, metavar="FILE", help="output file, .csv or .npz (a folder with --all-pairs)")
+    p.add_argument("--all-pairs", action="store_true",
+                   help="a motion library: every ordered pair of classes (the root left out) into the folder --out, "
+                        "one CSV per pair and summary.csv with the quality figures; resumable (pairs already there "
+                        "are kept)")
     p.add_argument("--animate", default=None, metavar="FILE",
                    help="also write the decoded motion as an animated hand beside its latent path (.gif; .mp4 "
                         "where ffmpeg is installed)")

@@ -209,6 +209,22 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
     rep.paragraph("'Pullback energy' is the discrete curve energy under the decoder's expected pullback metric "
                   "(what the pullback geodesic minimizes; computed for it and the plain geodesic); σ is the "
                   "predictive standard deviation of the decoded joints along the path.", cls="note")
+    qrows = []
+    for m in ("mean", "conditional", "pullback", "geodesic"):
+        q = summaries.get(m, {}).get("quality")
+        if q:
+            qrows.append([METHOD_TITLES[m], fin(q["decoded_msj"], "{:.4g}"), fin(q["var_mean"], "{:.3g}"),
+                          fin(q["data_distance"], "{:.3f}"), fin(100 * q["outside_range"], "{:.1f}"),
+                          fin(q["start_pose_ratio"], "{:.2f}"), fin(q["goal_pose_ratio"], "{:.2f}"),
+                          fin(q["dynamics_logpdf"], "{:.2f}")])
+    if qrows:
+        rep.table(["method", "decoded MSJ", "mean variance", "distance to data", "outside range [%]",
+                   "start pose / spread", "goal pose / spread", "dynamics log-density per step"], qrows,
+                  caption="Quality of the motions (`gphdm.metrics.motion_quality`): the jerk of the decoded joint "
+                          "trajectory, the mean predictive variance, the mean latent distance to the nearest "
+                          "training latent, the share of decoded values outside the joints' training ranges "
+                          "(5 % margin), the end poses' distance to their class's mean training pose over the "
+                          "class's spread, and the dynamics prior's log-density of the path's steps.")
     for m, why in failures.items():
         rep.paragraph(f"{METHOD_TITLES[m].capitalize()} failed: {why}", cls="note")
     texts = {

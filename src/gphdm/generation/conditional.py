@@ -15,23 +15,25 @@ X~*_d = (V_{x*_t}^T G Log_{x*_t}(x*_{t+1}))_d:
     L*_d = k_X(X*_{1:M-1}, X_in)(K_X + sigma_{x,d}^2 I)^-1,
 
 times the volume terms prod_t (|u_t| / sinh |u_t|)^(D-1). The path starts on geodesic segments
-through the fixed points and is optimized with geoopt's Riemannian Adam.
+through the fixed points and is optimized with L-BFGS in the points' local charts.
 """
 
 from __future__ import annotations
 
 import math
 
-import geoopt
 import torch
 
-from gphdm.generation._progress import BestSoFar
+from gphdm.generation._path_optimizer import FTOL, minimize_path
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
 from gphdm.models.gp import cholesky_with_jitter
 
-__all__ = ["conditional_path", "conditional_objective", "initial_path"]
+__all__ = ["conditional_path", "conditional_objective", "initial_path", "DEFAULT_ITERATIONS"]
+
+#: The cap on L-BFGS iterations (the demo's 40-point paths converge in fewer).
+DEFAULT_ITERATIONS = 200
 
 
 def _gaussian_logpdf(y: torch.Tensor, mean: torch.Tensor, cov: torch.Tensor, what: str) -> torch.Tensor:
@@ -117,23 +119,22 @@ def _fixed_points(model, start, goal, steps: int, via) -> dict:
 
 
 def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
-                     iterations: int = 200, lr: float = 0.01, rtol: float = 1e-5, patience: int = 30,
-                     return_info: bool = False):
+                     iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL, return_info: bool = False):
     """The conditionally optimized path [steps, A] from ``start`` to ``goal`` (both kept exactly).
 
     ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
-    kept fixed. At most ``iterations`` Riemannian Adam steps with learning rate ``lr`` (latent units),
-    stopping early once the best objective improved by less than ``rtol`` (relative) over ``patience``
-    iterations (``rtol=0``: never). The path of highest objective seen is returned (with
-    ``return_info``, also a dict of its terms and the iterations run).
+    kept fixed. The free points start on the geodesics through the fixed ones and are optimized with
+    L-BFGS in their local charts (:mod:`gphdm.generation._path_optimizer`): at most ``iterations``
+    iterations, converged once the objective changes by less than ``ftol`` (relative) over 10
+    iterations. With ``return_info``, also a dict of the objective's terms, the iterations run,
+    whether it converged and why it stopped.
     """
     if not model.dynamics:
         raise GPHDMError(
             f"method 'conditional' needs a model with a dynamics prior; {model.name} has none (train with dynamics=True)"
         )
     iterations = integer(iterations, "iterations")
-    lr = number(lr, "lr", allow_zero=False)
-    rtol, patience = number(rtol, "rtol"), integer(patience, "patience", 1)
+    ftol = number(ftol, "ftol")
     steps = int(steps)
     fixed = _fixed_points(model, start, goal, steps, via)
     X0 = initial_path(model, fixed, steps)
@@ -146,31 +147,10 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
                 "returned_start": True, "stop_reason": "no free points" if free_idx.numel() == 0 else
                 "iterations=0: the starting path", **parts}
         return (X0, info) if return_info else X0
-    geo = model.manifold.geoopt_manifold()
-    param = geoopt.ManifoldParameter(X0[free_idx].clone(), manifold=geo)
-    opt = geoopt.optim.RiemannianAdam([param], lr=float(lr))
-    base = X0.clone()
-
-    def assemble(p):
-        return base.index_put((free_idx,), p)
-
-    track = BestSoFar(iterations, rtol, patience)  # minimizes the negated objective
-    track.best_state = X0[free_idx].clone()
-    for it in range(iterations + 1):
-        X = assemble(param)
-        f = conditional_objective(model, X)
-        if not track.step(it, -float(f.detach()), lambda: param.detach().clone()):
-            break
-        (g,) = torch.autograd.grad(-f, [param])
-        if not torch.isfinite(g).all():
-            track.gradient_failed(it)
-            break
-        param.grad = g
-        opt.step()
-        opt.zero_grad(set_to_none=True)
-    best = track.best_state
-    X = assemble(best).detach()
+    X, info = minimize_path(model.manifold, X0, free_idx, lambda P: -conditional_objective(model, P), iterations,
+                            ftol=ftol)
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
-        return X, {"objective": float(value.detach()), "iterations": it, **track.info(), **parts}
+        info.pop("history")
+        return X, {"objective": float(value.detach()), **info, **parts}
     return X

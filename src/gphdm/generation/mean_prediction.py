@@ -5,23 +5,33 @@ From x_1 = start, each next point is the maximizer of the wrapped conditional de
     x_{t+1} = argmax  log N(V_{x_t}^T G Log_{x_t}(x_{t+1}); m~*, Sigma~*) + (D - 1) log(|u| / sinh |u|),
 
 with m~*, Sigma~* (diagonal) the dynamics GP's conditional mean and variance of the local step at x_t
-(:meth:`GPHDM.dynamics_step`) and u = Log_{x_t}(x_{t+1}). It starts at Exp_{x_t}(V m~*), which maximizes
-the Gaussian part (and is the exact answer on R^D, where the volume term vanishes), and is refined with
-geoopt's Riemannian Adam.
+(:meth:`GPHDM.dynamics_step`) and u = Log_{x_t}(x_{t+1}). In the local step u~ = V^T G u (|u~| = |u|)
+the negated objective
+
+    f(u~) = 1/2 sum_d (u~_d - m~_d)^2 / s_d - (D - 1) log(|u~| / sinh |u~|)
+
+is strictly convex (log(sinh r / r) is convex and increasing in r), so it has one minimizer, found
+here by Newton's method with its exact gradient and Hessian (a backtracking step keeps f decreasing),
+to a gradient (times the variances: a length) of 1e-12 of the step's scale: no GP evaluation inside, and the answer is
+exact. On R^D (and for D = 1) the volume term vanishes and u~ = m~ in closed form.
 """
 
 from __future__ import annotations
 
 import math
 
-import geoopt
 import torch
 
-from gphdm._validate import integer, number
+from gphdm._validate import number
 from gphdm.errors import GPHDMError
 from gphdm.manifolds import Lorentz
 
-__all__ = ["mean_prediction", "step_objective"]
+__all__ = ["mean_prediction", "step_objective", "step_maximizer"]
+
+#: Newton's stopping rule: |s * grad f| <= NEWTON_TOL * (|m~| + sqrt(mean s)) (a length, as u~), at most
+#: NEWTON_STEPS steps.
+NEWTON_TOL = 1e-12
+NEWTON_STEPS = 50
 
 
 def step_objective(manifold, x: torch.Tensor, p: torch.Tensor, m: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
@@ -32,54 +42,84 @@ def step_objective(manifold, x: torch.Tensor, p: torch.Tensor, m: torch.Tensor, 
     return 0.5 * (((ut - m) ** 2) / var).sum(-1) - manifold.volume_log_ratio(r)
 
 
-def _next_point(model, x: torch.Tensor, iterations: int, lr_scale: float):
+def _volume_terms(r: float):
+    """(h(r), h'(r) / r, h''(r)) of h(r) = log(r / sinh r), by series below r = 1e-3 (h'(r) / r -> -1/3)."""
+    if r < 1e-3:
+        r2 = r * r
+        return -r2 / 6.0 + r2 * r2 / 180.0, -1.0 / 3.0 + r2 / 45.0, -1.0 / 3.0 + r2 / 15.0
+    sh = math.sinh(r)
+    return math.log(r / sh), (1.0 / r - 1.0 / math.tanh(r)) / r, -1.0 / (r * r) + 1.0 / (sh * sh)
+
+
+def step_maximizer(m: torch.Tensor, var: torch.Tensor, dim: int) -> tuple[torch.Tensor, int, bool]:
+    """The minimizer u~ [D] of f above (``dim`` = D; the volume weight is D - 1), the Newton steps taken,
+    and whether the gradient reached the tolerance."""
+    m64 = m.detach().to(torch.float64)
+    s = var.detach().to(torch.float64)
+    c = float(dim - 1)
+    u = m64.clone()
+    if c == 0.0:
+        return u, 0, True
+
+    def value(u):
+        r = float(u.norm())
+        return 0.5 * float((((u - m64) ** 2) / s).sum()) - c * _volume_terms(r)[0]
+
+    tol = NEWTON_TOL * (float(m64.norm()) + math.sqrt(float(s.mean())))
+    f = value(u)
+    for k in range(NEWTON_STEPS + 1):
+        r = float(u.norm())
+        _, h1r, h2 = _volume_terms(r)
+        grad = (u - m64) / s - c * h1r * u
+        if float((grad * s).norm()) <= tol:  # the gradient in length units (times the variances)
+            return u, k, True
+        if k == NEWTON_STEPS:
+            break
+        uu = torch.outer(u, u) / (r * r) if r > 0 else torch.zeros(dim, dim, dtype=torch.float64)
+        # Hessian of -c h(|u|): -c [h'' uu^T/r^2 + (h'/r)(I - uu^T/r^2)]; positive definite
+        H = torch.diag(1.0 / s) - c * (h2 * uu + h1r * (torch.eye(dim, dtype=torch.float64) - uu))
+        step = torch.linalg.solve(H, grad)
+        t = 1.0
+        while True:  # backtracking: f is convex, the full step almost always decreases it
+            trial = u - t * step
+            ft = value(trial)
+            if ft <= f + 1e-13 * abs(f) or t < 1e-8:  # (near the minimum, f changes below its rounding)
+                break
+            t *= 0.5
+        u, f = trial, ft
+    return u, NEWTON_STEPS, False
+
+
+def _next_point(model, x: torch.Tensor):
     M = model.manifold
     m, var = model.dynamics_step(x[None])
     m, var = m[0], var[0]
+    if not isinstance(M, Lorentz):
+        u, k, ok = m.detach(), 0, True  # the volume term is 0: the Gaussian's maximizer is exact
+    else:
+        u, k, ok = step_maximizer(m, var, M.dim)
     with torch.no_grad():
-        init = M.exp(x, M.from_local(x, m))
-    if not isinstance(M, Lorentz) or M.dim == 1 or iterations == 0:
-        return init  # the volume term is 0: the Gaussian's maximizer is exact
-    scale = float(torch.sqrt((m * m).sum() + var.mean()))
-    if scale <= 0 or not math.isfinite(scale):
-        return init
-    p = geoopt.ManifoldParameter(init[None].clone(), manifold=geoopt.Lorentz())
-    opt = geoopt.optim.RiemannianAdam([p], lr=lr_scale * scale)
-    best_val, best = math.inf, init
-    for it in range(iterations + 1):
-        f = step_objective(M, x, p, m, var).sum()
-        val = float(f.detach())
-        if math.isfinite(val) and val < best_val:
-            best_val, best = val, p.detach()[0].clone()
-        if it == iterations or not math.isfinite(val):
-            break
-        (g,) = torch.autograd.grad(f, [p])
-        p.grad = g
-        opt.step()
-        opt.zero_grad(set_to_none=True)
-    return M.project_point(best)
+        nxt = M.project_point(M.exp(x, M.from_local(x, u.to(x.dtype))))
+    return nxt, k, ok
 
 
 #: A rollout has come to rest when a step is shorter than this fraction of the median training step.
 REST_FRACTION = 0.02
 
 
-def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int = 30, lr: float = 0.05,
-                    tol: float = 1e-6, goal: torch.Tensor | None = None, goal_tol: float | None = None,
-                    return_info: bool = False) -> torch.Tensor:
+def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e-6, goal: torch.Tensor | None = None,
+                    goal_tol: float | None = None, return_info: bool = False) -> torch.Tensor:
     """A latent path [<= steps, A] from ``start`` by recursive mean prediction.
 
-    ``iterations``: Riemannian Adam steps per point (learning rate ``lr`` times the size of the
-    predicted step). Generation stops after ``steps`` points, or after the first step shorter than
-    ``REST_FRACTION`` x the median training step (or ``tol``, if larger): the dynamics came to rest, and
+    Each point is the exact maximizer of the step's wrapped density (Newton, see the module).
+    Generation stops after ``steps`` points, or after the first step shorter than ``REST_FRACTION`` x the median training step (or ``tol``, if larger): the dynamics came to rest, and
     ``info["stop_reason"]`` says so. An optional ``goal`` is not enforced (mean prediction cannot
     aim): the path only stops early once it comes within ``goal_tol`` of it (default: the median
     training step length).
     """
     if not model.dynamics:
         raise GPHDMError(f"method 'mean' needs a model with a dynamics prior; {model.name} has none (train with dynamics=True)")
-    iterations = integer(iterations, "iterations")
-    lr, tol = number(lr, "lr"), number(tol, "tol")
+    tol = number(tol, "tol")
     M = model.manifold
     median_step = float(model.dynamics_posterior().targets.norm(dim=-1).median())
     if goal is not None and goal_tol is None:
@@ -87,9 +127,12 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
     rest = max(float(tol), REST_FRACTION * median_step)
     path = [start.detach().clone()]
     stop = f"{int(steps)} points"
+    newton, unsolved = 0, 0
     for _ in range(int(steps) - 1):
         x = path[-1]
-        nxt = _next_point(model, x, iterations, float(lr))
+        nxt, k, ok = _next_point(model, x)
+        newton += k
+        unsolved += not ok
         step = float(M.pointwise_dist(x, nxt))
         path.append(nxt)
         if step < rest:
@@ -102,7 +145,9 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, iterations: int
             break
     out = torch.stack(path)
     if return_info:
-        # each point's MLE is a fixed number of Riemannian Adam steps: convergence is not assessed (None)
-        return out, {"iterations": int(iterations) * (len(path) - 1), "converged": None, "stop_reason": stop,
-                     "points": len(path)}
+        # each point is the exact maximizer (Newton to a 1e-12 gradient): converged unless one was not reached
+        info = {"iterations": newton, "converged": unsolved == 0, "stop_reason": stop, "points": len(path)}
+        if unsolved:
+            info["stop_reason"] += f"; {unsolved} step(s) did not reach Newton's tolerance in {NEWTON_STEPS} steps"
+        return out, info
     return out

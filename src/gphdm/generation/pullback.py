@@ -17,20 +17,19 @@ through arccosh and coincident points are exact. -k'(0) I is d^2 k(x, x') / dx~ 
 The discrete curve energy of a path x_0..x_{M-1} is E = sum_i v~_i^T E[G](x_i) v~_i,
 v~_i = V_{x_i}^T G Log_{x_i}(x_{i+1}); the spline energy E_spline = sum_i dist(x_i, mid(x_{i-1}, x_{i+1}))^2
 keeps the points evenly spread. :func:`pullback_geodesic` minimizes E + lam E_spline over the interior
-points with Riemannian Adam, starting from the plain geodesic.
+points with L-BFGS in the points' local charts, starting from the plain geodesic.
 """
 
 from __future__ import annotations
 
-import geoopt
 import torch
 
-from gphdm.generation._progress import BestSoFar
+from gphdm.generation._path_optimizer import minimize_path
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 
 __all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "pullback_geodesic",
-           "DEFAULT_LAM", "DEFAULT_ITERATIONS", "DEFAULT_LR"]
+           "DEFAULT_LAM", "DEFAULT_ITERATIONS"]
 
 #: Default spline weight, relative to the metric scale: lam = DEFAULT_LAM * s with s the mean of
 #: trace(E[G]) / D over the initial (plain-geodesic) path, so that the default does not depend on the
@@ -40,14 +39,9 @@ __all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy
 #: weights 0.1 / 1 / 10 give a longest-to-shortest step ratio of 23 / 9 / 4.6 and an energy of 60 % /
 #: 60 % / 73 % of the plain geodesic's; with 1.0 the test models' pullback energies are 36-63 % of it.
 DEFAULT_LAM = 1.0
-#: Default Riemannian Adam iterations (an upper bound: see ``rtol``) and learning rate (about the
-#: largest move of a point per step, in latent units).
+#: The cap on L-BFGS iterations over the interior points (see :mod:`gphdm.generation._path_optimizer`
+#: for the stopping rule).
 DEFAULT_ITERATIONS = 300
-DEFAULT_LR = 0.02
-#: Early stop: when the best objective improved by less than DEFAULT_RTOL (relative) over the last
-#: DEFAULT_PATIENCE iterations.
-DEFAULT_RTOL = 1e-4
-DEFAULT_PATIENCE = 40
 
 
 def _spline_coeffs(model, X: torch.Tensor, train: torch.Tensor):
@@ -81,9 +75,10 @@ def _kernel_value_and_dq(kernel, q: torch.Tensor, coeffs):
     return k, dk
 
 
-def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
-    """(k(X, X_train) [M, N], J_k [M, N, D]) with J_k[m, n] the local-coordinate gradient of k(x_m, x_n)."""
-    Xt = model.posterior().inputs
+def _kernel_jacobian(model, X: torch.Tensor, coeffs=None, post=None):
+    """(k(X, X_train) [M, N], J_k [M, N, D]) with J_k[m, n] the local-coordinate gradient of k(x_m, x_n)
+    (the training inputs of ``post``, default the model's posterior)."""
+    Xt = (model.posterior() if post is None else post).inputs
     M = model.manifold
     q = M.half_chordal_sq(X, Xt)  # [M, N]
     if coeffs is None and not model.kernel_y.profile.closed_form:
@@ -94,10 +89,13 @@ def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
     return k, dk.unsqueeze(-1) * B
 
 
-def jacobian_moments(model, X: torch.Tensor, coeffs=None):
-    """(mu_J [M, Dy, D], Sigma_J [M, D, D]) of the GP's Jacobian at points X [M, A], local coordinates."""
-    post = model.posterior()
-    _, J = _kernel_jacobian(model, X, coeffs)  # [M, N, D]
+def jacobian_moments(model, X: torch.Tensor, coeffs=None, post=None):
+    """(mu_J [M, Dy, D], Sigma_J [M, D, D]) of the GP's Jacobian at points X [M, A], local coordinates.
+
+    ``post``: the posterior to use (default the model's; a :meth:`~gphdm.models.posterior.ExactPosterior.local`
+    view of it leaves out the training inputs out of the kernel's reach)."""
+    post = model.posterior() if post is None else post
+    _, J = _kernel_jacobian(model, X, coeffs, post)  # [M, N, D]
     Mn, N, D = J.shape
     mu = torch.einsum("mnd,nj->mjd", J, post.weights)
     W = post.reduce(J.permute(0, 2, 1).reshape(Mn * D, N))  # [R, M D]: the reduction of the Jacobian's covariance
@@ -108,7 +106,7 @@ def jacobian_moments(model, X: torch.Tensor, coeffs=None):
     return mu, Sigma
 
 
-def expected_metric(model, X, coeffs=None, chunk: int = 256) -> torch.Tensor:
+def expected_metric(model, X, coeffs=None, chunk: int = 256, post=None) -> torch.Tensor:
     """The expected pullback metric E[G] = mu_J^T mu_J + Dy Sigma_J at points X [M, A] -> [M, D, D].
 
     In the local coordinates of each point (orthonormal basis V_x), batched, any latent dimension and
@@ -117,11 +115,11 @@ def expected_metric(model, X, coeffs=None, chunk: int = 256) -> torch.Tensor:
     """
     if not torch.is_tensor(X) or not X.requires_grad:
         with torch.no_grad():
-            return _expected_metric(model, model.check_latent_points(X, "X"), coeffs, chunk)
-    return _expected_metric(model, X, coeffs, chunk)
+            return _expected_metric(model, model.check_latent_points(X, "X"), coeffs, chunk, post)
+    return _expected_metric(model, X, coeffs, chunk, post)
 
 
-def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int) -> torch.Tensor:
+def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int, post=None) -> torch.Tensor:
     squeeze = X.dim() == 1
     X = X.reshape(-1, X.shape[-1])
     if coeffs is None:
@@ -129,7 +127,7 @@ def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int) -> torch.Tensor
     Dy = model.Y.shape[1]
     out = []
     for s in range(0, X.shape[0], chunk):
-        mu, Sigma = jacobian_moments(model, X[s:s + chunk], coeffs)
+        mu, Sigma = jacobian_moments(model, X[s:s + chunk], coeffs, post)
         out.append(torch.einsum("mjd,mje->mde", mu, mu) + Dy * Sigma)
     G = torch.cat(out) if out else X.new_zeros(0, model.latent_dim, model.latent_dim)
     return G[0] if squeeze else G
@@ -140,7 +138,7 @@ def _local_velocities(manifold, path: torch.Tensor) -> torch.Tensor:
     return manifold.to_local(path[:-1], manifold.log(path[:-1], path[1:]))
 
 
-def curve_energy(model, path, coeffs=None, per_segment: bool = False) -> torch.Tensor:
+def curve_energy(model, path, coeffs=None, per_segment: bool = False, post=None) -> torch.Tensor:
     """Discrete curve energy E = sum_i v~_i^T E[G](x_i) v~_i of a path [M, A] (paper Eq. (30), Sec. IV-B)."""
     grad = torch.is_tensor(path) and path.requires_grad
     if not grad:
@@ -149,7 +147,7 @@ def curve_energy(model, path, coeffs=None, per_segment: bool = False) -> torch.T
         raise GPHDMError(f"path must have shape [M >= 2, {model.manifold.ambient_dim}], got {tuple(path.shape)}")
     with torch.enable_grad() if grad else torch.no_grad():
         v = _local_velocities(model.manifold, path)
-        G = expected_metric(model, path[:-1], coeffs)
+        G = expected_metric(model, path[:-1], coeffs, post=post)
         e = torch.einsum("md,mde,me->m", v, G, v)
     return e if per_segment else e.sum()
 
@@ -164,24 +162,24 @@ def spline_energy(manifold, path: torch.Tensor) -> torch.Tensor:
 
 
 def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, lam: float | None = None,
-                      iterations: int = DEFAULT_ITERATIONS, lr: float = DEFAULT_LR, init: torch.Tensor | None = None,
-                      rtol: float = DEFAULT_RTOL, patience: int = DEFAULT_PATIENCE, return_info: bool = False):
+                      iterations: int = DEFAULT_ITERATIONS, init: torch.Tensor | None = None, ftol: float = 1e-4,
+                      return_info: bool = False):
     """A geodesic of the expected pullback metric from ``start`` to ``goal`` with ``steps`` points.
 
     Minimizes E + lam E_spline (paper Eq. (31), Sec. IV-B) over the interior points (the ends
-    stay fixed) with geoopt's Riemannian Adam, from the plain geodesic (or ``init`` [steps, A]).
-    ``lam=None`` uses DEFAULT_LAM times the mean metric scale trace(E[G]) / D on the initial path.
-    At most ``iterations`` steps of learning rate ``lr``; it stops early once the best objective has
-    improved by less than ``rtol`` (relative) over ``patience`` iterations (``rtol=0``: never).
-    Returns the path of lowest objective seen ([steps, A]); with ``return_info`` also a dict
-    (energy, spline, lam, iterations run, history of the objective).
+    stay fixed) with L-BFGS, from the plain geodesic (or ``init`` [steps, A]). ``lam=None`` uses
+    DEFAULT_LAM times the mean metric scale trace(E[G]) / D on the initial path. At most
+    ``iterations`` iterations; converged once the objective changes by less than ``ftol``
+    (relative) over 10 iterations (default 1e-4: the energy is then within ~1e-3 of where 400 more
+    iterations take it on the demo's model). Returns the path ([steps, A]); with ``return_info`` also a dict
+    (energy, spline, lam, iterations, evaluations, converged, stop_reason, history of the objective).
     """
     from gphdm.generation.geodesic import geodesic_path
 
     M = model.manifold
     steps = int(steps)
     iterations = integer(iterations, "iterations")
-    lr = number(lr, "lr", allow_zero=False)
+    ftol = number(ftol, "ftol")
     path0 = geodesic_path(model, start, goal, steps) if init is None else model.check_latent_points(init, "init")
     if path0.shape[0] != steps:
         raise GPHDMError(f"init has {path0.shape[0]} points, expected steps={steps}")
@@ -198,48 +196,30 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
             scale = float(torch.diagonal(G0, dim1=-2, dim2=-1).sum(-1).mean()) / model.latent_dim
             lam = DEFAULT_LAM * scale
     lam = number(lam, "lam")
-    rtol, patience = number(rtol, "rtol"), integer(patience, "patience", 1)
     if steps == 2 or iterations == 0:
         info = {"energy": float(curve_energy(model, path0, coeffs).detach()), "spline": 0.0, "lam": lam,
                 "iterations": 0, "history": [], "converged": steps == 2, "returned_start": True,
                 "stop_reason": "no free points" if steps == 2 else "iterations=0: the starting geodesic"}
         return (path0, info) if return_info else path0
 
-    geo = M.geoopt_manifold()
-    inner = geoopt.ManifoldParameter(path0[1:-1].clone(), manifold=geo)
-    opt = geoopt.optim.RiemannianAdam([inner], lr=float(lr))
-    a, b = path0[:1], path0[-1:]
+    free_idx = torch.arange(1, steps)[:-1]
+    state = {"coeffs": coeffs}
 
-    def objective(p_inner, coeffs):
-        path = torch.cat([a, p_inner, b])
-        E = curve_energy(model, path, coeffs)
-        S = spline_energy(M, path)
-        return E + lam * S, E, S
+    def prepare(path):  # a path wandering beyond the spline's range gets a new spline
+        c = state["coeffs"]
+        if c is not None:
+            with torch.no_grad():
+                r = float(M.pointwise_dist(path, o.expand_as(path)).max())
+            if r + covered > float(c.shape[0] * model.kernel_y.profile.h):
+                state["coeffs"] = _spline_coeffs(model, path, train)
 
-    track = BestSoFar(iterations, rtol, patience)
-    track.best_state = (path0[1:-1].clone(), 0.0, 0.0)
-    history = []
-    for it in range(iterations + 1):
-        with torch.no_grad():
-            if coeffs is not None:
-                r = float(M.pointwise_dist(inner, o.expand_as(inner)).max())
-                if r + covered > float(coeffs.shape[0] * model.kernel_y.profile.h):
-                    coeffs = _spline_coeffs(model, inner.detach(), train)
-        total, E, S = objective(inner, coeffs)
-        value = float(total.detach())
-        history.append(value)
-        if not track.step(it, value, lambda: (inner.detach().clone(), float(E.detach()), float(S.detach()))):
-            break
-        (g,) = torch.autograd.grad(total, [inner])
-        if not torch.isfinite(g).all():
-            track.gradient_failed(it)
-            break
-        inner.grad = g
-        opt.step()
-        opt.zero_grad(set_to_none=True)
-    best = (track.best, *track.best_state)
-    path = torch.cat([a, best[1], b]).detach()
+    def objective(path):
+        return curve_energy(model, path, state["coeffs"]) + lam * spline_energy(M, path)
+
+    path, info = minimize_path(M, path0, free_idx, objective, iterations, ftol=ftol, prepare=prepare)
+    with torch.no_grad():
+        E = float(curve_energy(model, path, state["coeffs"]))
+        S = float(spline_energy(M, path))
     if return_info:
-        return path, {"energy": best[2], "spline": best[3], "lam": lam, "iterations": len(history) - 1,
-                      "history": history, **track.info()}
+        return path, {"energy": E, "spline": S, "lam": lam, **info}
     return path

@@ -11,7 +11,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import numpy as np
 
 from gphdm.errors import GPHDMError
 from gphdm.plotting.hand import DEFAULT_VIEW, pose_limits, draw_hand

@@ -1,6 +1,6 @@
 """MAP training to convergence: L-BFGS on the unconstrained parameters, a stopping rule, a training record.
 
-The optimizer is :class:`gphdm.training.lbfgs.LBFGS` (history 20, strong-Wolfe line search) on every
+The optimizer is :class:`gphdm.optim.LBFGS` (history 20, strong-Wolfe line search) on every
 trainable parameter at once: the latents in the exponential chart at the origin (or the
 back-constraints' weights), and the log-hyperparameters. It minimizes the negated objective of
 paper eq. (16) (``model.loss()``).
@@ -34,7 +34,7 @@ from tqdm.auto import tqdm
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.models.gp import record_jitter
-from gphdm.training.lbfgs import LBFGS
+from gphdm.optim.lbfgs import LBFGS
 
 #: Below this many samples fit() uses one thread unless told otherwise: the factorizations are too small
 #: to gain from a second thread, and idle threads waiting for a busy core cost several times the work
