@@ -1,115 +1,210 @@
-"""Timing of motion generation on the built-in GPHDM 2-D (issue "Motion generation").
+"""Generation as a user runs it: the quality figures of every method on far class pairs, their time, and
+the paper's Sec. V-B claims checked against the plain geodesic (issue "Generation that is measured").
 
-Usage::
+    python benchmarks/generation.py [--models-dir DIR] [--fit-iterations 1000] [--pairs 10] [--threads T]
 
-    python benchmarks/generation.py [MODEL_PATH] [--iterations K] [--threads T]
-
-Without MODEL_PATH a GPHDM 2-D is trained quickly (``--train-iterations``, default 100) on
-``gphdm.datasets.hand_grasps()``. Prints one table: the time of one pullback-geodesic optimization step
-(objective E + lam E_spline, its gradient, one Riemannian Adam step) for a 50-point path, of a full
-300-step optimization (target: < 30 s), of the expected metric at 50 points, of one conditional
-optimization step and of a 50-point mean prediction.
+Models (trained with the shipped defaults, to convergence capped at ``--fit-iterations``, and kept in
+``--models-dir`` for the next run): a 2-D and a 3-D GPHDM on the built-in data, and a 2-D and a 3-D
+GPHDM on one motion per grasp with the reversed motions (grasp back to rest; the paper's Fig. 6 setting,
+where conditional optimization and mean prediction from a grasp are judged). Pairs: ``--pairs`` ordered
+class pairs at tree distance >= 5, spread over the taxonomy (each class at most once as a start and once
+as a goal). Methods: pullback (50 points), conditional (40), geodesic (the baseline, as many points as
+the method it is compared to), mean prediction from the start class (50 points at most; it cannot aim).
+Figures: :func:`gphdm.metrics.motion_quality`. Timings: medians after one warm-up, end to end
+(``model.generate``, the model's posterior already factored; its set-up time is its own row).
+``--quick``: two tiny models (a few iterations on six motions), one pair, one repeat.
 """
 
 from __future__ import annotations
 
-import argparse
+import math
+import sys
 import time
+from pathlib import Path
 
-import torch
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+STEPS = {"pullback": 50, "conditional": 40, "mean": 50}
+MODELS = {  # name: (latent dim, hand_grasps keyword arguments)
+    "gphdm-2d": (2, {}),
+    "gphdm-3d": (3, {}),
+    "gphdm-2d-reversed": (2, {"per_grasp": 1, "reverse": True}),
+    "gphdm-3d-reversed": (3, {"per_grasp": 1, "reverse": True}),
+}
+TARGETS = {"pullback": 3.0, "conditional": 3.0, "mean": 1.0}
 
 
-def _best_of(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
+def parser():
+    p = common.base_parser(__doc__.splitlines()[0])
+    p.add_argument("--models-dir", default=str(Path.home() / ".cache" / "gphdm-bench"),
+                   help="where the trained models are kept (trained when missing)")
+    p.add_argument("--fit-iterations", type=int, default=1000, help="cap of each model's fit (default 1000)")
+    p.add_argument("--pairs", type=int, default=10, help="class pairs (default 10)")
+    return p
+
+
+def far_pairs(model, n: int, min_distance: float = 5.0) -> list[tuple[str, str]]:
+    """``n`` ordered pairs at tree distance >= ``min_distance``, farthest first, each class at most once
+    as a start and once as a goal, and never a pair and its reverse."""
+    from gphdm.generation.library import library_pairs
+
+    tax = model.dataset.taxonomy
+    ranked = sorted((p for p in library_pairs(model) if tax.distance(*p) >= min_distance),
+                    key=lambda p: (-tax.distance(*p), p))
+    chosen, starts, goals = [], set(), set()
+    for a, b in ranked:
+        if a in starts or b in goals or (b, a) in chosen:
+            continue
+        chosen.append((a, b))
+        starts.add(a)
+        goals.add(b)
+        if len(chosen) == n:
+            break
+    return chosen
+
+
+def _models(args):
+    import torch
+
+    import gphdm
+    from gphdm.datasets import hand_grasps
+
+    folder = Path(args.models_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    out, notes = {}, []
+    names = ("gphdm-2d", "gphdm-2d-reversed") if args.quick else tuple(MODELS)
+    for name in names:
+        D, data_kw = MODELS[name]
+        if args.quick:
+            data_kw = {"per_grasp": 1, **({"reverse": True} if "reversed" in name else {})}
+        path = folder / (f"{name}-quick.pt" if args.quick else f"{name}-{args.fit_iterations}.pt")
+        if path.exists():
+            model = gphdm.load(path)
+            notes.append(f"{name}: loaded {path}")
+        else:
+            data = hand_grasps(**data_kw)
+            if args.quick:
+                data = data.subset(range(6 if "reversed" not in name else 12))
+            model = gphdm.GPHDM(D)
+            model.fit(data, max_iterations=3 if args.quick else args.fit_iterations, seed=0, progress=False,
+                      threads=torch.get_num_threads())
+            model.save(path)
+            notes.append(f"{name}: trained here in {model.fit_info['seconds']:.0f} s")
+        fi = model.fit_info or {}
+        notes[-1] += (f" ({model.n_points} points; {'converged' if fi.get('converged') else 'NOT converged'} after "
+                      f"{fi.get('iterations')} iterations, objective {fi.get('final_objective', float('nan')):.3f})")
+        out[name] = model
+    return out, notes
+
+
+def _generate(model, method, a, b, steps):
+    t = time.perf_counter()
+    if method == "mean":
+        motion = model.generate("mean", a, steps=steps)
+    else:
+        motion = model.generate(method, a, goal=b, steps=steps)
+    return motion, time.perf_counter() - t
+
+
+def _root_point(model):
+    return model.dataset.taxonomy.root
+
+
+def run(args):
+    import torch
+
+    from gphdm.metrics import motion_quality
+
+    common.setup_run(args)
+    models, notes = _models(args)
+    n_pairs = 1 if args.quick else args.pairs
+    rep = common.Report("Generation: quality and time of every method (issue 15)")
+    rep.add("Models: " + "; ".join(notes) + f". torch threads: {torch.get_num_threads()}.")
+    rows, claims = [], []
+    for name, model in models.items():
+        pairs = far_pairs(model, n_pairs)
+        methods = ("pullback", "conditional", "mean")
+        tally = {}
+        for a, b in pairs:
+            for method in methods:
+                steps = STEPS[method]
+                motion, sec = _generate(model, method, a, b, steps)
+                # the baseline: the plain geodesic with as many points, to the goal (mean: to the rest class)
+                goal = _root_point(model) if method == "mean" else b
+                geo, gsec = _generate(model, "geodesic", a, goal, motion.latent.shape[0] if method != "mean" else steps)
+                ref = a if method == "mean" else None
+                q, g = motion_quality(model, motion, reference=ref), motion_quality(model, geo, reference=ref)
+                info = motion.info or {}
+                for kind, qq, s, inf, mo in ((method, q, sec, info, motion), ("geodesic", g, gsec, geo.info or {}, geo)):
+                    label = f"{a}->{b}" if method != "mean" else (f"from {a}" if kind == "mean" else f"{a}->{goal}")
+                    rows.append([name, label, kind + (" (vs mean)" if kind == "geodesic" and method == "mean" else ""),
+                                 str(mo.latent.shape[0]),
+                                 common.fmt_g(qq["decoded_msj"]), common.fmt_g(qq["var_mean"]),
+                                 common.fmt_g(qq["data_distance"]), f"{100 * qq['outside_range']:.1f}",
+                                 common.fmt_g(qq["start_pose_ratio"]), common.fmt_g(qq["goal_pose_ratio"]),
+                                 common.fmt_g(qq["dynamics_logpdf"]), common.fmt_g(qq.get("dtw_to_class", math.nan)),
+                                 f"{s:.2f}", str(inf.get("converged"))])
+                checks = {
+                    "pullback": (("variance below the geodesic's", q["var_mean"] < g["var_mean"]),
+                                 ("decoded MSJ below the geodesic's", q["decoded_msj"] < g["decoded_msj"])),
+                    "conditional": (("dynamics log-density above the geodesic's", q["dynamics_logpdf"] > g["dynamics_logpdf"]),
+                                    ("distance to the data at most the geodesic's", q["data_distance"] <= g["data_distance"])),
+                    "mean": (("DTW to the class's motions below the geodesic's",
+                              q["dtw_to_class"] < g["dtw_to_class"]),),
+                }[method]
+                for what, ok in checks:
+                    key = (method, what)
+                    hit, total, where = tally.get(key, (0, 0, []))
+                    if any(isinstance(v, float) and math.isnan(v) for v in (q.get("dtw_to_class", 0.0), g.get("dtw_to_class", 0.0))):
+                        continue  # no training motion starts at the class (a model without reversed motions)
+                    tally[key] = (hit + bool(ok), total + 1, where + ([] if ok else [f"{a}->{b}"]))
+        for (method, what), (hit, total, where) in tally.items():
+            if total:
+                claims.append([name, method, what, f"{hit} / {total}", ", ".join(where) or "-"])
+    rep.table(["model", "pair", "method", "points", "decoded MSJ", "mean var", "dist. to data", "outside %", "start/spread",
+               "goal/spread", "dyn. logpdf/step", "DTW to class", "seconds", "converged"], rows,
+              caption="Each method beside the plain geodesic between the same end points (for mean prediction: from "
+                      "the start class to the rest class). DTW: to the training motions that start at the class.")
+    rep.table(["model", "method", "claim (paper Sec. V-B)", "holds on", "fails on"], claims)
+
+    # timings: medians after a warm-up, end to end: pullback and conditional on the first (built-in) model;
+    # mean prediction on the reversed one, where a rollout from a grasp has a motion to follow (from a
+    # grasp of the built-in model, the end of its motions, it comes to rest within a few points)
+    name, model = next(iter(models.items()))
+    a, b = far_pairs(model, 1)[0]
+    model.invalidate()
+    t = time.perf_counter()
+    model.posterior()
+    model.dynamics_posterior()
+    setup = time.perf_counter() - t
+    reps = common.repeats(args, 3)
+    timing = [[f"posterior set-up (once per model, {name}, {model.n_points} points)", common.fmt_s(setup), "", ""]]
+    rev_name = next((n for n in models if "reversed" in n), name)
+    for method in ("pullback", "conditional", "mean"):
+        m = models[rev_name] if method == "mean" else model
+        steps = STEPS[method]
+        made = {}
+
+        def once():
+            made["motion"] = _generate(m, method, a, b, steps)[0]
+
+        med = common.time_median(once, repeats=reps, warmup=1)["median"]
+        points = made["motion"].latent.shape[0]
+        ok = med <= TARGETS[method]
+        where = f"from {a}" if method == "mean" else f"{a}->{b}"
+        timing.append([f"{method}, {points} points, {where} ({rev_name if method == 'mean' else name}, "
+                       f"N = {m.n_points})", common.fmt_s(med), f"<= {TARGETS[method]:g} s", common.verdict(ok)])
+        rep.target(f"{method} path of {points} points at N = {m.n_points} <= {TARGETS[method]:g} s",
+                   common.fmt_s(med), ok)
+    rep.table(["generation (median after a warm-up)", "seconds", "target", ""], timing)
+    return [rep]
 
 
 def main(argv=None) -> int:
-    import geoopt
-
-    import gphdm
-    import gphdm.datasets
-    from gphdm.generation.conditional import conditional_objective
-    from gphdm.generation.geodesic import geodesic_path
-    from gphdm.generation.mean_prediction import mean_prediction
-    from gphdm.generation.pullback import (_spline_coeffs, curve_energy, expected_metric, pullback_geodesic,
-                                           spline_energy)
-
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("model", nargs="?", help="a trained model file (default: train a GPHDM 2-D quickly)")
-    ap.add_argument("--train-iterations", type=int, default=100)
-    ap.add_argument("--iterations", type=int, default=300, help="pullback optimization steps to time")
-    ap.add_argument("--steps", type=int, default=50, help="points per path")
-    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
-    ap.add_argument("--start", default="La")
-    ap.add_argument("--goal", default="St")
-    args = ap.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
-
-    rows = []
-    if args.model:
-        model = gphdm.load(args.model)
-        source = args.model
-    else:
-        t = time.perf_counter()
-        model = gphdm.GPHDM(2)
-        model.fit(gphdm.datasets.hand_grasps(), iterations=args.train_iterations, seed=0, progress=False)
-        rows.append((f"train GPHDM 2-D, {args.train_iterations} iterations", time.perf_counter() - t))
-        source = f"trained here ({args.train_iterations} iterations)"
-    M = model.manifold
-    a, b = model.class_point(args.start), model.class_point(args.goal)
-    model.posterior()
-    path0 = geodesic_path(model, a, b, args.steps)
-    coeffs = _spline_coeffs(model, path0, model.posterior().inputs)
-
-    rows.append((f"expected metric at {args.steps} points (no grad)",
-                 _best_of(lambda: expected_metric(model, path0, coeffs), 5)))
-
-    geo = geoopt.Lorentz() if model.geometry == "hyperbolic" else geoopt.Euclidean(ndim=1)
-    inner = geoopt.ManifoldParameter(path0[1:-1].clone(), manifold=geo)
-    opt = geoopt.optim.RiemannianAdam([inner], lr=0.02)
-
-    def one_step():
-        path = torch.cat([path0[:1], inner, path0[-1:]])
-        loss = curve_energy(model, path, coeffs) + 1.0 * spline_energy(M, path)
-        (g,) = torch.autograd.grad(loss, [inner])
-        inner.grad = g
-        opt.step()
-        opt.zero_grad(set_to_none=True)
-
-    one_step()  # warm up
-    rows.append((f"one pullback step, {args.steps}-point path", _best_of(one_step, 10)))
-
-    t = time.perf_counter()
-    pullback_geodesic(model, a, b, steps=args.steps, iterations=args.iterations, rtol=0)  # all steps
-    total = time.perf_counter() - t
-    rows.append((f"pullback geodesic, {args.iterations} steps (target < 30 s)", total))
-
-    if model.dynamics:
-        X = path0.clone().requires_grad_(True)
-
-        def cond_step():
-            f = conditional_objective(model, X)
-            torch.autograd.grad(f, [X])
-
-        cond_step()
-        rows.append((f"one conditional step (objective + gradient), {args.steps} points", _best_of(cond_step, 5)))
-        t = time.perf_counter()
-        mean_prediction(model, a, steps=args.steps)
-        rows.append((f"mean prediction, {args.steps} points", time.perf_counter() - t))
-
-    print(f"model: {model.name} D={model.latent_dim}, {model.n_points} points, {source}; "
-          f"torch threads: {torch.get_num_threads()}")
-    width = max(len(r[0]) for r in rows)
-    print(f"| {'measurement'.ljust(width)} | seconds |")
-    print(f"|{'-' * (width + 2)}|---------|")
-    for name, sec in rows:
-        print(f"| {name.ljust(width)} | {sec:7.3f} |")
+    args = parser().parse_args(argv)
+    reports = run(args)
+    print(common.emit(reports, args.device))
     return 0
 
 

@@ -20,7 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
 #: Module names, in the order they run (cheap first).
-BENCHMARKS = ("kernels", "kernel_accuracy", "gpy_parity", "training", "predecessor", "scaling", "concurrency")
+BENCHMARKS = ("kernels", "kernel_accuracy", "gpy_parity", "training", "predecessor", "scaling", "concurrency",
+              "generation")
 
 
 def module_argv(name: str, args) -> list[str]:

@@ -23,6 +23,7 @@ SMOKE_ARGS = {
     "predecessor": ["--quick", "--iterations", "3"],
     "scaling": ["--quick", "--sizes", "40", "80", "--dims", "2", "--repeats", "1"],
     "concurrency": ["--quick", "--iterations", "2"],
+    "generation": ["--quick"],
 }
 
 

@@ -240,7 +240,7 @@ def test_explorer_in_chromium_3d_grid_std(trained_paths, trained_models, tmp_pat
             # the std is the grid's bilinear interpolant at the point (the grid itself is the model's std,
             # and its stated error is measured: test_grid_is_the_models_std_and_its_error_is_measured)
             assert float(_value(driver, "std")) == pytest.approx(_bilinear(data, panel, p[a], p[b]), abs=1e-12)
-            assert bound > 0
+        assert bound > 0  # measured (a grid this coarse interpolates with some error)
         assert _errors(driver) == []
     finally:
         driver.quit()
@@ -268,3 +268,46 @@ def test_generate_animate_writes_one_frame_per_point(tiny, tmp_path, capsys):
         assert main(["generate", str(path), "--method", "geodesic", "--start", "La", "--goal", "St",
                      "--out", str(tmp_path / "m.csv"), "--animate", str(tmp_path / "m.mp4")]) == 2
         assert "needs ffmpeg" in capsys.readouterr().err
+
+
+def test_generate_all_pairs_command(tiny, tmp_path, capsys):
+    _, path = tiny
+    out = tmp_path / "lib"
+    assert main(["generate", str(path), "--method", "geodesic", "--all-pairs", "--out", str(out), "--steps", "6"]) == 0
+    printed = capsys.readouterr().out
+    assert "wrote 12 motions" in printed and "worst pairs, highest mean variance:" in printed
+    assert len(list(out.glob("*-*.csv"))) == 12 and (out / "summary.csv").exists()
+    # again: every pair kept
+    assert main(["generate", str(path), "--method", "geodesic", "--all-pairs", "--out", str(out), "--steps", "6"]) == 0
+    assert "12 already in" in capsys.readouterr().err
+    for argv, message in [(["--start", "La"], "leave out --start"), (["--method", "mean"], "aims at a goal")]:
+        base = ["generate", str(path), "--method", "geodesic", "--all-pairs", "--out", str(tmp_path / "x")]
+        if argv[0] == "--method":
+            base[3] = "mean"
+            argv = []
+        assert main(base + argv) == 2
+        assert message in capsys.readouterr().err
+    assert main(["generate", str(path), "--method", "geodesic", "--all-pairs", "--out", str(tmp_path / "m.csv")]) == 2
+    assert "is a folder" in capsys.readouterr().err
+    assert main(["generate", str(path), "--method", "geodesic", "--out", str(tmp_path / "m.csv")]) == 2
+    assert "--start CLASS is needed" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_explorer_in_chromium_euclidean(tmp_path):
+    """The flat latent plane (a GPDM): the page decodes as model.predict does there too."""
+    model = gphdm.GPHDM(2, geometry="euclidean").fit(hand_grasps(per_grasp=1).subset(range(6)), iterations=5,
+                                                      progress=False)
+    page = tmp_path / "flat.html"
+    page.write_text(render_page(explorer_data(model, pairs=[("La", "St")], methods=["geodesic"], grid=11)))
+    driver = _browser()
+    try:
+        driver.get(page.as_uri())
+        for dx, dy in ((50, 20), (-80, -60)):
+            p, half = _hover(driver, 0, dx, dy)
+            mean, var = model.predict(torch.as_tensor(p))
+            assert np.abs(_joints(driver, len(model.dataset.joint_names)) - mean.numpy()).max() < 1e-9
+            assert abs(float(_value(driver, "std")) - float(var.sqrt())) < 1e-9
+        assert _errors(driver) == []
+    finally:
+        driver.quit()

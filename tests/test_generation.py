@@ -449,7 +449,9 @@ def test_far_pairs_are_far(gphdms):
 
 @acceptance
 @pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_energy_below_plain_geodesic(gphdms, generated, dim):
+def test_pullback_lowers_the_energy_from_its_starting_geodesic(gphdms, generated, dim):
+    """(Holds by construction: the optimizer starts at the geodesic and only accepts decreases of E +
+    lam E_spline. What can fail: the energy recorded is the path's, and the ends are the class points.)"""
     model = gphdms[dim]
     report = []
     assert len(generated[dim]["pullback"]) == len(FAR_PAIRS)
@@ -487,7 +489,7 @@ def test_pullback_ends_decode_to_class_poses(gphdms, generated, dim):
 
 @acceptance
 @pytest.mark.parametrize("dim", [2, 3])
-def test_mean_prediction_moves_outward(gphdms, generated, dim):
+def test_mean_prediction_inside_an_outward_motion_keeps_moving_outward(gphdms, generated, dim):
     """Started in the middle of a training trajectory whose second half moves outward (as the paper's
     lateral-grasp example: a reach goes from the root, near the origin, out to its leaf), the mean
     prediction of the rest of the motion moves outward at every step too."""
@@ -510,7 +512,7 @@ def test_mean_prediction_moves_outward(gphdms, generated, dim):
 
 @acceptance
 @pytest.mark.parametrize("dim", [2, 3])
-def test_conditional_reaches_goal_exactly(reversed_gphdms, generated, dim):
+def test_conditional_keeps_its_ends_at_the_class_points(reversed_gphdms, generated, dim):
     model = reversed_gphdms[dim]
     assert len(generated[("reversed", dim)]["conditional"]) == len(CONDITIONAL_PAIRS)
     for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items():
@@ -580,7 +582,10 @@ def test_motion_quality_figures_against_direct_computations():
     from gphdm.datasets import hand_grasps
     from gphdm.metrics import dtw_distance, motion_quality
 
-    model = gphdm.GPHDM(2).fit(hand_grasps(per_grasp=1).subset([0, 1, 5, 6]), iterations=3, progress=False)
+    # La and St, two motions each and their reverses: La anchors four poses, and motions start at La
+    full = hand_grasps(reverse=True)
+    keep = [k for k, (s, e) in enumerate(zip(full.start_nodes, full.end_nodes)) if {s, e} & {"La", "St"}]
+    model = gphdm.GPHDM(2).fit(full.subset(keep), iterations=3, progress=False)
     mo = model.generate("geodesic", "La", "St", steps=12)
     q = motion_quality(model, mo, reference="La")
     Y = mo.mean.numpy()
@@ -606,8 +611,17 @@ def test_motion_quality_figures_against_direct_computations():
         ref.append(multivariate_normal(m[0].numpy(), np.diag(var[0].numpy())).logpdf(ut[0].numpy())
                    + (model.latent_dim - 1) * np.log(r / np.sinh(r)))
     assert q["dynamics_logpdf"] == pytest.approx(np.mean(ref), rel=1e-9)
-    # a motion that is a training motion: its DTW distance to its class is 0, and a shifted copy's is the shift
-    i = model.start_nodes.index("La") if "La" in model.start_nodes else None
+    # the DTW figure is the smallest DTW distance to the training motions that start at La (the reversed ones)
+    trajs = [t.numpy() for t in model.dataset.trajectories]
+    starts = [t for t, s in zip(trajs, model.start_nodes) if s == "La"]
+    assert len(starts) == 2
+    assert q["dtw_to_class"] == pytest.approx(min(dtw_distance(Y, t) for t in starts), rel=1e-12)
+    # the end poses over the class spread: La's poses are the last samples of the motions that end there and
+    # the first of those that start there
+    P = np.stack([t[-1] for t, e in zip(trajs, model.end_nodes) if e == "La"] + [t[0] for t in starts])
+    c = P.mean(0)
+    spread = np.sqrt(((P - c) ** 2).sum(1).mean())
+    assert q["start_pose_ratio"] == pytest.approx(np.linalg.norm(Y[0] - c) / spread, rel=1e-12)
     t0 = model.dataset.trajectories[0].numpy()
     assert dtw_distance(t0, t0) == 0.0
     # against every monotone alignment of two short random sequences, enumerated (cost / pairs of the best)
@@ -628,10 +642,8 @@ def test_motion_quality_figures_against_direct_computations():
 
     best = min(paths(3, 4), key=total)
     assert dtw_distance(a, b) == pytest.approx(total(best) / len(best), rel=1e-12)
-    assert dtw_distance(t0, np.repeat(t0, 2, axis=0)) == 0.0  # time-warped: the same motion
-    assert i is None and np.isnan(q["dtw_to_class"])  # no training motion starts at La here
-    # the end poses against their class: St's decoded end pose near its training pose
-    assert np.isfinite(q["start_pose_ratio"]) or len(gphdm.metrics.class_poses(model, "La")) < 2
+    assert dtw_distance(t0, t0) == 0.0 and dtw_distance(t0, np.repeat(t0, 2, axis=0)) == 0.0  # time-warped
+    assert np.isnan(motion_quality(model, mo, reference="PE")["dtw_to_class"])  # no motion starts at PE
 
 
 def test_motion_library_is_resumable(tmp_path):

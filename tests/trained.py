@@ -30,6 +30,11 @@ JOINTS = 24  # of the built-in data
 ITERATIONS = 60
 
 
+# eight grasps spread over the taxonomy (La, ET, PE, St, LD, MW, PS, Ri) and their reversed motions, in
+# hand_grasps(per_grasp=1, reverse=True)'s order (the 19 forward motions, then the 19 reversed ones)
+CLAIM_MOTIONS = [0, 1, 3, 5, 9, 10, 14, 18, 19, 20, 22, 24, 28, 29, 33, 37]
+
+
 def _recipe(latent_dim: int, geometry: str, dynamics: bool, **data) -> dict:
     """Same budget and seed for every model; the dynamics prior weighted by Dy/D ('balanced', as the
     CLI's demo and compare), the latent prior of the models without dynamics by 1; ``data``: keyword
@@ -48,6 +53,10 @@ RECIPES = {
     # with the reversed motions (grasp back to rest), as the paper's Sec. V-B, one motion per grasp
     "gphdm-2d-reversed": _recipe(2, "hyperbolic", True, per_grasp=1, reverse=True),
     "gphdm-3d-reversed": _recipe(3, "hyperbolic", True, per_grasp=1, reverse=True),
+    # the generation claims (tests/test_generation_claims.py) at the shipped default: trained to
+    # convergence under fit()'s own cap, on what CI affords (eight grasps, one motion each and its reverse)
+    "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), iterations=None,
+                                      subset=CLAIM_MOTIONS, dynamics_weight="balanced"),
 }
 # rough single-core cost, to start the longest fits first
 _COST = {"hyperbolic": 3.0, "euclidean": 1.0}
@@ -57,7 +66,11 @@ import json, sys, torch, gphdm, gphdm.datasets
 torch.set_num_threads(1)
 r = json.loads(sys.argv[1])
 m = gphdm.GPHDM(r["latent_dim"], geometry=r["geometry"], dynamics=r["dynamics"], dynamics_weight=r["dynamics_weight"])
-m.fit(gphdm.datasets.hand_grasps(**r["data"]), iterations=r["iterations"], seed=r["seed"], progress=False)
+data = gphdm.datasets.hand_grasps(**r["data"])
+if r.get("subset") is not None:
+    data = data.subset(r["subset"])
+kw = {} if r["iterations"] is None else {"iterations": r["iterations"]}  # None: fit()'s default cap
+m.fit(data, seed=r["seed"], progress=False, **kw)
 m.save(sys.argv[2])
 """
 

@@ -14,13 +14,18 @@ DEFAULT_PAIR_COUNT = 3
 
 
 def parse_pairs(model, text: str | None, all_pairs: bool) -> list[tuple[str, str]]:
-    """``A:B,C:D`` -> [(A, B), (C, D)] (classes with data); every ordered pair with ``all_pairs``; the
+    """``A:B,C:D`` -> [(A, B), (C, D)] (classes with data); every ordered pair with ``all_pairs`` (the
+    taxonomy's root left out, as ``generate --all-pairs``); the
     :data:`DEFAULT_PAIR_COUNT` farthest pairs when neither is given."""
     from gphdm.generation.endpoints import classes_with_data
 
+    from gphdm.generation.library import library_pairs
+
     classes = classes_with_data(model)
     if all_pairs:
-        return [(a, b) for a in classes for b in classes if a != b]
+        if text is not None:
+            raise GPHDMError("--pairs and --all-pairs: give one of them")
+        return library_pairs(model)
     if text is None:
         tax = model.dataset.taxonomy
         ranked = sorted(((a, b) for i, a in enumerate(classes) for b in classes[i + 1:]),

@@ -273,14 +273,15 @@ def build_parser() -> argparse.ArgumentParser:
         "explore", formatter_class=fmt, help="an interactive HTML page: the latent space, the pose under the pointer, motions",
         description="Write one self-contained HTML file (no server, no network) that shows the model's latent "
                     "space with its training trajectories by class; under the pointer, the decoded hand pose "
-                    "(the GP posterior mean, computed exactly in the page) and its predictive std (from a grid, "
-                    "its error stated on the page); and generated motions between class pairs, played as an "
+                    "(the GP posterior mean, computed exactly in the page) and its predictive std (exact, or "
+                    "from a grid whose error the page states: see --std); and generated motions between class pairs, played as an "
                     "animated hand beside their path. 3-D models show three linked slices of the Poincare ball.")
     p.add_argument("model", metavar="MODEL", help="a trained model file")
     p.add_argument("--out", required=True, metavar="FILE", help="output page, .html")
     p.add_argument("--pairs", default=None, metavar="A:B,C:D",
                    help="class pairs to generate motions for (default: the 3 pairs farthest apart in the taxonomy)")
-    p.add_argument("--all-pairs", action="store_true", help="every ordered pair of classes with data")
+    p.add_argument("--all-pairs", action="store_true",
+                   help="every ordered pair of classes with data, the taxonomy's root left out")
     p.add_argument("--methods", default="pullback,geodesic", metavar="M1,M2",
                    help=f"generation methods, comma-separated, from {', '.join(METHODS)} (default pullback,geodesic)")
     p.add_argument("--steps", type=steps_int, default=40, metavar="M", help="points per motion (default 40)")

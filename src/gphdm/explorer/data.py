@@ -110,11 +110,14 @@ def std_grids(model, radius: float, grid: int) -> tuple[list[dict], float]:
             return P
 
         P = plane(ticks, ticks)
-        # every node the page's shading may touch: the view disk and a ring of cells around it
-        ok = inside(P) if model.geometry == "euclidean" else (P * P).sum(1) < min(
-            (radius + 2.0 * (ticks[1] - ticks[0])) ** 2, 1.0 - 1e-9)
+        # every node the page's shading may touch: the view disk and a ring of cells around it; a node on
+        # or beyond the ball's boundary (infinitely far from the data) has the prior std, its limit there
+        r2 = (P * P).sum(1)
+        ok = inside(P) if model.geometry == "euclidean" else r2 < (radius + 2.0 * (ticks[1] - ticks[0])) ** 2
         std = np.full(P.shape[0], np.nan)
-        std[ok] = _std_at(model, P[ok])
+        finite = ok & (r2 < 1.0 - 1e-9) if model.geometry == "hyperbolic" else ok
+        std[finite] = _std_at(model, P[finite])
+        std[ok & ~finite] = math.sqrt(float(model.kernel_y.outputscale.detach()))
         S = std.reshape(grid, grid)  # [row = v index, column = u index]
         # the bilinear interpolant at the cell centres against the exact std there
         C = plane(mids, mids)

@@ -15,9 +15,9 @@ method         what                                                        needs
 
 ``start`` and ``goal`` are taxonomy class names (the Frechet mean of their anchored latents, see
 :func:`~gphdm.generation.endpoints.class_point`) or latent points. Extra keyword arguments go to the
-method: :func:`~gphdm.generation.mean_prediction.mean_prediction` (iterations, lr, tol, goal_tol),
-:func:`~gphdm.generation.conditional.conditional_path` (via, iterations, lr, rtol, patience),
-:func:`~gphdm.generation.pullback.pullback_geodesic` (lam, iterations, lr, init, rtol, patience).
+method: :func:`~gphdm.generation.mean_prediction.mean_prediction` (tol, goal_tol),
+:func:`~gphdm.generation.conditional.conditional_path` (via, iterations, ftol),
+:func:`~gphdm.generation.pullback.pullback_geodesic` (lam, iterations, init, ftol).
 Every path is decoded by ``model.predict``; "pullback" and "geodesic" motions also carry their curve
 energy under the expected pullback metric (``Motion.energy``).
 """

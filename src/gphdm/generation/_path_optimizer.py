@@ -4,8 +4,9 @@ Each free point is x_i = Exp_{b_i}(V_{b_i} u_i) in the local chart of its starti
 problem is unconstrained in u (F x D numbers) and :class:`gphdm.optim.LBFGS` applies; the fixed points
 stay exactly where they are. It stops when the objective's relative change over the last ``window``
 iterations is below ``ftol``, when the largest gradient entry is below ``gtol`` (both: converged), when
-``iterations`` were run, or when the line search fails twice (the point reached is kept and the info
-says why). The path returned is the last accepted point, which is also the lowest: L-BFGS only
+``iterations`` were run, or when an iteration fails (the line search found no decrease, also after a
+restart along the steepest descent when there was curvature information; or the gradient is zero); the
+point reached is kept and the info says why. The path returned is the last accepted point, which is also the lowest: L-BFGS only
 accepts points that decrease the objective.
 """
 

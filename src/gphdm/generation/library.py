@@ -59,7 +59,8 @@ def generate_library(model, method: str, folder, pairs=None, steps: int = 50, pr
     """Generate (or pick up) one motion per pair into ``folder``; return the summary rows.
 
     ``pairs`` default :func:`library_pairs`; ``on_pair(row, reused)`` is called after each pair;
-    ``kwargs`` go to :meth:`GPHDM.generate`. A pair that fails raises (the pairs before it are kept).
+    ``kwargs`` go to :meth:`GPHDM.generate`. A kept file is checked for its method and length only, not
+    for the ``kwargs`` it was made with. A pair that fails raises (the pairs before it are kept).
     """
     from tqdm.auto import tqdm
 
@@ -76,8 +77,9 @@ def generate_library(model, method: str, folder, pairs=None, steps: int = 50, pr
             reused = path.exists()
             if reused:
                 motion = Motion.load(path)
-                if motion.method != method or motion.latent.shape[0] != steps:
-                    raise GPHDMError(f"{path}: a {motion.method} motion of {motion.latent.shape[0]} points, not "
+                points = motion.latent.shape[0]
+                if motion.method != method or (points != steps and method != "mean") or points > steps:
+                    raise GPHDMError(f"{path}: a {motion.method} motion of {points} points, not "
                                      f"{method} with {steps}; use another folder or remove it")
                 seconds = math.nan
             else:

@@ -83,9 +83,11 @@ def step_maximizer(m: torch.Tensor, var: torch.Tensor, dim: int) -> tuple[torch.
         while True:  # backtracking: f is convex, the full step almost always decreases it
             trial = u - t * step
             ft = value(trial)
-            if ft <= f + 1e-13 * abs(f) or t < 1e-8:  # (near the minimum, f changes below its rounding)
+            if ft <= f + 1e-13 * abs(f):  # (near the minimum, f changes below its rounding)
                 break
             t *= 0.5
+            if t < 1e-8:  # no decrease along Newton's direction: keep u, say whether it is the minimum
+                return u, k, bool(float((grad * s).norm()) <= 1e3 * tol)
         u, f = trial, ft
     return u, NEWTON_STEPS, False
 

@@ -75,10 +75,9 @@ def _kernel_value_and_dq(kernel, q: torch.Tensor, coeffs):
     return k, dk
 
 
-def _kernel_jacobian(model, X: torch.Tensor, coeffs=None, post=None):
-    """(k(X, X_train) [M, N], J_k [M, N, D]) with J_k[m, n] the local-coordinate gradient of k(x_m, x_n)
-    (the training inputs of ``post``, default the model's posterior)."""
-    Xt = (model.posterior() if post is None else post).inputs
+def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
+    """(k(X, X_train) [M, N], J_k [M, N, D]) with J_k[m, n] the local-coordinate gradient of k(x_m, x_n)."""
+    Xt = model.posterior().inputs
     M = model.manifold
     q = M.half_chordal_sq(X, Xt)  # [M, N]
     if coeffs is None and not model.kernel_y.profile.closed_form:
@@ -89,13 +88,10 @@ def _kernel_jacobian(model, X: torch.Tensor, coeffs=None, post=None):
     return k, dk.unsqueeze(-1) * B
 
 
-def jacobian_moments(model, X: torch.Tensor, coeffs=None, post=None):
-    """(mu_J [M, Dy, D], Sigma_J [M, D, D]) of the GP's Jacobian at points X [M, A], local coordinates.
-
-    ``post``: the posterior to use (default the model's; a :meth:`~gphdm.models.posterior.ExactPosterior.local`
-    view of it leaves out the training inputs out of the kernel's reach)."""
-    post = model.posterior() if post is None else post
-    _, J = _kernel_jacobian(model, X, coeffs, post)  # [M, N, D]
+def jacobian_moments(model, X: torch.Tensor, coeffs=None):
+    """(mu_J [M, Dy, D], Sigma_J [M, D, D]) of the GP's Jacobian at points X [M, A], local coordinates."""
+    post = model.posterior()
+    _, J = _kernel_jacobian(model, X, coeffs)  # [M, N, D]
     Mn, N, D = J.shape
     mu = torch.einsum("mnd,nj->mjd", J, post.weights)
     W = post.reduce(J.permute(0, 2, 1).reshape(Mn * D, N))  # [R, M D]: the reduction of the Jacobian's covariance
@@ -106,7 +102,7 @@ def jacobian_moments(model, X: torch.Tensor, coeffs=None, post=None):
     return mu, Sigma
 
 
-def expected_metric(model, X, coeffs=None, chunk: int = 256, post=None) -> torch.Tensor:
+def expected_metric(model, X, coeffs=None, chunk: int = 256) -> torch.Tensor:
     """The expected pullback metric E[G] = mu_J^T mu_J + Dy Sigma_J at points X [M, A] -> [M, D, D].
 
     In the local coordinates of each point (orthonormal basis V_x), batched, any latent dimension and
@@ -115,11 +111,11 @@ def expected_metric(model, X, coeffs=None, chunk: int = 256, post=None) -> torch
     """
     if not torch.is_tensor(X) or not X.requires_grad:
         with torch.no_grad():
-            return _expected_metric(model, model.check_latent_points(X, "X"), coeffs, chunk, post)
-    return _expected_metric(model, X, coeffs, chunk, post)
+            return _expected_metric(model, model.check_latent_points(X, "X"), coeffs, chunk)
+    return _expected_metric(model, X, coeffs, chunk)
 
 
-def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int, post=None) -> torch.Tensor:
+def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int) -> torch.Tensor:
     squeeze = X.dim() == 1
     X = X.reshape(-1, X.shape[-1])
     if coeffs is None:
@@ -127,7 +123,7 @@ def _expected_metric(model, X: torch.Tensor, coeffs, chunk: int, post=None) -> t
     Dy = model.Y.shape[1]
     out = []
     for s in range(0, X.shape[0], chunk):
-        mu, Sigma = jacobian_moments(model, X[s:s + chunk], coeffs, post)
+        mu, Sigma = jacobian_moments(model, X[s:s + chunk], coeffs)
         out.append(torch.einsum("mjd,mje->mde", mu, mu) + Dy * Sigma)
     G = torch.cat(out) if out else X.new_zeros(0, model.latent_dim, model.latent_dim)
     return G[0] if squeeze else G
@@ -138,7 +134,7 @@ def _local_velocities(manifold, path: torch.Tensor) -> torch.Tensor:
     return manifold.to_local(path[:-1], manifold.log(path[:-1], path[1:]))
 
 
-def curve_energy(model, path, coeffs=None, per_segment: bool = False, post=None) -> torch.Tensor:
+def curve_energy(model, path, coeffs=None, per_segment: bool = False) -> torch.Tensor:
     """Discrete curve energy E = sum_i v~_i^T E[G](x_i) v~_i of a path [M, A] (paper Eq. (30), Sec. IV-B)."""
     grad = torch.is_tensor(path) and path.requires_grad
     if not grad:
@@ -147,7 +143,7 @@ def curve_energy(model, path, coeffs=None, per_segment: bool = False, post=None)
         raise GPHDMError(f"path must have shape [M >= 2, {model.manifold.ambient_dim}], got {tuple(path.shape)}")
     with torch.enable_grad() if grad else torch.no_grad():
         v = _local_velocities(model.manifold, path)
-        G = expected_metric(model, path[:-1], coeffs, post=post)
+        G = expected_metric(model, path[:-1], coeffs)
         e = torch.einsum("md,mde,me->m", v, G, v)
     return e if per_segment else e.sum()
 

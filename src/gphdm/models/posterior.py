@@ -12,7 +12,8 @@ Sec. II) and, with dynamics, the dynamics prior's (x_t -> local step x~_{t+1}, E
 
 :class:`ExactGP` is the exact implementation (one Cholesky factor per noise variance). A sparse
 (inducing-point) GP for tens of thousands of frames would be a second implementation of the same
-two methods; nothing outside this module depends on the factorization.
+two methods; nothing outside this module depends on the factorization, except the explorer's exact
+predictive std, which inlines the exact factor when there is one (and uses a grid otherwise).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import abc
 
 import torch
 
+from gphdm.errors import GPHDMError
 from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood, with_noise
 
 
@@ -36,10 +38,15 @@ class Posterior(abc.ABC):
     inputs: torch.Tensor  # the training inputs [N, A]
     targets: torch.Tensor  # the training targets [N, C]
     noise: torch.Tensor  # 0-d (one noise for all columns) or [C]
+    weights: torch.Tensor  # [N, C]: the mean is cross(X) @ weights (the pullback metric's mu_J uses them)
 
     @property
     def n_groups(self) -> int:
         return 1 if self.noise.dim() == 0 else int(self.noise.shape[0])
+
+    @abc.abstractmethod
+    def cross(self, X: torch.Tensor) -> torch.Tensor:
+        """k(X, inputs) [M, N]."""
 
     @abc.abstractmethod
     def mean(self, X: torch.Tensor, cross: torch.Tensor | None = None) -> torch.Tensor:
@@ -52,7 +59,8 @@ class Posterior(abc.ABC):
     @abc.abstractmethod
     def covariance(self, X: torch.Tensor, prior: torch.Tensor, cross: torch.Tensor) -> list[torch.Tensor]:
         """Joint posterior covariance [M, M] of the function at X, one per group, from the prior
-        covariance ``prior`` = k(X, X) and ``cross`` = k(X, inputs)."""
+        covariance ``prior`` = k(X, X) and ``cross`` = k(X, inputs) (an implementation that needs more of
+        X than these, a sparse one, has X)."""
 
     @abc.abstractmethod
     def reduce(self, cross: torch.Tensor, group: int = 0) -> torch.Tensor:
@@ -119,6 +127,8 @@ class ExactGP(GaussianProcess):
         return gaussian_log_likelihood(kernel(X), Y, what, noise=noise)
 
     def posterior(self, kernel, X, Y, noise, what):
+        if noise.dim() == 1 and noise.shape[0] != Y.shape[1]:
+            raise GPHDMError(f"{what}: {noise.shape[0]} noise variances for {Y.shape[1]} target columns")
         with torch.no_grad():
             X, Y, noise = X.detach(), Y.detach(), noise.detach()
             K = kernel(X)
@@ -139,6 +149,4 @@ def make_gaussian_process(name: str) -> GaussianProcess:
     try:
         return GAUSSIAN_PROCESSES[str(name).strip().lower()]()
     except KeyError:
-        from gphdm.errors import GPHDMError
-
-        raise GPHDMError(f"unknown gp {name!r}: expected one of {sorted(GAUSSIAN_PROCESSES)}") from None
+        raise GPHDMError(f"GPHDM(gp=...): unknown gp {name!r}; expected one of {sorted(GAUSSIAN_PROCESSES)}") from None
