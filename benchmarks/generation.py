@@ -41,6 +41,8 @@ def parser():
                    help="where the trained models are kept (trained when missing)")
     p.add_argument("--fit-iterations", type=int, default=1000, help="cap of each model's fit (default 1000)")
     p.add_argument("--pairs", type=int, default=10, help="class pairs (default 10)")
+    p.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS),
+                   help="which of the four models (default all)")
     return p
 
 
@@ -73,7 +75,7 @@ def _models(args):
     folder = Path(args.models_dir)
     folder.mkdir(parents=True, exist_ok=True)
     out, notes = {}, []
-    names = ("gphdm-2d", "gphdm-2d-reversed") if args.quick else tuple(MODELS)
+    names = ("gphdm-2d", "gphdm-2d-reversed") if args.quick else tuple(args.models)
     for name in names:
         D, data_kw = MODELS[name]
         if args.quick:
@@ -145,14 +147,14 @@ def run(args):
                                  common.fmt_g(qq["start_pose_ratio"]), common.fmt_g(qq["goal_pose_ratio"]),
                                  common.fmt_g(qq["dynamics_logpdf"]), common.fmt_g(qq.get("dtw_to_class", math.nan)),
                                  f"{s:.2f}", str(inf.get("converged"))])
-                checks = {
-                    "pullback": (("variance below the geodesic's", q["var_mean"] < g["var_mean"]),
-                                 ("decoded MSJ below the geodesic's", q["decoded_msj"] < g["decoded_msj"])),
-                    "conditional": (("dynamics log-density above the geodesic's", q["dynamics_logpdf"] > g["dynamics_logpdf"]),
-                                    ("distance to the data at most the geodesic's", q["data_distance"] <= g["data_distance"])),
-                    "mean": (("DTW to the class's motions below the geodesic's",
-                              q["dtw_to_class"] < g["dtw_to_class"]),),
-                }[method]
+                if method == "pullback":
+                    checks = (("variance below the geodesic's", q["var_mean"] < g["var_mean"]),
+                              ("decoded MSJ below the geodesic's", q["decoded_msj"] < g["decoded_msj"]))
+                elif method == "conditional":
+                    checks = (("dynamics log-density above the geodesic's", q["dynamics_logpdf"] > g["dynamics_logpdf"]),
+                              ("distance to the data at most the geodesic's", q["data_distance"] <= g["data_distance"]))
+                else:
+                    checks = (("DTW to the class's motions below the geodesic's", q["dtw_to_class"] < g["dtw_to_class"]),)
                 for what, ok in checks:
                     key = (method, what)
                     hit, total, where = tally.get(key, (0, 0, []))
