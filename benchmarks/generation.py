@@ -205,8 +205,7 @@ def run(args):
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
-    reports = run(args)
-    print(common.emit(reports, args.device))
+    common.emit(run(args), args.device)
     return 0
 
 
