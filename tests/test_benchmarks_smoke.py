@@ -7,6 +7,7 @@ comparison packages (GPy, geometric-kernels) may be missing: the scripts then sa
 import contextlib
 import importlib
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -23,7 +24,7 @@ SMOKE_ARGS = {
     "predecessor": ["--quick", "--iterations", "3"],
     "scaling": ["--quick", "--sizes", "40", "80", "--dims", "2", "--repeats", "1"],
     "concurrency": ["--quick", "--iterations", "2"],
-    "generation": ["--quick"],
+    "generation": ["--quick", "--models-dir", str(Path(tempfile.gettempdir()) / "gphdm-bench-smoke")],
 }
 
 
