@@ -39,7 +39,7 @@ _NEEDS_GOAL = ("conditional", "pullback", "geodesic")
 _NEEDS_DYNAMICS = ("mean", "conditional")
 
 
-def __getattr__(name):  # keep `import gphdm.generation` light: geoopt only when a method runs
+def __getattr__(name):  # keep `import gphdm.generation` light: the methods load when used
     if name in ("expected_metric", "curve_energy"):
         from gphdm.generation import pullback
 
