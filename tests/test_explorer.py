@@ -35,7 +35,9 @@ def test_grid_is_the_models_std_and_its_error_is_measured(tiny):
     m, _ = tiny
     data = explorer_data(m, grid=9, std="grid")
     assert data["std"] == "grid" and data["decoder"]["cholesky"] is None
-    std = np.frombuffer(__import__("base64").b64decode(data["grid"]["panels"][0]["std"]), "<f8").reshape(9, 9)
+    import base64
+
+    std = np.frombuffer(base64.b64decode(data["grid"]["panels"][0]["std"]), "<f8").reshape(9, 9)
     ticks = np.linspace(-data["radius"], data["radius"], 9)
     j, i = 6, 3  # row = second coordinate, column = first
     p = torch.tensor([ticks[i], ticks[j]], dtype=torch.float64)

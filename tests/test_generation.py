@@ -19,7 +19,7 @@ import torch
 import gphdm
 import gphdm.datasets
 from gphdm.errors import GPHDMError
-from gphdm.generation import Motion, curve_energy, expected_metric, generate
+from gphdm.generation import Motion, curve_energy, expected_metric
 from gphdm.generation.endpoints import class_point, class_points, resolve_point
 from gphdm.generation.pullback import jacobian_moments, spline_energy
 
@@ -429,13 +429,6 @@ def _assert_ends_at_class_points(model, path, geo, a, b):
     assert torch.allclose(path.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
 
 
-def _class_poses(model, node):
-    """The training poses of a class: the first sample of motions starting there, the last of those ending."""
-    poses = [t[0] for t, s in zip(model.dataset.trajectories, model.start_nodes) if s == node]
-    poses += [t[-1] for t, e in zip(model.dataset.trajectories, model.end_nodes) if e == node]
-    return torch.stack([torch.as_tensor(p, dtype=torch.float64) for p in poses])
-
-
 def _mean_nearest(model, path):
     """Mean over a path's interior points of the distance to the nearest training latent."""
     return float(model.manifold.dist(path[1:-1], model.latent_matrix().detach()).min(1).values.mean())
@@ -479,7 +472,7 @@ def test_pullback_ends_decode_to_class_poses(gphdms, generated, dim):
     report = []
     for (a, b), (_, pull) in generated[dim]["pullback"].items():
         for node, y in ((a, pull.mean[0]), (b, pull.mean[-1])):
-            poses = _class_poses(model, node)
+            poses = gphdm.metrics.class_poses(model, node)
             centre = poses.mean(0)
             spread = float((poses - centre).norm(dim=1).max())
             report.append((node, float((y - centre).norm()), spread))

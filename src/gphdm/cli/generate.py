@@ -17,6 +17,7 @@ def quality_line(q: dict) -> str:
 
 def _all_pairs(args) -> int:
     import sys
+    import time
     from pathlib import Path
 
     from gphdm.generation.library import generate_library, library_pairs, worst_pairs
@@ -41,10 +42,10 @@ def _all_pairs(args) -> int:
         if not reused and row["converged"] is False:
             early.append(f"{row['start']}-{row['goal']}")
 
-    t0 = __import__("time").perf_counter()
+    t0 = time.perf_counter()
     rows = generate_library(model, args.method, folder, pairs=pairs, steps=args.steps, progress=sys.stderr.isatty(),
                             on_pair=on_pair)
-    took = __import__("time").perf_counter() - t0
+    took = time.perf_counter() - t0
     if early:
         log(f"warning: {len(early)} of {len(pairs)} paths stopped before converging: {', '.join(early[:8])}"
             + (" ..." if len(early) > 8 else "") + " (summary.csv, column stop_reason)")

@@ -26,20 +26,12 @@ from gphdm._validate import number
 from gphdm.errors import GPHDMError
 from gphdm.manifolds import Lorentz
 
-__all__ = ["mean_prediction", "step_objective", "step_maximizer"]
+__all__ = ["mean_prediction", "step_maximizer"]
 
 #: Newton's stopping rule: |s * grad f| <= NEWTON_TOL * (|m~| + sqrt(mean s)) (a length, as u~), at most
 #: NEWTON_STEPS steps.
 NEWTON_TOL = 1e-12
 NEWTON_STEPS = 50
-
-
-def step_objective(manifold, x: torch.Tensor, p: torch.Tensor, m: torch.Tensor, var: torch.Tensor) -> torch.Tensor:
-    """Negated log wrapped density (up to constants) of next points p [K, A] from x [A] (m, var [D])."""
-    u = manifold.log(x.expand_as(p), p)
-    ut = manifold.to_local(x.expand_as(p), u)
-    r = ut.norm(dim=-1) if not isinstance(manifold, Lorentz) else torch.sqrt((ut * ut).sum(-1) + 1e-300)
-    return 0.5 * (((ut - m) ** 2) / var).sum(-1) - manifold.volume_log_ratio(r)
 
 
 def _volume_terms(r: float):

@@ -7,6 +7,7 @@ import numpy as np
 import torch
 
 from gphdm.metrics.core import mean_squared_jerk
+from gphdm.metrics.quality import class_poses
 from gphdm.taxonomy import depth_first_order
 
 __all__ = ["class_distance_matrices", "class_pose", "motion_summary"]
@@ -36,9 +37,8 @@ def class_distance_matrices(model):
 def class_pose(model, node: str):
     """The mean joint pose of a class: last samples of the trajectories ending there, first samples of
     those starting there (raw joint angles)."""
-    poses = [t[-1] for t, e in zip(model.dataset.trajectories, model.end_nodes) if e == node]
-    poses += [t[0] for t, s in zip(model.dataset.trajectories, model.start_nodes) if s == node]
-    return torch.stack(poses).mean(0) if poses else None
+    poses = class_poses(model, node)
+    return poses.mean(0) if poses.shape[0] else None
 
 
 def motion_summary(model, motion) -> dict:
