@@ -265,19 +265,46 @@ def test_back_constrained_latents(small):
     m = gphdm.GPHDM(2, back_constraints=True).fit(small, iterations=5, progress=False)
     X = m.latent_matrix()
     assert m.manifold.constraint_violation(X.detach()).max() < 1e-10
-    assert {n for n, _ in m.named_parameters()} >= {"latent_map.weights"}
+    assert {n for n, _ in m.named_parameters()} >= {"latent_map.coefficients"}
     assert "latent_map.coords" not in dict(m.named_parameters())
+    # the points are the paper's kernel map x_t = Exp_mu0(sum_m w_m k(y_t, y_m)) with the reported weights W
+    lm = m.latent_map
+    K = torch.exp(-torch.cdist(m.Y, m.Y) ** 2 / (2 * lm.lengthscale ** 2))
+    v = m.manifold.to_local(m.manifold.origin(m.n_points), m.manifold.log(m.manifold.origin(m.n_points), X.detach()))
+    assert torch.allclose(K @ lm.weights, v, atol=1e-9, rtol=0)
+    assert torch.allclose(lm.basis.T @ lm.basis, torch.eye(lm.rank, dtype=torch.float64), atol=1e-10)
+    assert 1 <= lm.rank <= m.n_points and float(lm.eigenvalues.min()) > 1e-8 * float(lm.eigenvalues.max())
+
+
+def test_back_constrained_model_file_of_format_2_loads_with_its_points(small, tmp_path):
+    """Format 2 kept the map's (row-sum scaled) matrix and weights; they are matched exactly in the eigenbasis."""
+    m = gphdm.GPHDM(2, back_constraints=True).fit(small, iterations=3, progress=False)
+    m.save(tmp_path / "m.pt")
+    payload = torch.load(tmp_path / "m.pt", weights_only=True)
+    K = torch.exp(-torch.cdist(m.Y, m.Y) ** 2 / (2 * m.latent_map.lengthscale ** 2))
+    K = K / K.sum(1).mean()
+    W = 0.3 * torch.randn(m.n_points, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    state = payload["state"]
+    for key in ("basis", "eigenvalues", "coefficients"):
+        del state[f"latent_map.{key}"]
+    state["latent_map.kernel"], state["latent_map.weights"] = K, W
+    payload["version"] = 2
+    torch.save(payload, tmp_path / "old.pt")
+    old = gphdm.load(tmp_path / "old.pt")
+    o = old.manifold.origin(old.n_points)
+    expected = old.manifold.exp(o, old.manifold.from_local(o, K @ W))
+    assert torch.allclose(old.latent_matrix().detach(), expected, atol=1e-10, rtol=0)
+    old.save(tmp_path / "again.pt")
+    assert torch.allclose(gphdm.load(tmp_path / "again.pt").latent_matrix().detach(), expected, atol=1e-10, rtol=0)
 
 
 @pytest.mark.parametrize("dynamics", [False, True])
 def test_back_constrained_training_rises_monotonically(dynamics):
-    """The back-constraint map is scaled by its mean row sum (the raw RBF map, row sums of ~100 on 19
-    motions, made the first steps move latents by ~100x the step and training diverged); L-BFGS's line
-    search then makes every iteration an ascent."""
+    """The back-constraint map in its orthonormal eigenbasis: L-BFGS's line search makes every iteration
+    an ascent, with no step cut and no restart."""
     ds = hand_grasps(per_grasp=1)
     m = gphdm.GPHDM(2, dynamics=dynamics, back_constraints=True)
     m.setup(ds)
-    assert float(m.latent_map.kernel.sum(1).mean()) == pytest.approx(1.0, rel=1e-12)
     m.fit(ds, iterations=12, seed=0, progress=False)
     objectives = [h["objective"] for h in m.history]
     assert m.fitted_iterations == 12 and len(objectives) == 12

@@ -6,7 +6,7 @@ quasi-Newton optimizers apply:
 
 - :class:`FreeLatents`: v is a parameter, one row per sample (``coords``);
 - :class:`BackConstrainedLatents`: v = K_bc W, with K_bc the RBF kernel map of the data (back-constraints,
-  paper Sec. III-C) and W the parameter (``weights``).
+  paper Sec. III-C), parametrized by coefficients in an orthonormal basis of the map's range.
 """
 
 from __future__ import annotations
@@ -14,8 +14,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-#: Ridge of the back-constraint weights' initial fit, relative to the scaled kernel map (row sums ~1).
-BC_RIDGE = 1e-4
+#: Eigenvalues of the back-constraint kernel matrix below this fraction of the largest are left out of the
+#: map's basis: moving a latent by one unit along such a direction needs weights of size 1/eigenvalue.
+BC_RANK_TOL = 1e-8
 
 
 def chart_coords(manifold, X: torch.Tensor) -> torch.Tensor:
@@ -42,12 +43,17 @@ class FreeLatents(nn.Module):
 
 
 class BackConstrainedLatents(nn.Module):
-    """x_t = Exp_mu0(V_mu0 sum_m w_m k(y_t, y_m)), the RBF kernel map of the (centered) data Y.
+    """x_t = Exp_mu0(V_mu0 sum_m w_m k(y_t, y_m)), the RBF kernel map of the (centered) data Y (paper Sec. III-C).
 
-    The map is scaled by its mean row sum: the same family of maps (weights rescaled), but one optimizer
-    step on the weights then moves a latent by about the step size, not by the step times the number
-    of neighbours (with which training diverged within a few iterations). The initial weights are a
-    ridge fit of the initial latents X0 (the RBF Gram of ~1,000 poses is numerically singular).
+    At the training data the map's chart coordinates are v = K W, with K the RBF Gram matrix of the data.
+    They are parametrized as v = U c, with U the orthonormal eigenvectors of K whose eigenvalues exceed
+    ``BC_RANK_TOL`` times the largest (the map's numerical range) and c the parameter (``coefficients``);
+    the paper's weights are W = U diag(1/lambda) c (``weights``). The same maps, reached differently:
+    the objective's Hessian in W is K H_v K, whose conditioning is that of H_v times the square of K's
+    (an RBF Gram matrix of ~1,000 poses is numerically singular), and L-BFGS on W crawled: on
+    ``hand_grasps(per_grasp=1)`` a 2-D GPHDM reached objective 97.96 in 1,000 iterations on W (the map
+    scaled by its mean row sum, ridge-initialized) and 126.25 on c. The initial coefficients are the
+    projection of the initial latents X0 onto the basis (their nearest map values).
     ``lengthscale=None``: the median heuristic, sqrt(median |y - y'|^2 / 2).
     """
 
@@ -59,12 +65,46 @@ class BackConstrainedLatents(nn.Module):
             if lengthscale is None:
                 lengthscale = float(torch.sqrt(0.5 * d2[d2 > 0].median())) if (d2 > 0).any() else 1.0
             self.lengthscale = float(lengthscale)
-            K = torch.exp(-d2 / (2 * self.lengthscale ** 2))
-            K = K / K.sum(1).mean()
-            eye = torch.eye(K.shape[0], dtype=K.dtype, device=K.device)
-            W = torch.linalg.solve(K + BC_RIDGE * eye, chart_coords(manifold, X0))
-        self.register_buffer("kernel", K)
-        self.weights = nn.Parameter(W)
+            lam, U = torch.linalg.eigh(torch.exp(-d2 / (2 * self.lengthscale ** 2)))
+            keep = lam > BC_RANK_TOL * lam.max()
+            U, lam = U[:, keep].flip(1).contiguous(), lam[keep].flip(0).contiguous()  # largest first
+        self.register_buffer("basis", U)
+        self.register_buffer("eigenvalues", lam)
+        self.coefficients = nn.Parameter(U.T @ chart_coords(manifold, X0).detach())
+
+    @property
+    def rank(self) -> int:
+        """The number of basis directions (eigenvalues kept)."""
+        return int(self.basis.shape[1])
+
+    @property
+    def weights(self) -> torch.Tensor:
+        """The paper's weights W [N, D] of the kernel map, v = K W (detached)."""
+        c = self.coefficients.detach()
+        return self.basis[:, : self.eigenvalues.numel()] @ (c[: self.eigenvalues.numel()] / self.eigenvalues[:, None])
+
+    def match(self, v: torch.Tensor) -> None:
+        """Set the coefficients so that the map's values are exactly ``v`` [N, D], adding the part of v
+        outside the basis as up to D extra orthonormal directions (a model file of an older gphdm)."""
+        with torch.no_grad():
+            v = v.to(self.basis)
+            resid = v - self.basis @ (self.basis.T @ v)
+            resid = resid - self.basis @ (self.basis.T @ resid)  # twice: a small residual is mostly rounding
+            extra = torch.zeros(self.basis.shape[0], 0, dtype=v.dtype, device=v.device)
+            if float(resid.abs().max()) > 1e-12 * max(float(v.abs().max()), 1.0):
+                q, r = torch.linalg.qr(resid)
+                extra = q[:, r.diagonal().abs() > 1e-12 * float(r.diagonal().abs().max())]
+            self.basis = torch.cat([self.basis, extra], dim=1).contiguous()
+            self.coefficients = nn.Parameter(self.basis.T @ v)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # a saved map may have another rank (its eigenvalues computed elsewhere, or an older file matched)
+        for name in ("basis", "eigenvalues", "coefficients"):
+            saved = state_dict.get(prefix + name)
+            if saved is not None and saved.shape != getattr(self, name).shape:
+                empty = torch.empty_like(saved, dtype=torch.float64, device=self.basis.device)
+                setattr(self, name, nn.Parameter(empty) if name == "coefficients" else empty)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def forward(self) -> torch.Tensor:
-        return from_chart(self.manifold, self.kernel @ self.weights)
+        return from_chart(self.manifold, self.basis @ self.coefficients)

@@ -20,8 +20,10 @@ from gphdm.errors import GPHDMError, ModelFileError
 FORMAT = "gphdm-model"
 CHECKPOINT = "gphdm-checkpoint"
 #: 2: free latents stored in the exponential chart at the origin ("latent_map.coords"), the training
-#: record ("fit_info") and an L-BFGS optimizer state in checkpoints. Version 1 files are converted.
-VERSION = 2
+#: record ("fit_info") and an L-BFGS optimizer state in checkpoints. 3: back-constrained latents as
+#: coefficients in the kernel map's eigenbasis ("latent_map.basis", "latent_map.coefficients") instead of
+#: the map's matrix and weights. Older files are converted (their latent points unchanged).
+VERSION = 3
 
 
 def _payload(model, kind: str) -> dict:
@@ -134,6 +136,10 @@ def _build(payload, path, cls):
             X = state.pop("latent").to(torch.float64)
             o = model.manifold.origin(X.shape[0])
             state["latent_map.coords"] = model.manifold.to_local(o, model.manifold.log(o, X))
+        if version < 3 and "latent_map.kernel" in state:  # version 2 kept the map's matrix and weights
+            v = state.pop("latent_map.kernel").to(torch.float64) @ state.pop("latent_map.weights").to(torch.float64)
+            model.latent_map.match(v)
+            state.update({f"latent_map.{k}": t for k, t in model.latent_map.state_dict().items()})
         model.load_state_dict(state, strict=True)
         model.fit_info = meta.get("fit_info")
         model.fitted_iterations = int(meta["fitted_iterations"])

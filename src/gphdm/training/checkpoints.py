@@ -22,6 +22,9 @@ def load_checkpoint(model, path):
     loaded, payload = read_payload(path, type(model))
     if "optimizer" not in payload or "fit_record" not in payload:
         raise ModelFileError(f"{path} is a checkpoint of an older gphdm (no L-BFGS state): start a new fit")
+    if payload["version"] < 3 and loaded.config["back_constraints"]:
+        raise ModelFileError(f"{path} is a checkpoint of an older gphdm (its optimizer state is for the "
+                             f"back-constraints' former weights): start a new fit")
     if loaded.config != model.config:
         raise GPHDMError(f"{path} holds a {loaded.name} with configuration {loaded.config}, not this model's {model.config}")
     model.attach(loaded.dataset)
