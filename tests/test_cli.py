@@ -354,24 +354,40 @@ def test_demo_quick_end_to_end(tmp_path):
 
 @pytest.mark.slow
 def test_compare_tiny(tmp_path, small_data):
+    """The table's form, by the default protocol (back-constrained); two seeds give a spread over seeds."""
     import matplotlib.image as mpimg
 
     out = tmp_path / "cmp"
-    r = cli("compare", "--out", out, "--data", small_data, "--latent-dims", "2", "--iterations", "3", timeout=600)
+    r = cli("compare", "--out", out, "--data", small_data, "--latent-dims", "2", "--iterations", "3",
+            "--seeds", "0", "1", timeout=600)
     table = (out / "table.md").read_text(encoding="utf-8")
     for name in ("GPLVM", "GPDM", "GPHLVM", "GPHDM"):
         assert f"| {name} " in table
-        assert (out / f"{name.lower()}_d2.pt").stat().st_size > 0
-        assert gphdm.load(out / f"{name.lower()}_d2.pt").fitted_iterations == 3
+        for seed in (0, 1):
+            m = gphdm.load(out / f"{name.lower()}_d2_s{seed}.pt")
+            assert m.fitted_iterations == 3 and m.config["back_constraints"]
     rows = [ln for ln in table.splitlines() if ln.startswith("| GP")]
-    assert len(rows) == 4 and all(ln.count("±") == 3 for ln in rows)
-    assert "**" in table
+    assert len(rows) == 4 and all(ln.count("±") == 3 and "| 0/2 |" in ln for ln in rows)
+    assert "**" in table and "back-constrained latents (the paper's protocol" in table
+    assert "standard deviation over the seeds" in table and "MSE GPHDM <= 3 x MSE GPHLVM" in table
     data = json.loads((out / "table.json").read_text())
-    assert [m["name"] for m in data["models"]] == ["GPLVM", "GPDM", "GPHLVM", "GPHDM"]
-    assert all(m["latent_dim"] == 2 and m["stress"]["mean"] is not None for m in data["models"])
+    assert [m["name"] for m in data["rows"]] == ["GPLVM", "GPDM", "GPHLVM", "GPHDM"]
+    assert len(data["runs"]) == 8 and data["settings"]["seeds"] == [0, 1] and data["settings"]["back_constraints"]
+    for row in data["rows"]:  # the spread is the standard deviation of the two seeds' means
+        per = [run["stress"]["mean"] for run in data["runs"] if run["name"] == row["name"]]
+        assert row["stress"]["mean"] == pytest.approx(sum(per) / 2, rel=1e-12)
+        assert row["stress"]["std"] == pytest.approx(abs(per[0] - per[1]) / 2 ** 0.5, rel=1e-9)
+    assert {c["criterion"] for c in data["criteria"]} >= {"stress GPHDM < GPDM", "MSE GPHDM <= 3 x MSE GPHLVM"}
     assert mpimg.imread(out / "models.png").ndim == 3
     assert (out / "models.pdf").read_bytes()[:4] == b"%PDF"
-    assert "GPHDM" in r.stdout
+    assert "GPHDM" in r.stdout and "reached the cap before converging" in r.stderr
+    free = cli("compare", "--out", tmp_path / "free", "--data", small_data, "--latent-dims", "2", "--iterations", "2",
+               "--free-latents", timeout=600)
+    data = json.loads((tmp_path / "free" / "table.json").read_text())
+    assert not data["settings"]["back_constraints"] and "free latents" in data["protocol"]
+    assert not any("MSE" in c["criterion"] for c in data["criteria"])
+    assert not gphdm.load(tmp_path / "free" / "gphdm_d2_s0.pt").config["back_constraints"]
+    assert free.returncode == 0
 
 
 def _wait_for_new(path: Path, proc, old=None, timeout=180.0):

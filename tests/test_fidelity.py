@@ -1,46 +1,59 @@
-"""The orderings of the paper's Table I on the built-in data (slow): the four free-latent 2-D models
-trained with the same cap and seed (tests/trained.py; dynamics prior weighted by Dy/D, the default).
-The full table, 2-D and 3-D on both datasets, is made by ``gphdm compare``.
+"""The paper's Table I criteria at the shipped defaults (slow): the four 2-D models trained as ``gphdm compare``
+trains them (fit()'s stopping rule under its default cap, the 'balanced' dynamics weight, seed 0), by the
+paper's protocol (back-constrained) and with free latents, on what CI affords (tests/trained.py: the eight
+grasps' forward motions, one per grasp, 278 samples). The full table, 2-D and 3-D on both datasets and
+several seeds, is made by ``gphdm compare`` (docs/table-one.md).
 
-Free latents: the stress and MSJ criteria only. The MSE ratio GPHDM / GPHLVM is a criterion of the
-back-constrained protocol alone (the Table I issue's decision): a free-latent model without a prior on
-its trajectories drives its MSE towards the noise floor, so the ratio grows with the budget and says
-nothing (measured with the former optimizer: about 2x at 60 iterations, 3.8x at 100, 16x at 200; with
-L-BFGS capped at 60 iterations 3.9x)."""
+The MSE ratio GPHDM / GPHLVM is a criterion of the back-constrained protocol alone (the Table I issue's
+decision): a free-latent model without a prior on its trajectories drives its MSE towards the noise floor,
+so the ratio says nothing there."""
 
 import pytest
 
-import trained
-from gphdm.metrics import evaluate
+from gphdm.experiments import MODELS as PAPER_MODELS
+from gphdm.experiments import TableOne
+from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
-MODELS = {"GPLVM": "gplvm-2d", "GPDM": "gpdm-2d", "GPHLVM": "gphlvm-2d", "GPHDM": "gphdm-2d"}
-pytestmark = [pytest.mark.slow, pytest.mark.trained(*MODELS.values())]
+PROTOCOLS = {"bc": True, "free": False}
+KEYS = {(name, p): f"table-{name.lower()}-2d-{p}" for name, _, _ in PAPER_MODELS for p in PROTOCOLS}
+pytestmark = [pytest.mark.slow, pytest.mark.trained(*KEYS.values())]
+
+
+def _table(trained_models, protocol) -> TableOne:
+    table = TableOne.from_models({(name, 2, 0): trained_models[KEYS[(name, protocol)]] for name, _, _ in PAPER_MODELS},
+                                 max_iterations=DEFAULT_MAX_ITERATIONS)
+    print(f"\n{table.markdown()}")
+    for c in table.criteria():
+        print(f"  {c['criterion']}: {'holds' if c['holds'] else 'FAILS'} ({c['figures']})")
+    return table
 
 
 @pytest.fixture(scope="module")
-def table(trained_models):
-    out = {}
-    for name, key in MODELS.items():
-        r = evaluate(trained_models[key])
-        out[name] = {k: r[k]["mean"] for k in ("stress", "msj", "mse")}
-    print("\n2-D Table I (mean stress, MSJ, MSE):", out)
-    return out
+def tables(trained_models):
+    return {p: _table(trained_models, p) for p in PROTOCOLS}
 
 
 def test_models_are_what_their_names_say(trained_models):
-    for name, key in MODELS.items():
+    for (name, protocol), key in KEYS.items():
         m = trained_models[key]
-        assert (m.name, m.latent_dim) == (name, 2)
-        assert m.fitted_iterations == trained.ITERATIONS
+        assert (m.name.split(" ")[0], m.latent_dim, m.config["back_constraints"]) == (name, 2, PROTOCOLS[protocol])
+        assert m.config["dynamics_weight"] == "balanced" and m.fit_info["stop_reason"]
 
 
-def test_hyperbolic_models_keep_the_tree_better(table):
-    s = {k: v["stress"] for k, v in table.items()}
-    assert s["GPHLVM"] < s["GPLVM"], s
-    assert s["GPHDM"] < s["GPDM"], s
+@pytest.mark.parametrize("protocol", list(PROTOCOLS))
+def test_hyperbolic_models_keep_the_tree_better(tables, protocol):
+    for c in tables[protocol].criteria():
+        if c["criterion"].startswith("stress"):
+            assert c["holds"], c
 
 
-def test_dynamics_make_latent_trajectories_ten_times_smoother(table):
-    j = {k: v["msj"] for k, v in table.items()}
-    assert max(j["GPDM"], j["GPHDM"]) * 10 <= min(j["GPLVM"], j["GPHLVM"]), j
+@pytest.mark.parametrize("protocol", list(PROTOCOLS))
+def test_dynamics_make_latent_trajectories_ten_times_smoother(tables, protocol):
+    (c,) = [c for c in tables[protocol].criteria() if c["criterion"].startswith("MSJ")]
+    assert c["holds"], c
 
+
+def test_dynamics_cost_little_reconstruction_with_back_constraints(tables):
+    (c,) = [c for c in tables["bc"].criteria() if c["criterion"].startswith("MSE")]
+    assert c["holds"], c
+    assert not any(c["criterion"].startswith("MSE") for c in tables["free"].criteria())

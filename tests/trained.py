@@ -35,21 +35,22 @@ ITERATIONS = 60
 CLAIM_MOTIONS = [0, 1, 3, 5, 9, 10, 14, 18, 19, 20, 22, 24, 28, 29, 33, 37]
 
 
+# Table I at the shipped defaults on what CI affords (tests/test_fidelity.py): the eight grasps' forward motions
+TABLE_MOTIONS = CLAIM_MOTIONS[:8]
+
+
 def _recipe(latent_dim: int, geometry: str, dynamics: bool, **data) -> dict:
     """Same budget and seed for every model; the dynamics prior weighted by Dy/D ('balanced', as the
     CLI's demo and compare), the latent prior of the models without dynamics by 1; ``data``: keyword
     arguments of gphdm.datasets.hand_grasps (default: the built-in dataset itself)."""
     return {"latent_dim": latent_dim, "geometry": geometry, "dynamics": dynamics,
             "dynamics_weight": JOINTS / latent_dim if dynamics else 1.0,
-            "iterations": ITERATIONS, "seed": 0, "data": data}
+            "iterations": ITERATIONS, "seed": 0, "data": data, "back_constraints": False}
 
 
 RECIPES = {
     "gphdm-2d": _recipe(2, "hyperbolic", True),
     "gphdm-3d": _recipe(3, "hyperbolic", True),
-    "gphlvm-2d": _recipe(2, "hyperbolic", False),
-    "gpdm-2d": _recipe(2, "euclidean", True),
-    "gplvm-2d": _recipe(2, "euclidean", False),
     # with the reversed motions (grasp back to rest), as the paper's Sec. V-B, one motion per grasp
     "gphdm-2d-reversed": _recipe(2, "hyperbolic", True, per_grasp=1, reverse=True),
     "gphdm-3d-reversed": _recipe(3, "hyperbolic", True, per_grasp=1, reverse=True),
@@ -58,6 +59,14 @@ RECIPES = {
     "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), iterations=None,
                                       subset=CLAIM_MOTIONS, dynamics_weight="balanced"),
 }
+# Table I by the paper's protocol (back-constrained) and with free latents, every model to convergence under
+# fit()'s default cap with the default weights (the 'balanced' dynamics weight), as gphdm compare trains them
+for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euclidean", True),
+                                    ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True)):
+    for _bc in (True, False):
+        RECIPES[f"table-{_name}-2d-{'bc' if _bc else 'free'}"] = dict(
+            _recipe(2, _geometry, _dynamics, per_grasp=1), iterations=None, subset=TABLE_MOTIONS,
+            dynamics_weight="balanced", back_constraints=_bc)
 # rough single-core cost, to start the longest fits first
 _COST = {"hyperbolic": 3.0, "euclidean": 1.0}
 
@@ -65,7 +74,8 @@ _TRAIN = """
 import json, sys, torch, gphdm, gphdm.datasets
 torch.set_num_threads(1)
 r = json.loads(sys.argv[1])
-m = gphdm.GPHDM(r["latent_dim"], geometry=r["geometry"], dynamics=r["dynamics"], dynamics_weight=r["dynamics_weight"])
+m = gphdm.GPHDM(r["latent_dim"], geometry=r["geometry"], dynamics=r["dynamics"], dynamics_weight=r["dynamics_weight"],
+                back_constraints=r["back_constraints"])
 data = gphdm.datasets.hand_grasps(**r["data"])
 if r.get("subset") is not None:
     data = data.subset(r["subset"])

@@ -10,6 +10,7 @@ Subpackages, one job each:
 - :mod:`gphdm.training`: MAP fitting to convergence (L-BFGS), checkpoints.
 - :mod:`gphdm.generation`: mean prediction, conditional optimization, pullback geodesics.
 - :mod:`gphdm.metrics`: stress, mean squared jerk, reconstruction error.
+- :mod:`gphdm.experiments`: the paper's Table I by its protocol (:func:`gphdm.experiments.table_one`).
 - :mod:`gphdm.plotting`, :mod:`gphdm.cli`: figures and the ``gphdm`` command.
 """
 

@@ -203,19 +203,6 @@ def training_report(model) -> list[str]:
     return lines
 
 
-def fmt_pm(summary: dict, scale: float = 1.0, digits: int = 2) -> str:
-    """'mean ± std' of a metric summary, with ``digits`` decimals, or ``digits`` significant digits for
-    values below 0.1 (so that 4.1e-05 does not print as 0.00)."""
-    m, s = summary.get("mean"), summary.get("std")
-    if m is None or s is None or not (math.isfinite(m) and math.isfinite(s)):
-        return "n/a"
-
-    def one(v: float) -> str:
-        return f"{v:.{digits}f}" if v == 0 or abs(v) >= 0.1 else f"{v:.{digits}g}"
-
-    return f"{one(m * scale)} ± {one(s * scale)}"
-
-
 def model_label(model) -> str:
     """``GPHDM L^2``: the paper's notation for the latent space (L^D Lorentz, R^D Euclidean), as in compare."""
     sym = "L" if model.geometry == "hyperbolic" else "R"

@@ -6,10 +6,11 @@ from __future__ import annotations
 import time
 
 from gphdm.cli import context
-from gphdm.cli.context import (DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS, METHOD_TITLES, Log, fit_model, fmt_pm,
+from gphdm.cli.context import (DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS, METHOD_TITLES, Log, fit_model,
                                output_folder, write_json)
 from gphdm.cli.plot import distance_error_figure, label_colors, latent_figure, model_colors
 from gphdm.errors import GPHDMError
+from gphdm.metrics import format_mean_spread as fmt_pm
 
 
 def _pick_joint(model, start_pose, goal_pose) -> int:

@@ -308,12 +308,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     # compare -------------------------------------------------------------------------------------
     p = sub.add_parser(
-        "compare", formatter_class=fmt, help="the paper's Table I: 8 models on one dataset",
-        description="Train GPLVM, GPDM, GPHLVM and GPHDM for each latent dimension on the same data with the "
-                    "same budget and seed, and write into DIR: table.md (mean +- std of stress, MSJ x100 and "
-                    "MSE x100, the best value of each block in bold), table.json (every number), models.png/.pdf "
-                    "(the latent spaces side by side, the paper's Fig. 4) and the models "
-                    "(<model>_d<D>.pt).", epilog=_EPILOG)
+        "compare", formatter_class=fmt, help="the paper's Table I: 8 models on one dataset, by the paper's protocol",
+        description="Train GPLVM, GPDM, GPHLVM and GPHDM for each latent dimension and seed on the same data, "
+                    "back-constrained as in the paper's Table I (Sec. V-A) unless --free-latents, each to "
+                    "convergence, and write into DIR: table.md (mean +- spread of stress, MSJ x100 and MSE x100, "
+                    "the seeds that converged, the best value of each block in bold, and the paper's criteria), "
+                    "table.json (every number, per seed, with the protocol), models.png/.pdf (the latent spaces "
+                    "of the first seed side by side, the paper's Fig. 4) and the models (<model>_d<D>_s<seed>.pt).",
+        epilog=_EPILOG)
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
     p.add_argument("--data", default="builtin", metavar="SOURCE", help="data (default builtin; see below)")
     p.add_argument("--latent-dims", type=positive_int, nargs="+", default=[2, 3], metavar="D",
@@ -321,9 +323,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=positive_int, default=DEFAULT_MAX_ITERATIONS, metavar="N",
                    help=f"cap on the training iterations of every model, each trained to convergence (default "
                         f"{DEFAULT_MAX_ITERATIONS})")
-    p.add_argument("--seed", type=nonnegative_int, default=0, metavar="S", help="seed (default 0)")
-    p.add_argument("--back-constraints", action="store_true",
-                   help="back-constrained models, as in the paper's Table I (default off)")
+    p.add_argument("--seeds", "--seed", dest="seeds", type=nonnegative_int, nargs="+", default=[0], metavar="S",
+                   help="seeds of the initialization; with several, the table gives the mean and the standard "
+                        "deviation over them (default 0)")
+    latents = p.add_mutually_exclusive_group()
+    latents.add_argument("--free-latents", action="store_true",
+                         help="free latent points instead of the paper's back-constraints (then only the stress "
+                              "and MSJ criteria apply)")
+    latents.add_argument("--back-constraints", action="store_true",
+                         help="back-constrained models: the default, the paper's protocol (kept for scripts)")
     p.add_argument("--dynamics-weight", type=weight_or_balanced, default="balanced", metavar="B2",
                    help="beta2: 'balanced' (the default) weights the dynamics prior of GPDM and GPHDM by Dy/D "
                         "(joints over latent dimensions) and the latent prior of GPLVM and GPHLVM by 1; a number "

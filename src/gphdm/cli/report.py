@@ -134,7 +134,8 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
     """Write ``out/report.html`` of ``gphdm demo``: what was trained, the metrics next to the paper's, the
     figures in ``out`` with what each shows, the generated motions (``summaries`` per method, ``failures``
     with why) and the command that reproduces the run."""
-    from gphdm.cli.context import METHOD_TITLES, fmt_pm
+    from gphdm.cli.context import METHOD_TITLES
+    from gphdm.metrics import format_mean_spread as fmt_pm
 
     rep = Report("gphdm demo: a taxonomy-aware hyperbolic latent space of hand grasps",
                  subtitle=f"gphdm {__import__('gphdm').__version__} · {model.name} on {dataset.name}, "

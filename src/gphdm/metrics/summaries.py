@@ -3,6 +3,8 @@ mean pose, the numbers that describe a motion (latent length and MSJ, predictive
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
@@ -10,7 +12,7 @@ from gphdm.metrics.core import mean_squared_jerk
 from gphdm.metrics.quality import class_poses
 from gphdm.taxonomy import depth_first_order
 
-__all__ = ["class_distance_matrices", "class_pose", "motion_summary"]
+__all__ = ["class_distance_matrices", "class_pose", "motion_summary", "format_mean_spread"]
 
 
 def class_distance_matrices(model):
@@ -59,3 +61,16 @@ def _rms(a, b) -> float:
         return float("nan")
     d = torch.as_tensor(a, dtype=torch.float64) - torch.as_tensor(b, dtype=torch.float64)
     return float(torch.sqrt((d * d).mean()))
+
+
+def format_mean_spread(summary: dict, scale: float = 1.0, digits: int = 2) -> str:
+    """'mean ± spread' of a metric summary, with ``digits`` decimals, or ``digits`` significant digits for
+    values below 0.1 (so that 4.1e-05 does not print as 0.00)."""
+    m, s = summary.get("mean"), summary.get("std")
+    if m is None or s is None or not (math.isfinite(m) and math.isfinite(s)):
+        return "n/a"
+
+    def one(v: float) -> str:
+        return f"{v:.{digits}f}" if v == 0 or abs(v) >= 0.1 else f"{v:.{digits}g}"
+
+    return f"{one(m * scale)} ± {one(s * scale)}"

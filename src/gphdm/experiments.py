@@ -1,0 +1,268 @@
+"""The paper's Table I as a function: the four models per latent dimension, trained to convergence on one
+dataset by the paper's protocol, over several seeds (paper Sec. V-A; docs/table-one.md).
+
+    from gphdm.datasets import hand_grasps
+    from gphdm.experiments import table_one
+    table = table_one(hand_grasps(), latent_dims=(2, 3), seeds=(0, 1, 2))
+    print(table.markdown())
+    for c in table.criteria():
+        print(c["criterion"], c["latent_dim"], c["holds"], c["figures"])
+
+The protocol (``back_constraints=True``, the default): every model back-constrained, "We embed the
+trajectories ... using back-constrained GPHLVM, GPHDM, GPLVM, and GPDM" (Sec. V-A), latents initialized by
+the stress embedding of the start and end nodes with inner points along the geodesics, trained by
+:func:`gphdm.training.fit` until its stopping rule (or its cap). ``back_constraints=False`` is the same
+table with free latents.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+from gphdm._validate import integer
+from gphdm.errors import GPHDMError
+from gphdm.estimator import GPHDM
+from gphdm.metrics import evaluate, format_mean_spread
+
+#: The paper's order within a dimension block: (name, geometry, dynamics).
+MODELS = (("GPLVM", "euclidean", False), ("GPDM", "euclidean", True),
+          ("GPHLVM", "hyperbolic", False), ("GPHDM", "hyperbolic", True))
+METRICS = ("stress", "msj", "mse")
+_HEADERS = (("stress", "Stress ↓", 1.0), ("msj", "MSJ (×100) ↓", 100.0), ("mse", "MSE (×100) ↓", 100.0))
+#: The paper's Table I (back-constrained, its recorded motions): (stress, MSJ x100, MSE x100) means.
+PAPER_TABLE_ONE = {
+    2: {"GPLVM": (1.37, 2.88, 2.11), "GPDM": (1.29, 0.04, 1.22), "GPHLVM": (0.60, 2.53, 0.29),
+        "GPHDM": (0.58, 0.03, 0.47)},
+    3: {"GPLVM": (0.53, 1.67, 0.45), "GPDM": (0.56, 0.01, 0.52), "GPHLVM": (0.27, 1.57, 0.30),
+        "GPHDM": (0.28, 0.01, 0.30)},
+}
+
+
+def space_label(geometry: str, dim: int, markdown: bool = True, ascii: bool = False) -> str:
+    """The paper's name of a latent space: R^D (Euclidean) or L^D (Lorentz), as unicode, mathtext or ASCII."""
+    if ascii:
+        return ("R" if geometry == "euclidean" else "L") + f"^{dim}"
+    if not markdown:
+        return r"$\mathbb{R}^{%d}$" % dim if geometry == "euclidean" else r"$\mathcal{L}^{%d}$" % dim
+    sup = "".join("⁰¹²³⁴⁵⁶⁷⁸⁹"[int(c)] for c in str(dim))
+    return ("ℝ" if geometry == "euclidean" else "𝓛") + sup
+
+
+def markdown_table(rows: list[dict], caption: str, extra=None) -> str:
+    """Table I as markdown: ``rows`` have 'name', 'geometry', 'latent_dim' and the metric summaries; the
+    lowest printed mean of each metric in each latent dimension in bold. ``extra(row) -> {header: text}``
+    adds columns."""
+    extra_headers = list(extra(rows[0])) if extra is not None and rows else []
+    lines = [caption, "", "| Model | " + " | ".join([h for _, h, _ in _HEADERS] + extra_headers) + " |",
+             "|---|" + "---:|" * (len(_HEADERS) + len(extra_headers))]
+    dims = sorted({r["latent_dim"] for r in rows})
+    for D in dims:
+        block = [r for r in rows if r["latent_dim"] == D]
+        if len(dims) > 1:
+            lines.append(f"| *latent dimension {D}* |" + " |" * (len(_HEADERS) + len(extra_headers)))
+        best = {}  # the printed mean of the lowest value (ties as printed are all bold)
+        for key, _, scale in _HEADERS:
+            finite = [r for r in block if r[key].get("mean") is not None and math.isfinite(r[key]["mean"])]
+            low = min(finite, key=lambda r: r[key]["mean"]) if finite else None
+            best[key] = None if low is None else format_mean_spread(low[key], scale).split(" ± ")[0]
+        for r in block:
+            cells = []
+            for key, _, scale in _HEADERS:
+                text = format_mean_spread(r[key], scale)
+                if best[key] is not None and text.split(" ± ")[0] == best[key]:
+                    text = f"**{text}**"
+                cells.append(text)
+            if extra is not None:
+                cells += list(extra(r).values())
+            lines.append(f"| {r['name']} {space_label(r['geometry'], D)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+class TableOne:
+    """The result of :func:`table_one`: one row per model, latent dimension and seed (``runs``), their
+    aggregate over seeds (``rows``), the settings, and the paper's criteria (:meth:`criteria`)."""
+
+    def __init__(self, runs: list[dict], settings: dict, models: dict | None = None):
+        self.runs = runs
+        self.settings = settings
+        #: the trained models, by (name, latent dimension, seed)
+        self.models = dict(models or {})
+
+    @classmethod
+    def from_models(cls, models: dict, max_iterations: int | None = None) -> "TableOne":
+        """The table of models trained elsewhere: ``models`` maps (name, latent dimension, seed) to a fitted
+        model (name one of GPLVM, GPDM, GPHLVM, GPHDM), all on one dataset by one protocol; the seconds
+        are each model's ``fit_info["seconds"]``."""
+        if not models:
+            raise GPHDMError("from_models needs at least one model")
+        first = next(iter(models.values()))
+        data = first.dataset
+        bc = {bool(m.config["back_constraints"]) for m in models.values()}
+        weights = {str(m.config["dynamics_weight"]) for m in models.values()}
+        names = {name for name, _, _ in MODELS}
+        if any(key[0] not in names for key in models):
+            raise GPHDMError(f"from_models: model names must be among {sorted(names)}, not {sorted({k[0] for k in models} - names)}")
+        if len(bc) > 1 or any(m.n_points != first.n_points for m in models.values()):
+            raise GPHDMError("from_models: the models must share one dataset and one protocol")
+        runs = [_run_record(m, name, seed, (m.fit_info or {}).get("seconds", math.nan))
+                for (name, D, seed), m in models.items()]
+        settings = {"dataset": data.name, "n_points": int(data.n_points), "n_trajectories": len(data),
+                    "latent_dims": sorted({D for _, D, _ in models}), "seeds": sorted({s for _, _, s in models}),
+                    "back_constraints": bc.pop(), "max_iterations": max_iterations,
+                    "dynamics_weight": weights.pop() if len(weights) == 1 else "mixed"}
+        return cls(runs, settings, models)
+
+    @property
+    def rows(self) -> list[dict]:
+        """Per model and latent dimension: each metric's mean over seeds and its spread (the standard
+        deviation over seeds; with one seed, the model's own spread over points or trajectories), the
+        seeds that converged, the training seconds."""
+        out = []
+        for D in self.settings["latent_dims"]:
+            for name, geometry, dynamics in MODELS:
+                runs = [r for r in self.runs if r["latent_dim"] == D and r["name"] == name]
+                if not runs:
+                    continue
+                row = {"name": name, "geometry": geometry, "dynamics": dynamics, "latent_dim": D,
+                       "seeds": [r["seed"] for r in runs], "converged": sum(bool(r["converged"]) for r in runs),
+                       "iterations": [r["iterations"] for r in runs], "seconds": [r["train_seconds"] for r in runs]}
+                for key in METRICS:
+                    means = [r[key]["mean"] for r in runs]
+                    spread = statistics.stdev(means) if len(means) > 1 else runs[0][key]["std"]
+                    row[key] = {"mean": statistics.fmean(means), "std": spread, "per_seed": means}
+                out.append(row)
+        return out
+
+    def criteria(self) -> list[dict]:
+        """The paper's claims, per latent dimension, on the seeds' means: (1) stress of the hyperbolic
+        models below their Euclidean twins; (2) MSJ of the dynamical models at least 10x below both
+        models without dynamics; (3), back-constrained only, MSE of GPHDM at most 3x GPHLVM's (with free
+        latents a model without a prior can drive its MSE to the noise floor, so the ratio says nothing)."""
+        found = []
+        for D in self.settings["latent_dims"]:
+            r = {row["name"]: row for row in self.rows if row["latent_dim"] == D}
+            if set(r) != {m[0] for m in MODELS}:
+                continue
+            m = {name: {k: row[k]["mean"] for k in METRICS} for name, row in r.items()}
+            for hyp, euc in (("GPHLVM", "GPLVM"), ("GPHDM", "GPDM")):
+                found.append({"criterion": f"stress {hyp} < {euc}", "latent_dim": D,
+                              "holds": m[hyp]["stress"] < m[euc]["stress"],
+                              "figures": f"{m[hyp]['stress']:.4g} vs {m[euc]['stress']:.4g}"})
+            slowest = max(m["GPDM"]["msj"], m["GPHDM"]["msj"])
+            fastest = min(m["GPLVM"]["msj"], m["GPHLVM"]["msj"])
+            found.append({"criterion": "MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10", "latent_dim": D,
+                          "holds": 10 * slowest <= fastest,
+                          "figures": f"x100: GPDM {100 * m['GPDM']['msj']:.4g}, GPHDM {100 * m['GPHDM']['msj']:.4g}, "
+                                     f"GPLVM {100 * m['GPLVM']['msj']:.4g}, GPHLVM {100 * m['GPHLVM']['msj']:.4g}"})
+            if self.settings["back_constraints"]:
+                ratio = m["GPHDM"]["mse"] / m["GPHLVM"]["mse"] if m["GPHLVM"]["mse"] > 0 else math.inf
+                found.append({"criterion": "MSE GPHDM <= 3 x MSE GPHLVM", "latent_dim": D, "holds": ratio <= 3.0,
+                              "figures": f"ratio {ratio:.3g} (x100: {100 * m['GPHDM']['mse']:.4g} vs "
+                                         f"{100 * m['GPHLVM']['mse']:.4g}; the paper: "
+                                         f"{PAPER_TABLE_ONE[D]['GPHDM'][2] / PAPER_TABLE_ONE[D]['GPHLVM'][2]:.2g})"
+                              if D in PAPER_TABLE_ONE else f"ratio {ratio:.3g}"})
+        return found
+
+    def protocol(self) -> str:
+        """The protocol in one sentence (tables and reports state it)."""
+        s = self.settings
+        latents = ("back-constrained latents (the paper's protocol, Sec. V-A)" if s["back_constraints"]
+                   else "free latents (no back-constraints)")
+        seeds = ", ".join(str(v) for v in s["seeds"])
+        return (f"{latents}, stress initialization of the start and end points with inner points on the geodesics, "
+                f"each model trained until fit()'s stopping rule (cap {s['max_iterations']} iterations), "
+                f"seed{'s' if len(s['seeds']) > 1 else ''} {seeds}, dynamics weight {s['dynamics_weight']}")
+
+    def markdown(self) -> str:
+        """Table I as markdown: mean ± spread of stress, MSJ x100 and MSE x100, the seeds converged, seconds."""
+        return markdown_table(self.rows, self.caption(), extra=_extra_columns)
+
+    def caption(self) -> str:
+        s = self.settings
+        n = len(s["seeds"])
+        spread = "standard deviation over the seeds" if n > 1 else \
+            "spread over anchored point pairs (stress) and trajectories (MSJ, MSE)"
+        converged = sum(r["converged"] for r in self.runs)
+        return (f"Table I on {s['dataset']} ({s['n_trajectories']} trajectories, {s['n_points']} samples): "
+                f"{self.protocol()}; mean ± {spread}; {converged} of {len(self.runs)} fits converged. "
+                f"Bold: the lowest mean in each latent dimension.")
+
+    def to_dict(self) -> dict:
+        return {"settings": self.settings, "protocol": self.protocol(), "rows": self.rows, "runs": self.runs,
+                "criteria": self.criteria()}
+
+
+def _run_record(model, name: str, seed: int, seconds: float) -> dict:
+    """One fit's line of the table: its metrics (:func:`gphdm.metrics.evaluate`) and how training ended."""
+    res = evaluate(model)
+    info = model.fit_info or {}
+    res.update(name=name, seed=int(seed), train_seconds=float(seconds), iterations=int(model.fitted_iterations),
+               converged=bool(info.get("converged")), stop_reason=info.get("stop_reason", "no training record"),
+               final_objective=float(info.get("final_objective", math.nan)),
+               dynamics_weight=float(model.resolved_dynamics_weight))
+    return res
+
+
+def _extra_columns(row: dict) -> dict:
+    n = len(row["seeds"])
+    return {"converged": f"{row['converged']}/{n}",
+            "seconds": f"{statistics.fmean(row['seconds']):.0f}"}
+
+
+def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=(0,), max_iterations=None,
+              dynamics_weight="balanced", models_dir=None, log=None, on_fit=None, fit_kwargs=None) -> TableOne:
+    """Train the four models of the paper for each latent dimension and seed, and evaluate them.
+
+    Parameters
+    ----------
+    dataset : a :class:`gphdm.datasets.Dataset`
+    latent_dims : the latent dimensions D (one block of four models each)
+    back_constraints : True (the paper's protocol) or False (free latents)
+    seeds : the seeds of the initialization (the dataset is the same for all)
+    max_iterations : fit()'s cap (None: its default); each model stops earlier when converged
+    dynamics_weight : beta2 of every model ("balanced": Dy/D with dynamics, 1 without)
+    models_dir : a folder to save each trained model in, as ``<model>_d<D>_s<seed>.pt`` (None: not saved)
+    log : called with a line of text before and after each model's training (None: silent)
+    on_fit : called as on_fit(model, result) after each model (e.g. to report its training record)
+    fit_kwargs : further keyword arguments of :meth:`GPHDM.fit` (e.g. ``threads``, ``callback``)
+    """
+    dims = [integer(D, "latent dimension", 1) for D in dict.fromkeys(latent_dims)]
+    seeds = [integer(s, "seed", 0) for s in dict.fromkeys(seeds)]
+    if not dims or not seeds:
+        raise GPHDMError("table_one needs at least one latent dimension and one seed")
+    from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
+
+    cap = DEFAULT_MAX_ITERATIONS if max_iterations is None else integer(max_iterations, "max_iterations", 1)
+    settings = {"dataset": dataset.name, "n_points": int(dataset.n_points), "n_trajectories": len(dataset),
+                "latent_dims": dims, "seeds": seeds, "back_constraints": bool(back_constraints),
+                "max_iterations": cap, "dynamics_weight": dynamics_weight}
+    runs, models = [], {}
+    for D in dims:
+        for seed in seeds:
+            for name, geometry, dynamics in MODELS:
+                model = GPHDM(D, geometry=geometry, dynamics=dynamics, back_constraints=back_constraints,
+                              dynamics_weight=dynamics_weight)
+                if log is not None:
+                    log(f"training {name} {space_label(geometry, D, ascii=True)}, seed {seed}")
+                t = time.perf_counter()
+                model.fit(dataset, max_iterations=cap, seed=seed, **{"progress": False, **(fit_kwargs or {})})
+                seconds = time.perf_counter() - t
+                res = _run_record(model, name, seed, seconds)
+                models[(name, D, seed)] = model
+                if models_dir is not None:
+                    from pathlib import Path
+
+                    fname = f"{name.lower()}_d{D}_s{seed}.pt"
+                    model.save(Path(models_dir) / fname)
+                    res["file"] = fname
+                runs.append(res)
+                if on_fit is not None:
+                    on_fit(model, res)
+                if log is not None:
+                    log(f"{name} {space_label(geometry, D, ascii=True)}, seed {seed}: "
+                        f"{'converged' if res['converged'] else 'NOT converged'} after {res['iterations']} iterations, "
+                        f"{seconds:.1f} s; stress {format_mean_spread(res['stress'])}, "
+                        f"MSJ x100 {format_mean_spread(res['msj'], 100)}, MSE x100 {format_mean_spread(res['mse'], 100)}")
+    return TableOne(runs, settings, models)

@@ -1,0 +1,83 @@
+"""gphdm.experiments: Table I's aggregation over seeds and the paper's criteria, on hand-made runs (fast);
+table_one itself on a tiny dataset."""
+
+import math
+import statistics
+
+import pytest
+
+from gphdm.errors import GPHDMError
+from gphdm.experiments import MODELS, TableOne, table_one
+
+
+def _run(name, seed, stress, msj, mse, D=2):
+    s = lambda v: {"mean": v, "std": 0.5 * v, "n": 3}
+    return {"name": name, "seed": seed, "latent_dim": D, "stress": s(stress), "msj": s(msj), "mse": s(mse),
+            "converged": seed == 0, "iterations": 10 + seed, "train_seconds": 1.0 + seed, "stop_reason": "x"}
+
+
+FIGURES = {  # (stress, msj, mse) per seed
+    "GPLVM": [(1.4, 3e-2, 2e-2), (1.2, 2e-2, 3e-2)],
+    "GPDM": [(1.3, 4e-4, 1e-2), (1.1, 5e-4, 2e-2)],
+    "GPHLVM": [(0.6, 2.5e-2, 3e-3), (0.7, 3e-2, 2e-3)],
+    "GPHDM": [(0.5, 3e-4, 6e-3), (0.6, 2e-4, 8e-3)],
+}
+
+
+def _table(figures=FIGURES, bc=True):
+    runs = [_run(name, seed, *f) for name, per_seed in figures.items() for seed, f in enumerate(per_seed)]
+    settings = {"dataset": "toy", "n_points": 10, "n_trajectories": 2, "latent_dims": [2], "seeds": [0, 1],
+                "back_constraints": bc, "max_iterations": 1000, "dynamics_weight": "balanced"}
+    return TableOne(runs, settings)
+
+
+def test_rows_are_the_means_and_standard_deviations_over_seeds():
+    t = _table()
+    assert [r["name"] for r in t.rows] == [m[0] for m in MODELS]
+    for r in t.rows:
+        for k, key in enumerate(("stress", "msj", "mse")):
+            per = [f[k] for f in FIGURES[r["name"]]]
+            assert r[key]["mean"] == pytest.approx(statistics.fmean(per), rel=1e-15)
+            assert r[key]["std"] == pytest.approx(abs(per[0] - per[1]) / math.sqrt(2), rel=1e-12)
+        assert r["converged"] == 1 and r["seeds"] == [0, 1]
+    text = t.markdown()
+    assert "| GPHDM 𝓛² | **0.55 ± 0.071** |" in text and "| 1/2 |" in text
+    assert "standard deviation over the seeds" in text and "1 of 2" not in text and "4 of 8 fits converged" in text
+
+
+def test_criteria_verdicts_follow_the_figures():
+    verdicts = {c["criterion"]: c["holds"] for c in _table().criteria()}
+    # GPHDM MSE mean 7e-3 vs GPHLVM 2.5e-3: ratio 2.8
+    assert verdicts == {"stress GPHLVM < GPLVM": True, "stress GPHDM < GPDM": True,
+                        "MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10": True,
+                        "MSE GPHDM <= 3 x MSE GPHLVM": True}
+    worse = dict(FIGURES, GPHDM=[(1.5, 3e-3, 6e-3), (1.5, 3e-3, 9.1e-3)])
+    verdicts = {c["criterion"]: c["holds"] for c in _table(worse).criteria()}
+    assert verdicts["stress GPHDM < GPDM"] is False  # 1.5 > 1.2
+    assert verdicts["MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10"] is False  # 3e-3 * 10 > 2.5e-2
+    assert verdicts["MSE GPHDM <= 3 x MSE GPHLVM"] is False  # 7.55e-3 / 2.5e-3 > 3
+    assert verdicts["stress GPHLVM < GPLVM"] is True
+    free = {c["criterion"] for c in _table(bc=False).criteria()}
+    assert not any(c.startswith("MSE") for c in free) and len(free) == 3
+
+
+def test_table_one_trains_the_four_models_per_dimension_and_seed(tmp_path):
+    from gphdm.datasets import hand_grasps
+
+    data = hand_grasps(per_grasp=1).subset(range(4))
+    lines = []
+    t = table_one(data, latent_dims=(2,), seeds=(0, 3), max_iterations=2, models_dir=tmp_path, log=lines.append)
+    assert sorted(t.models) == sorted((n, 2, s) for n, _, _ in MODELS for s in (0, 3))
+    assert all(m.config["back_constraints"] and m.fitted_iterations == 2 for m in t.models.values())
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"{n.lower()}_d2_s{s}.pt" for n, _, _ in MODELS
+                                                                for s in (0, 3))
+    assert len(t.runs) == 8 and not any(r["converged"] for r in t.runs) and len(lines) == 16
+    # the two seeds start from different initializations
+    a, b = t.models[("GPHDM", 2, 0)].latent, t.models[("GPHDM", 2, 3)].latent
+    assert not a.allclose(b)
+    again = TableOne.from_models({k: m for k, m in t.models.items() if k[2] == 0}, max_iterations=2)
+    assert [r["stress"] for r in again.runs] == [r["stress"] for r in t.runs if r["seed"] == 0]
+    with pytest.raises(GPHDMError, match="at least one"):
+        table_one(data, latent_dims=(), seeds=(0,))
+    with pytest.raises(GPHDMError, match="model names"):
+        TableOne.from_models({("GPX", 2, 0): t.models[("GPHDM", 2, 0)]})
