@@ -293,7 +293,12 @@ def test_nonfinite_objective_after_the_start_stops_the_fit_and_says_why(small, m
     assert m.fitted_iterations == len(m.history) < 10
 
 
-def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small, tmp_path):
+def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small, tmp_path, monkeypatch):
+    """Interrupted at iteration 4 with the preconditioner rebuilt every 3 iterations: the resumed fit
+    rebuilds the one of iteration 3 from the checkpoint and takes the same steps."""
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("gphdm.training.fit"), "PRECONDITIONER_REFRESH", 3)
     ckpt = tmp_path / "run.ckpt"
 
     def stop(it, record):

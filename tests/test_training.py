@@ -11,7 +11,7 @@ from gphdm.datasets import hand_grasps
 from gphdm.kernels import HeatKernel, RBFKernel, stationary
 from gphdm.manifolds import Lorentz
 from gphdm.training.fit import DEFAULT_MAX_ITERATIONS, FTOL
-from gphdm.optim.lbfgs import LBFGS
+from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner
 
 F64 = torch.float64
 
@@ -95,6 +95,77 @@ def test_lbfgs_state_round_trips():
     other = LBFGS()
     other.load_state_dict(opt.state_dict())
     assert torch.equal(other.direction(), opt.direction())
+
+
+def test_block_preconditioner_scales_each_block_by_its_own_curvature_pair():
+    M = torch.tensor([[2.0, 0.5], [0.5, 1.0]], dtype=F64)
+    pre = BlockPreconditioner([(3, None), (2, lambda q: M @ q)])
+    q, s, y = (torch.randn(5, dtype=F64, generator=torch.Generator().manual_seed(k)) for k in range(3))
+    y = y.abs() * s.sign()  # positive curvature in both blocks
+    out = pre.apply(q, s, y)
+    g0 = float(s[:3].dot(y[:3]) / y[:3].dot(y[:3]))
+    g1 = float(s[3:].dot(y[3:]) / y[3:].dot(M @ y[3:]))
+    assert torch.allclose(out, torch.cat([g0 * q[:3], g1 * (M @ q[3:])]), rtol=1e-14, atol=0)
+    assert torch.equal(pre.apply(q, None, None), torch.cat([q[:3], M @ q[3:]]))
+    with pytest.raises(ValueError, match="cover 5 entries, not 4"):
+        pre.apply(q[:4], None, None)
+
+
+def test_lbfgs_with_the_exact_inverse_hessian_as_preconditioner_solves_a_quadratic_in_two_steps():
+    """Conditioning 1e8: with H0 = the inverse Hessian every direction is Newton's; the first step's length
+    comes from the gradient's size (no curvature pair yet), the second lands on the minimum."""
+    A = torch.diag(torch.logspace(0, 8, 6, dtype=F64))
+    A[0, 1] = A[1, 0] = 0.5
+    b = torch.linspace(-1, 1, 6, dtype=F64)
+
+    def quad(x):
+        return float(0.5 * x @ A @ x - b @ x), A @ x - b, None
+
+    opt = LBFGS(history=5)
+    opt.preconditioner = BlockPreconditioner([(6, lambda q: torch.linalg.solve(A, q))])
+    x0 = torch.ones(6, dtype=F64)
+    opt.initialize(x0, *quad(x0)[:2])
+    assert opt.step(quad).ok and opt.step(quad).ok
+    assert torch.allclose(opt.state["x"], torch.linalg.solve(A, b), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("geometry,back_constraints", [("euclidean", False), ("hyperbolic", False),
+                                                       ("hyperbolic", True)])
+def test_dynamics_curvature_is_the_priors_hessian_with_the_kernel_held(five, geometry, back_constraints):
+    """Against autograd's Hessian of the dynamics GP term in the latent parameters, with the kernel matrix
+    held at its value and the steps taken as chart differences (exact on R^D); its shift removed."""
+    from gphdm.models.curvature import SHIFT, dynamics_curvature
+
+    data = five.subset(range(3))
+    m = gphdm.GPHDM(2, geometry=geometry, back_constraints=back_constraints)
+    m.setup(data, seed=0)
+    lm = m.latent_map
+    param = lm.coefficients if back_constraints else lm.coords
+    J = lm.basis if back_constraints else torch.eye(m.n_points, dtype=F64)
+    X = m.latent_matrix().detach()
+    K = m.kernel_x(X[m.step_src]).detach()
+
+    for d, L in enumerate(dynamics_curvature(m)):
+        Kd = K + m.noise_x.detach()[d] * torch.eye(K.shape[0], dtype=F64)
+
+        def term(c):  # the negated Gaussian log-density's quadratic part, / N as the loss
+            v = J @ c
+            steps = v[m.step_dst] - v[m.step_src]
+            return m.resolved_dynamics_weight / m.n_points * 0.5 * steps @ torch.linalg.solve(Kd, steps)
+
+        H = torch.autograd.functional.hessian(term, param.detach()[:, d].clone())
+        P = L @ L.T
+        P.diagonal().sub_(SHIFT * float(H.diagonal().mean()))
+        assert torch.allclose(P, H, rtol=1e-9, atol=1e-9 * float(H.abs().max())), float((P - H).abs().max())
+
+
+def test_fit_records_the_preconditioner(five):
+    m = gphdm.GPHDM(2).fit(five, iterations=3, progress=False)
+    assert m.fit_info["preconditioner"].startswith("dynamics prior curvature") and m.fit_info["preconditioner_failures"] == 0
+    m = gphdm.GPHDM(2).fit(five, iterations=3, progress=False, precondition=False)
+    assert m.fit_info["preconditioner"].startswith("none")
+    m = gphdm.GPHDM(2, dynamics=False).fit(five, iterations=3, progress=False)
+    assert m.fit_info["preconditioner"].startswith("none")
 
 
 # -- the stopping rule -------------------------------------------------------------------------

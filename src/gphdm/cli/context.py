@@ -197,6 +197,9 @@ def training_report(model) -> list[str]:
                      "memory and restarted along the gradient")
     if info.get("lr_cuts"):
         lines.append(f"note: {info['lr_cuts']} trial step(s) had a non-finite objective and were halved")
+    if info.get("preconditioner_failures"):
+        lines.append(f"note: the dynamics preconditioner could not be built {info['preconditioner_failures']} time(s); "
+                     "the optimizer used its scalar scaling until the next rebuild")
     if info.get("jitter_count"):
         lines.append(f"note: Cholesky jitter was added {info['jitter_count']} time(s) during training "
                      f"(largest {info['max_jitter']:.2g})")

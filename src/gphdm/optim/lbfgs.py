@@ -8,7 +8,8 @@ of tensors and numbers, saved in checkpoints: a resumed fit takes exactly the st
 uninterrupted one takes.
 
 Each :meth:`LBFGS.step` is one iteration: a search direction from the two-loop recursion
-(Nocedal and Wright, Numerical Optimization, Alg. 7.4), a line search that satisfies the strong
+(Nocedal and Wright, Numerical Optimization, Alg. 7.4) with an initial inverse Hessian H0 that is either
+the scalar (s'y / y'y) I or a caller's preconditioner (:class:`BlockPreconditioner`), a line search that satisfies the strong
 Wolfe conditions (Alg. 3.5 and 3.6, cubic interpolation), and the curvature pair of the step.
 Trial points where the objective is not finite are treated as too long a step and halved
 (counted in ``nonfinite_trials``). A failed line search discards the curvature pairs once and
@@ -48,21 +49,58 @@ def _cubic_min(t1, f1, g1, t2, f2, g2, lo, hi):
     return 0.5 * (lo + hi)
 
 
+class BlockPreconditioner:
+    """H0 = blockdiag(gamma_b M_b) for consecutive blocks of the parameter vector.
+
+    ``blocks`` is a list of (size, solve) pairs in the vector's order; ``solve(q) -> M_b q`` applies an
+    SPD operator (an approximate inverse Hessian of that block up to scale), or None for the identity.
+    Each block's scale gamma_b = s_b'y_b / y_b'M_b y_b comes from the newest curvature pair (the
+    scalar L-BFGS scaling, per block); a block whose pair has no positive curvature takes the scale of
+    the whole vector.
+    """
+
+    def __init__(self, blocks):
+        self.blocks = [(int(n), solve) for n, solve in blocks]
+
+    def _parts(self, v):
+        i = 0
+        for n, solve in self.blocks:
+            yield v[i : i + n], solve
+            i += n
+
+    def apply(self, q: torch.Tensor, s: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor:
+        if sum(n for n, _ in self.blocks) != q.numel():
+            raise ValueError(f"the preconditioner's blocks cover {sum(n for n, _ in self.blocks)} entries, not {q.numel()}")
+        mq = [(solve(part) if solve is not None else part.clone()) for part, solve in self._parts(q)]
+        if s is None:
+            return torch.cat(mq)
+        my = [(solve(part) if solve is not None else part) for part, solve in self._parts(y)]
+        sy = [float(a.dot(b)) for (a, _), (b, _) in zip(self._parts(s), self._parts(y))]
+        ymy = [float(a.dot(b)) for (a, _), b in zip(self._parts(y), my)]
+        whole = sum(sy) / sum(ymy) if sum(ymy) > 0 else 1.0
+        scales = [a / b if a > 0 and b > 0 else whole for a, b in zip(sy, ymy)]
+        return torch.cat([g * part for g, part in zip(scales, mq)])
+
+
 class LBFGS:
     """L-BFGS minimizer of ``closure(x) -> (f, g, extra)`` over a flat float64 vector x.
 
     ``extra`` is whatever the closure wants kept for the accepted point (e.g. the objective's terms).
+    ``preconditioner`` (a :class:`BlockPreconditioner`, settable between steps) replaces the scalar H0;
+    it changes the path to the minimum, not the minimum. ``state["aux"]`` is kept for the caller (saved
+    and restored with the state).
     """
 
     def __init__(self, history: int = 20, max_evaluations_per_step: int = 25):
         self.history = int(history)
         self.max_ls = int(max_evaluations_per_step)
         self.state: dict = {}
+        self.preconditioner: BlockPreconditioner | None = None
 
     # -- state --------------------------------------------------------------------------------
     def initialize(self, x: torch.Tensor, f: float, g: torch.Tensor) -> None:
         self.state = {"x": x.clone(), "f": float(f), "g": g.clone(), "S": [], "Y": [], "iteration": 0,
-                      "evaluations": 1, "restarts": 0, "nonfinite_trials": 0, "last_step": 0.0}
+                      "evaluations": 1, "restarts": 0, "nonfinite_trials": 0, "last_step": 0.0, "aux": {}}
 
     def state_dict(self) -> dict:
         st = dict(self.state)
@@ -80,22 +118,27 @@ class LBFGS:
             st[key] = int(st[key])
         st["f"] = float(st["f"])
         st["last_step"] = float(st["last_step"])
+        st["aux"] = dict(st.get("aux", {}))
         self.state = st
 
     # -- the iteration ------------------------------------------------------------------------
     def direction(self) -> torch.Tensor:
-        """-H g by the two-loop recursion, H0 = (s'y / y'y) I from the newest pair."""
+        """-H g by the two-loop recursion, H0 = (s'y / y'y) I from the newest pair, or the preconditioner's."""
         st = self.state
         q = -st["g"].clone()
         S, Y = st["S"], st["Y"]
+        pre = self.preconditioner
         if not S:
-            return q
+            return q if pre is None else pre.apply(q, None, None)
         rho = [1.0 / float(y.dot(s)) for s, y in zip(S, Y)]
         alpha = [0.0] * len(S)
         for i in range(len(S) - 1, -1, -1):
             alpha[i] = rho[i] * float(S[i].dot(q))
             q.add_(Y[i], alpha=-alpha[i])
-        q.mul_(float(S[-1].dot(Y[-1])) / float(Y[-1].dot(Y[-1])))
+        if pre is None:
+            q.mul_(float(S[-1].dot(Y[-1])) / float(Y[-1].dot(Y[-1])))
+        else:
+            q = pre.apply(q, S[-1], Y[-1])
         for i in range(len(S)):
             beta = rho[i] * float(Y[i].dot(q))
             q.add_(S[i], alpha=alpha[i] - beta)

@@ -33,8 +33,9 @@ from tqdm.auto import tqdm
 
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError, NumericalError
+from gphdm.models.curvature import dynamics_curvature
 from gphdm.models.gp import record_jitter
-from gphdm.optim.lbfgs import LBFGS
+from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner
 
 #: Below this many samples fit() uses one thread unless told otherwise: the factorizations are too small
 #: to gain from a second thread, and idle threads waiting for a busy core cost several times the work
@@ -52,6 +53,8 @@ FTOL = 1e-4
 WINDOW = 50
 GTOL = 1e-6
 HISTORY = 20
+#: The dynamics preconditioner (gphdm.models.curvature) is rebuilt every this many iterations.
+PRECONDITIONER_REFRESH = 25
 
 
 def trainable(model) -> list[tuple[str, torch.nn.Parameter]]:
@@ -71,6 +74,29 @@ def set_flat_parameters(model, x: torch.Tensor) -> None:
             p.copy_(x[i : i + n].view_as(p))
             i += n
     model.invalidate()
+
+
+def make_preconditioner(model):
+    """The optimizer's H0 for ``model`` at its current parameters (a
+    :class:`gphdm.optim.BlockPreconditioner`): each hyperparameter tensor its own scaled identity, the
+    latent parameters the inverse of the dynamics prior's curvature (:mod:`gphdm.models.curvature`), one
+    solve per latent dimension. None for a model without dynamics."""
+    factors = dynamics_curvature(model)
+    if factors is None:
+        return None
+    blocks = []
+    for name, p in trainable(model):
+        if name.startswith("latent_map."):
+            rows, dims = p.shape
+
+            def solve(q, rows=rows, dims=dims):
+                Q = q.view(rows, dims)
+                return torch.cat([torch.cholesky_solve(Q[:, d : d + 1], factors[d]) for d in range(dims)], 1).reshape(-1)
+
+            blocks.append((p.numel(), solve))
+        else:
+            blocks.append((p.numel(), None))
+    return BlockPreconditioner(blocks)
 
 
 def make_closure(model):
@@ -98,7 +124,7 @@ def make_closure(model):
 def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *, iterations: int | None = None,
         ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, progress: bool | None = None,
         checkpoint_path=None, checkpoint_every: int | None = None, resume: bool = False, callback=None,
-        threads: int | None = None):
+        threads: int | None = None, precondition: bool = True):
     """Fit ``model`` to ``dataset`` by maximizing its MAP objective until convergence.
 
     Parameters
@@ -114,6 +140,9 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     callback : called as callback(iteration, record) after every iteration
     threads : torch threads during the fit (restored after); None: one below ``SMALL_PROBLEM`` samples,
         else torch's current setting. ``fit_info["threads"]`` records it.
+    precondition : for models with dynamics, precondition L-BFGS with the dynamics prior's curvature
+        (:func:`make_preconditioner`, rebuilt every ``PRECONDITIONER_REFRESH`` iterations); False: the
+        scalar L-BFGS scaling. ``fit_info["preconditioner"]`` says which.
     """
     from gphdm.training.checkpoints import load_checkpoint, save_checkpoint
 
@@ -130,7 +159,8 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     torch.manual_seed(int(seed))
     optimizer = LBFGS(history=HISTORY)
     record = {"converged": False, "iterations": 0, "stop_reason": "", "seconds": 0.0, "evaluations": 0,
-              "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0, "threads": 0}
+              "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0, "threads": 0,
+              "preconditioner_failures": 0}
     if resume:
         if checkpoint_path is None:
             raise GPHDMError("resume=True needs a checkpoint_path")
@@ -156,14 +186,31 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
         if threads != before_threads:
             torch.set_num_threads(threads)
         return _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint_path, checkpoint_every,
-                    callback, save_checkpoint)
+                    callback, save_checkpoint, bool(precondition) and model.dynamics)
     finally:
         if torch.get_num_threads() != before_threads:
             torch.set_num_threads(before_threads)
 
 
+def _refresh_preconditioner(model, optimizer, record, anchor=None) -> None:
+    """Build the preconditioner at ``anchor`` (flat parameters; default: the current point) and keep the
+    anchor in the optimizer's state, so that a resumed fit rebuilds the very same one. A failed build is
+    counted in ``record["preconditioner_failures"]`` and the scalar scaling is used until the next refresh."""
+    here = optimizer.state["x"]
+    anchor = here if anchor is None else anchor
+    try:
+        set_flat_parameters(model, anchor)
+        optimizer.preconditioner = make_preconditioner(model)
+    except NumericalError:
+        optimizer.preconditioner = None
+        record["preconditioner_failures"] = int(record.get("preconditioner_failures", 0)) + 1
+    finally:
+        set_flat_parameters(model, here)
+    optimizer.state["aux"]["preconditioner_anchor"] = anchor.clone()
+
+
 def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint_path, checkpoint_every, callback,
-         save_checkpoint):
+         save_checkpoint, precondition):
     closure = make_closure(model)
     started = time.perf_counter()
     seconds_before = float(record["seconds"])
@@ -180,6 +227,10 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
             optimizer.extra = terms
         st = optimizer.state
         it = model.fitted_iterations
+        record["preconditioner"] = (f"dynamics prior curvature, rebuilt every {PRECONDITIONER_REFRESH} iterations"
+                                    if precondition else "none (scalar L-BFGS scaling)")
+        if precondition and "preconditioner_anchor" in st.get("aux", {}):  # resumed: the same preconditioner
+            _refresh_preconditioner(model, optimizer, record, st["aux"]["preconditioner_anchor"])
         bar = tqdm(total=cap, initial=min(it, cap), disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
                    dynamic_ncols=True, leave=False)
         stop, converged = "", False
@@ -197,6 +248,8 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
                 if it >= cap:
                     stop = f"max_iterations {cap} reached before convergence"
                     break
+                if precondition and it % PRECONDITIONER_REFRESH == 0:
+                    _refresh_preconditioner(model, optimizer, record)
                 result = optimizer.step(closure)
                 if not result.ok:
                     set_flat_parameters(model, st["x"])
