@@ -78,9 +78,10 @@ def set_flat_parameters(model, x: torch.Tensor) -> None:
 
 def make_preconditioner(model):
     """The optimizer's H0 for ``model`` at its current parameters (a
-    :class:`gphdm.optim.BlockPreconditioner`): each hyperparameter tensor its own scaled identity, the
-    latent parameters the inverse of the dynamics prior's curvature (:mod:`gphdm.models.curvature`), one
-    solve per latent dimension. None for a model without dynamics."""
+    :class:`gphdm.optim.BlockPreconditioner`): the latent parameters the inverse of the dynamics prior's
+    curvature (:mod:`gphdm.models.curvature`), one solve per latent dimension; the hyperparameters
+    together one scaled identity (one scale for all of them: a scale per single log-hyperparameter, from
+    its own secant, took wild trial steps where its gradient vanishes). None for a model without dynamics."""
     factors = dynamics_curvature(model)
     if factors is None:
         return None
@@ -94,6 +95,8 @@ def make_preconditioner(model):
                 return torch.cat([torch.cholesky_solve(Q[:, d : d + 1], factors[d]) for d in range(dims)], 1).reshape(-1)
 
             blocks.append((p.numel(), solve))
+        elif blocks and blocks[-1][1] is None:  # consecutive hyperparameters share one block
+            blocks[-1] = (blocks[-1][0] + p.numel(), None)
         else:
             blocks.append((p.numel(), None))
     return BlockPreconditioner(blocks)
