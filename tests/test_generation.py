@@ -429,11 +429,6 @@ def _assert_ends_at_class_points(model, path, geo, a, b):
     assert torch.allclose(path.latent[-1], model.class_point(b), rtol=0, atol=1e-12)
 
 
-def _mean_nearest(model, path):
-    """Mean over a path's interior points of the distance to the nearest training latent."""
-    return float(model.manifold.dist(path[1:-1], model.latent_matrix().detach()).min(1).values.mean())
-
-
 @acceptance
 def test_far_pairs_are_far(gphdms):
     tax = gphdms[2].dataset.taxonomy
@@ -454,30 +449,6 @@ def test_pullback_lowers_the_energy_from_its_starting_geodesic(gphdms, generated
         assert math.isclose(pull.energy, float(curve_energy(model, pull.latent)), rel_tol=1e-9)
         _assert_ends_at_class_points(model, pull, geo, a, b)
     print(f"\n{dim}-D curve energy (pair, geodesic, pullback):", report)
-
-
-@acceptance
-@pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_variance_below_plain_geodesic(generated, dim):
-    report = [(a, b, float(geo.var.mean()), float(pull.var.mean()))
-              for (a, b), (geo, pull) in generated[dim]["pullback"].items()]
-    print(f"\n{dim}-D mean predictive variance (pair, geodesic, pullback):", report)
-    assert all(p < g for _, _, g, p in report), report
-
-
-@acceptance
-@pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_ends_decode_to_class_poses(gphdms, generated, dim):
-    model = gphdms[dim]
-    report = []
-    for (a, b), (_, pull) in generated[dim]["pullback"].items():
-        for node, y in ((a, pull.mean[0]), (b, pull.mean[-1])):
-            poses = gphdm.metrics.class_poses(model, node)
-            centre = poses.mean(0)
-            spread = float((poses - centre).norm(dim=1).max())
-            report.append((node, float((y - centre).norm()), spread))
-    print(f"\n{dim}-D decoded ends (class, distance to the class poses' mean, their spread):", report)
-    assert all(d <= s for _, d, s in report), report
 
 
 @acceptance
@@ -510,16 +481,6 @@ def test_conditional_keeps_its_ends_at_the_class_points(reversed_gphdms, generat
     assert len(generated[("reversed", dim)]["conditional"]) == len(CONDITIONAL_PAIRS)
     for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items():
         _assert_ends_at_class_points(model, cond, geo, a, b)
-
-
-@acceptance
-@pytest.mark.parametrize("dim", [2, 3])
-def test_conditional_stays_nearer_the_data(reversed_gphdms, generated, dim):
-    model = reversed_gphdms[dim]
-    report = [(a, b, _mean_nearest(model, geo.latent), _mean_nearest(model, cond.latent))
-              for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items()]
-    print(f"\n{dim}-D mean distance to the nearest training latent (pair, geodesic, conditional):", report)
-    assert all(c < g for _, _, g, c in report), report
 
 
 def test_motion_info_says_how_it_was_made_and_round_trips(tmp_path):

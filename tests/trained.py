@@ -24,9 +24,9 @@ import gphdm
 
 SRC = pathlib.Path(gphdm.__file__).resolve().parent
 JOINTS = 24  # of the built-in data
-# The budget of every test model: what the suite can afford on 2 cores (the seven models train in about
-# 4 minutes). The generation and Table I criteria were also measured to hold at 100 iterations, except
-# the MSE one (see tests/test_fidelity.py).
+# The budget of the test models on the full built-in data (generation mechanics, explorer): what the suite
+# can afford on 2 cores. The claims (tests/test_generation_claims.py, tests/test_fidelity.py) are checked on
+# smaller data at fit()'s default cap instead.
 ITERATIONS = 60
 
 
