@@ -81,3 +81,21 @@ def test_table_one_trains_the_four_models_per_dimension_and_seed(tmp_path):
         table_one(data, latent_dims=(), seeds=(0,))
     with pytest.raises(GPHDMError, match="model names"):
         TableOne.from_models({("GPX", 2, 0): t.models[("GPHDM", 2, 0)]})
+
+
+def test_the_papers_table_is_the_papers():
+    """PAPER_TABLE_ONE against Table I of the paper's source, when it lies beside the checkout."""
+    import pathlib
+    import re
+
+    from gphdm.experiments import PAPER_TABLE_ONE
+
+    tex = pathlib.Path(__file__).resolve().parents[2] / "shared" / "paper" / "gphdm-paper.tex"
+    if not tex.exists():
+        pytest.skip(f"the paper's source is not at {tex}")
+    found = {}
+    for name, space, D, cells in re.findall(r"\\ac\{(gp\w+)\} \$\\(euclideanspace|lorentz)\{?\^?\{?(\d)\}?\$ (&.*?)\\\\",
+                                            tex.read_text(encoding="utf-8")):
+        means = [float(v) for v in re.findall(r"(\d+\.\d+)\s*\\pm", cells)]
+        found.setdefault(int(D), {})[name.upper()] = tuple(means)
+    assert found == PAPER_TABLE_ONE

@@ -33,10 +33,10 @@ METRICS = ("stress", "msj", "mse")
 _HEADERS = (("stress", "Stress ↓", 1.0), ("msj", "MSJ (×100) ↓", 100.0), ("mse", "MSE (×100) ↓", 100.0))
 #: The paper's Table I (back-constrained, its recorded motions): (stress, MSJ x100, MSE x100) means.
 PAPER_TABLE_ONE = {
-    2: {"GPLVM": (1.37, 2.88, 2.11), "GPDM": (1.29, 0.04, 1.22), "GPHLVM": (0.60, 2.53, 0.29),
-        "GPHDM": (0.58, 0.03, 0.47)},
-    3: {"GPLVM": (0.53, 1.67, 0.45), "GPDM": (0.56, 0.01, 0.52), "GPHLVM": (0.27, 1.57, 0.30),
-        "GPHDM": (0.28, 0.01, 0.30)},
+    2: {"GPLVM": (0.21, 1.87, 0.50), "GPDM": (0.18, 0.04, 2.11), "GPHLVM": (0.09, 2.53, 1.26),
+        "GPHDM": (0.10, 0.03, 2.03)},
+    3: {"GPLVM": (0.14, 0.58, 0.29), "GPDM": (0.11, 0.02, 0.31), "GPHLVM": (0.09, 1.68, 0.32),
+        "GPHDM": (0.07, 0.02, 0.32)},
 }
 
 
@@ -150,10 +150,10 @@ class TableOne:
                 found.append({"criterion": f"stress {hyp} < {euc}", "latent_dim": D,
                               "holds": m[hyp]["stress"] < m[euc]["stress"],
                               "figures": f"{m[hyp]['stress']:.4g} vs {m[euc]['stress']:.4g}"})
-            slowest = max(m["GPDM"]["msj"], m["GPHDM"]["msj"])
-            fastest = min(m["GPLVM"]["msj"], m["GPHLVM"]["msj"])
+            jerk_with = max(m["GPDM"]["msj"], m["GPHDM"]["msj"])  # the rougher of the two with dynamics
+            jerk_without = min(m["GPLVM"]["msj"], m["GPHLVM"]["msj"])  # the smoother of the two without
             found.append({"criterion": "MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10", "latent_dim": D,
-                          "holds": 10 * slowest <= fastest,
+                          "holds": 10 * jerk_with <= jerk_without,
                           "figures": f"x100: GPDM {100 * m['GPDM']['msj']:.4g}, GPHDM {100 * m['GPHDM']['msj']:.4g}, "
                                      f"GPLVM {100 * m['GPLVM']['msj']:.4g}, GPHLVM {100 * m['GPHLVM']['msj']:.4g}"})
             if self.settings["back_constraints"]:
