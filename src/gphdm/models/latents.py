@@ -79,7 +79,8 @@ class BackConstrainedLatents(nn.Module):
 
     @property
     def weights(self) -> torch.Tensor:
-        """The paper's weights W [N, D] of the kernel map, v = K W (detached)."""
+        """The paper's weights W [N, D] of the kernel map, v = K W (detached). The extra directions that
+        :meth:`match` may add for an older model file have no such weights and are left out."""
         c = self.coefficients.detach()
         return self.basis[:, : self.eigenvalues.numel()] @ (c[: self.eigenvalues.numel()] / self.eigenvalues[:, None])
 
