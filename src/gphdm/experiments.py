@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
+from pathlib import Path
 
 from gphdm._validate import integer
 from gphdm.errors import GPHDMError
@@ -140,9 +141,9 @@ class TableOne:
         models below their Euclidean twins; (2) MSJ of the dynamical models at least 10x below both
         models without dynamics; (3), back-constrained only, MSE of GPHDM at most 3x GPHLVM's (with free
         latents a model without a prior can drive its MSE to the noise floor, so the ratio says nothing)."""
-        found = []
+        found, rows = [], self.rows
         for D in self.settings["latent_dims"]:
-            r = {row["name"]: row for row in self.rows if row["latent_dim"] == D}
+            r = {row["name"]: row for row in rows if row["latent_dim"] == D}
             if set(r) != {m[0] for m in MODELS}:
                 continue
             m = {name: {k: row[k]["mean"] for k in METRICS} for name, row in r.items()}
@@ -252,8 +253,6 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
                 res = _run_record(model, name, seed, seconds)
                 models[(name, D, seed)] = model
                 if models_dir is not None:
-                    from pathlib import Path
-
                     fname = f"{name.lower()}_d{D}_s{seed}.pt"
                     model.save(Path(models_dir) / fname)
                     res["file"] = fname

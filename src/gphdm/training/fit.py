@@ -195,10 +195,11 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
             torch.set_num_threads(before_threads)
 
 
-def _refresh_preconditioner(model, optimizer, record, anchor=None) -> None:
+def _refresh_preconditioner(model, optimizer, record, anchor=None, count=True) -> None:
     """Build the preconditioner at ``anchor`` (flat parameters; default: the current point) and keep the
     anchor in the optimizer's state, so that a resumed fit rebuilds the very same one. A failed build is
-    counted in ``record["preconditioner_failures"]`` and the scalar scaling is used until the next refresh."""
+    counted in ``record["preconditioner_failures"]`` (unless ``count`` is False: a resumed fit rebuilding one
+    already counted) and the scalar scaling is used until the next refresh."""
     here = optimizer.state["x"]
     anchor = here if anchor is None else anchor
     try:
@@ -206,7 +207,8 @@ def _refresh_preconditioner(model, optimizer, record, anchor=None) -> None:
         optimizer.preconditioner = make_preconditioner(model)
     except NumericalError:
         optimizer.preconditioner = None
-        record["preconditioner_failures"] = int(record.get("preconditioner_failures", 0)) + 1
+        if count:
+            record["preconditioner_failures"] = int(record.get("preconditioner_failures", 0)) + 1
     finally:
         set_flat_parameters(model, here)
     optimizer.state["aux"]["preconditioner_anchor"] = anchor.clone()
@@ -233,7 +235,7 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
         record["preconditioner"] = (f"dynamics prior curvature, rebuilt every {PRECONDITIONER_REFRESH} iterations"
                                     if precondition else "none (scalar L-BFGS scaling)")
         if precondition and "preconditioner_anchor" in st.get("aux", {}):  # resumed: the same preconditioner
-            _refresh_preconditioner(model, optimizer, record, st["aux"]["preconditioner_anchor"])
+            _refresh_preconditioner(model, optimizer, record, st["aux"]["preconditioner_anchor"], count=False)
         bar = tqdm(total=cap, initial=min(it, cap), disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
                    dynamic_ncols=True, leave=False)
         stop, converged = "", False
