@@ -80,8 +80,9 @@ def test_pullback_ends_decode_to_the_class_poses(trained_models, figures):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "fails on Ri->PS and St->ET (mean variance 1.6e-3 and 8.4e-5 against the geodesic's 1.2e-3 and 6.1e-5; "
-    "3 of 5 hold) on the model of the preconditioned fit (objective 163.49; it held 5/5 on the model the "
+    "fails on Ri->PS and St->ET (mean variance 1.6e-3 and 1.3e-4 against the geodesic's 1.2e-3 and 6.1e-5; "
+    "3 of 5 hold; the same pairs failed before the path optimizer was preconditioned, St->ET at 8.4e-5) on "
+    "the model of the preconditioned fit (objective 163.49; it held 5/5 on the model the "
     "scalar L-BFGS reached, 164.40): with the likelihood noise at its floor the mean interpolates the data "
     "and the decoded speed is lowest where the mean relaxes to the data mean, away from the data; the "
     "expected metric's variance term penalizes the change of the variance along the path, not its level. "
@@ -92,8 +93,9 @@ def test_pullback_variance_below_the_geodesic(figures):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "fails on all 5 pairs (decoded MSJ 9e-4 to 0.28 against the geodesic's 2e-5 to 6e-4; before the "
-    "preconditioned fit 4 of 5 held here, and in benchmarks/generation.py 8/10, 4/10 and 7/10 pairs on "
+    "fails on all 5 pairs (decoded MSJ 8e-4 to 0.21 against the geodesic's 2e-5 to 6e-4, with the "
+    "preconditioned path optimizer; before the preconditioned fit 4 of 5 held here, and in "
+    "benchmarks/generation.py 8/10, 4/10 and 7/10 pairs on "
     "the built-in 2-D, 3-D and reversed 2-D models, not rerun): "
     "the path follows the latent trajectories, which a near-optimal GPHDM makes jagged, and its points are "
     "spread evenly in the latent space, not in the decoded motion's time; not fixed (candidates: resampling "

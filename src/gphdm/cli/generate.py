@@ -105,6 +105,9 @@ def cmd_generate(args, signals) -> int:
         log(f"note: {motion.info.get('stop_reason')}")
     if model.prediction_jitter:
         log(f"note: the model's kernel matrices needed Cholesky jitter {model.prediction_jitter:.2g} for prediction")
+    if motion.info.get("preconditioner_failures"):
+        log(f"note: {motion.info['preconditioner_failures']} rebuild(s) of the path optimizer's preconditioner failed; "
+            "the scalar L-BFGS scaling was used until the next")
     if animate is not None:
         from gphdm.cli.plot import save_motion_animation
 

@@ -16,21 +16,63 @@ import math
 
 import torch
 
-from gphdm.optim import LBFGS
+from gphdm.optim import LBFGS, BlockPreconditioner
 
 #: Relative change of the objective over WINDOW iterations below which a path has converged.
 FTOL = 1e-6
 WINDOW = 10
 GTOL = 1e-9
+#: A caller's curvature (the preconditioner) is rebuilt at the current path every this many iterations.
+REFRESH = 10
+
+
+def difference_operators(n_points: int, free_idx: torch.Tensor, D: int, dtype=torch.float64, device=None):
+    """(first, second): the path's steps u_{i+1} - u_i [(n-1) D, F D] and second differences
+    u_i - (u_{i-1} + u_{i+1}) / 2 [(n-2) D, F D] as linear maps of the free points' chart coordinates
+    (flattened point-major), the fixed points held at zero."""
+    F = free_idx.numel()
+    col = torch.full((n_points,), -1, dtype=torch.long)
+    col[free_idx.cpu()] = torch.arange(F)
+    first = torch.zeros(n_points - 1, F, dtype=dtype)
+    second = torch.zeros(max(n_points - 2, 0), F, dtype=dtype)
+    for i in range(n_points - 1):
+        if col[i + 1] >= 0:
+            first[i, col[i + 1]] += 1.0
+        if col[i] >= 0:
+            first[i, col[i]] -= 1.0
+    for i in range(1, n_points - 1):
+        for j, w in ((i, 1.0), (i - 1, -0.5), (i + 1, -0.5)):
+            if col[j] >= 0:
+                second[i - 1, col[j]] += w
+    eye = torch.eye(D, dtype=dtype)
+    return torch.kron(first, eye).to(device), torch.kron(second, eye).to(device)
+
+
+def _path_preconditioner(H: torch.Tensor) -> BlockPreconditioner | None:
+    """H0 = (H + shift I)^-1 for an approximate Hessian H of the path objective in the chart coordinates
+    (shift: 1e-6 of its mean diagonal); None where H is not finite or not positive definite."""
+    H = 0.5 * (H + H.T)
+    if not bool(torch.isfinite(H).all()):
+        return None
+    shift = 1e-6 * float(torch.diagonal(H).abs().mean()) + 1e-300
+    L, info = torch.linalg.cholesky_ex(H + shift * torch.eye(H.shape[0], dtype=H.dtype, device=H.device))
+    if int(info) != 0 or not bool(torch.isfinite(L).all()):
+        return None
+    return BlockPreconditioner([(H.shape[0], lambda q: torch.cholesky_solve(q[:, None], L)[:, 0])])
 
 
 def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objective, iterations: int,
-                  ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, prepare=None):
+                  ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, prepare=None,
+                  curvature=None, refresh: int = REFRESH):
     """Minimize ``objective(path) -> 0-d tensor`` over the points ``free_idx`` of ``base`` [M, A].
 
     ``prepare(path)`` (optional) is called with the detached path before each evaluation (e.g. to
-    extend a spline that must cover it). Returns (path, info) with info: iterations, evaluations,
-    converged, stop_reason, returned_start, history (the objective after each iteration).
+    extend a spline that must cover it). ``curvature(path) -> [F D, F D]`` (optional) is an SPD
+    approximation of the objective's Hessian in the free points' chart coordinates (point-major); its
+    inverse is L-BFGS's initial inverse Hessian, rebuilt every ``refresh`` iterations; a build that
+    fails (not finite, not positive definite) falls back to the scalar scaling until the next and is
+    counted. Returns (path, info) with info: iterations, evaluations, converged, stop_reason,
+    returned_start, preconditioner_failures (with a curvature), history (the objective after each iteration).
     """
     B = base[free_idx].detach()
     V = manifold.basis(B)  # [F, A, D]
@@ -61,8 +103,26 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
         info["stop_reason"] = "the objective is not finite at the starting path"
         return base.detach().clone(), info
     opt.initialize(x0, f0, g0)
+
+    if curvature is not None:
+        info["preconditioner_failures"] = 0
+
+    def precondition():
+        if curvature is None:
+            return
+        with torch.no_grad():
+            try:
+                pre = _path_preconditioner(curvature(assemble(opt.state["x"]).detach()))
+            except (RuntimeError, ArithmeticError):  # a failed factorization inside the curvature
+                pre = None
+        opt.preconditioner = pre
+        info["preconditioner_failures"] += pre is None
+
+    precondition()
     stop = f"iterations {iterations} reached before convergence"
     for it in range(1, int(iterations) + 1):
+        if it > 1 and (it - 1) % refresh == 0:
+            precondition()
         if float(opt.state["g"].abs().max()) <= gtol:
             stop, info["converged"] = f"converged: largest gradient entry <= {gtol:g}", True
             break

@@ -24,11 +24,11 @@ from __future__ import annotations
 
 import torch
 
-from gphdm.generation._path_optimizer import minimize_path
+from gphdm.generation._path_optimizer import REFRESH, difference_operators, minimize_path
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 
-__all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "pullback_geodesic",
+__all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "path_curvature", "pullback_geodesic",
            "DEFAULT_LAM", "DEFAULT_ITERATIONS"]
 
 #: Default spline weight, relative to the metric scale: lam = DEFAULT_LAM * s with s the mean of
@@ -157,18 +157,33 @@ def spline_energy(manifold, path: torch.Tensor) -> torch.Tensor:
     return (rho * rho).sum()
 
 
+def path_curvature(G: torch.Tensor, lam: float, first: torch.Tensor, second: torch.Tensor) -> torch.Tensor:
+    """2 D' blockdiag(G_0..G_{M-2}) D + 2 lam S'S: the Hessian of E + lam E_spline in the free points'
+    chart coordinates with the metric G [M-1, D, D] held, for the path's first differences D and second
+    differences S (:func:`gphdm.generation._path_optimizer.difference_operators`). Exact on R^D, where
+    the charts are x = b + u; on H^D it leaves out how the points' tangent bases turn from one point to
+    the next (measured on a 5-iteration 2-D model, far from the origin: 28 % of the Hessian's largest
+    entry with 15 points, 5 % with 120); an exact Gauss-Newton form (the residuals' Jacobians by autograd)
+    took as many iterations on the demo's model and cost more per rebuild."""
+    return 2.0 * first.T @ torch.block_diag(*G) @ first + 2.0 * lam * second.T @ second
+
+
 def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, lam: float | None = None,
                       iterations: int = DEFAULT_ITERATIONS, init: torch.Tensor | None = None, ftol: float = 1e-4,
-                      return_info: bool = False):
+                      precondition: bool = True, return_info: bool = False):
     """A geodesic of the expected pullback metric from ``start`` to ``goal`` with ``steps`` points.
 
     Minimizes E + lam E_spline (paper Eq. (31), Sec. IV-B) over the interior points (the ends
     stay fixed) with L-BFGS, from the plain geodesic (or ``init`` [steps, A]). ``lam=None`` uses
     DEFAULT_LAM times the mean metric scale trace(E[G]) / D on the initial path. At most
     ``iterations`` iterations; converged once the objective changes by less than ``ftol``
-    (relative) over 10 iterations (default 1e-4: the energy is then within ~1e-3 of where 400 more
-    iterations take it on the demo's model). Returns the path ([steps, A]); with ``return_info`` also a dict
-    (energy, spline, lam, iterations, evaluations, converged, stop_reason, history of the objective).
+    (relative) over 10 iterations (default 1e-4: on a 2-D GPHDM of the built-in data, 5 far pairs, the
+    objective is then within 1e-4 of where ftol=1e-9 takes it). ``precondition`` (default): L-BFGS starts
+    each direction from the inverse of the objective's curvature with the metric held
+    (:func:`path_curvature`), rebuilt every 10 iterations; False: the scalar scaling, which on the same
+    pairs needed 2x the iterations and stopped 2-14 % higher. Returns the path ([steps, A]); with ``return_info`` also a
+    dict (energy, spline, lam, iterations, evaluations, converged, stop_reason, preconditioner,
+    preconditioner_failures, history of the objective).
     """
     from gphdm.generation.geodesic import geodesic_path
 
@@ -212,7 +227,15 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
     def objective(path):
         return curve_energy(model, path, state["coeffs"]) + lam * spline_energy(M, path)
 
-    path, info = minimize_path(M, path0, free_idx, objective, iterations, ftol=ftol, prepare=prepare)
+    first, second = difference_operators(steps, free_idx, model.latent_dim, path0.dtype, path0.device)
+
+    def curvature(path):
+        return path_curvature(expected_metric(model, path[:-1], state["coeffs"]), lam, first, second)
+
+    path, info = minimize_path(M, path0, free_idx, objective, iterations, ftol=ftol, prepare=prepare,
+                               curvature=curvature if precondition else None)
+    info["preconditioner"] = (f"energy and spline curvature, rebuilt every {REFRESH} iterations" if precondition
+                              else "none (scalar L-BFGS scaling)")
     with torch.no_grad():
         E = float(curve_energy(model, path, state["coeffs"]))
         S = float(spline_energy(M, path))

@@ -1,0 +1,97 @@
+"""The path optimizer's preconditioners (gphdm.generation._path_optimizer, pullback.path_curvature):
+the difference operators against the differences themselves, the pullback curvature against autograd's
+Hessian of the objective with the metric held, and a failed build that is counted, not hidden."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+import gphdm
+import gphdm.datasets
+from gphdm.manifolds import Euclidean
+from gphdm.generation._path_optimizer import difference_operators, minimize_path
+from gphdm.generation.pullback import _local_velocities, expected_metric, path_curvature, spline_energy
+
+
+@pytest.mark.parametrize("fixed", [(0, 9), (0, 4, 9), (0, 1, 8, 9)])
+def test_difference_operators_are_the_differences(fixed):
+    n, D = 10, 3
+    free_idx = torch.tensor([i for i in range(n) if i not in fixed])
+    g = torch.Generator().manual_seed(0)
+    u = torch.randn(free_idx.numel(), D, generator=g, dtype=torch.float64)
+    full = torch.zeros(n, D, dtype=torch.float64)
+    full[free_idx] = u
+    first, second = difference_operators(n, free_idx, D)
+    assert torch.allclose(first @ u.reshape(-1), (full[1:] - full[:-1]).reshape(-1), rtol=0, atol=1e-15)
+    assert torch.allclose(second @ u.reshape(-1), (full[1:-1] - 0.5 * (full[:-2] + full[2:])).reshape(-1), rtol=0, atol=1e-15)
+
+
+def _small_model(geometry):
+    ds = gphdm.datasets.hand_grasps(per_grasp=1).subset(range(6))
+    model = gphdm.GPHDM(2, geometry=geometry)
+    model.fit(ds, iterations=5, seed=0, progress=False)
+    return model
+
+
+def _curvature_error(model, n: int) -> float:
+    """max |Hessian - path_curvature| / max |Hessian| for an n-point path between two class points: autograd's
+    Hessian of E + lam E_spline in the free points' charts x_i = Exp_{b_i}(V_{b_i} u_i) at u = 0, with
+    E[G] computed at the path and held."""
+    M = model.manifold
+    a, b = model.class_point("La"), model.class_point("St")
+    path = M.geodesic(a, b, n)
+    path[0], path[-1] = a, b
+    free_idx = torch.arange(1, n - 1)
+    # off the geodesic, so that no point is its neighbours' midpoint (the distance's square root is not
+    # twice differentiable at 0)
+    g = torch.Generator().manual_seed(1)
+    step = float(M.pointwise_dist(path[:1], path[1:2]))
+    kick = 0.3 * step * torch.randn(n - 2, 2, generator=g, dtype=torch.float64)
+    path[free_idx] = M.exp(path[free_idx], torch.einsum("fad,fd->fa", M.basis(path[free_idx]), kick))
+    G = expected_metric(model, path[:-1]).detach()
+    lam = 0.7
+    B = path[free_idx]
+    V = M.basis(B)
+
+    def objective(u):
+        pts = M.exp(B, torch.einsum("fad,fd->fa", V, u.reshape(-1, 2)))
+        P = path.index_put((free_idx,), pts)
+        v = _local_velocities(M, P)
+        return torch.einsum("md,mde,me->", v, G, v) + lam * spline_energy(M, P)
+
+    H = torch.autograd.functional.hessian(objective, torch.zeros(free_idx.numel() * 2, dtype=torch.float64))
+    first, second = difference_operators(n, free_idx, 2)
+    return float((path_curvature(G, lam, first, second) - H).abs().max() / H.abs().max())
+
+
+def test_pullback_curvature_is_the_hessian_with_the_metric_held_on_the_plane():
+    """On R^2 the charts are x = b + u and the curvature is the Hessian itself."""
+    err = _curvature_error(_small_model("euclidean"), 30)
+    assert err < 1e-12, err
+
+
+def test_pullback_curvature_tends_to_the_hessian_as_the_steps_shrink():
+    """On H^2 the curvature leaves out how the tangent bases turn between neighbours: its error falls as
+    the steps shrink (measured: 0.28, 0.17, 0.13, 0.05 for 15, 30, 60, 120 points)."""
+    model = _small_model("hyperbolic")
+    errs = [_curvature_error(model, n) for n in (15, 30, 60, 120)]
+    print("\nH^2 curvature error for 15, 30, 60, 120 points:", [f"{e:.3g}" for e in errs])
+    assert all(b < a for a, b in zip(errs, errs[1:])) and errs[-1] < errs[0] / 3, errs
+
+
+def test_failed_preconditioner_builds_are_counted():
+    """A curvature that is not positive definite cannot precondition: the scalar scaling is used and
+    every such build is counted in the info (and the optimizer still minimizes)."""
+    M = Euclidean(2)
+    base = torch.zeros(6, 2, dtype=torch.float64)
+    base[-1] = torch.tensor([1.0, 2.0], dtype=torch.float64)
+    free_idx = torch.arange(1, 5)
+
+    def objective(P):
+        return ((P[1:] - P[:-1]) ** 2).sum()
+
+    bad = lambda P: -torch.eye(8, dtype=torch.float64)  # noqa: E731 - negative definite
+    path, info = minimize_path(M, base, free_idx, objective, 50, curvature=bad, refresh=5)
+    assert info["preconditioner_failures"] >= 2
+    assert float(objective(path)) < float(objective(base)) and info["converged"]
