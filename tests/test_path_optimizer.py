@@ -95,3 +95,32 @@ def test_failed_preconditioner_builds_are_counted():
     path, info = minimize_path(M, base, free_idx, objective, 50, curvature=bad, refresh=5)
     assert info["preconditioner_failures"] >= 2
     assert float(objective(path)) < float(objective(base)) and info["converged"]
+
+
+CLAIMS_MODEL = "gphdm-2d-reversed-default"
+
+
+@pytest.mark.slow
+@pytest.mark.trained(CLAIMS_MODEL)
+def test_preconditioned_pullback_ends_no_higher_and_sooner(trained_models):
+    """On the generation claims' model (tests/trained.py, fit()'s default cap), the pullback geodesic of
+    the shipped defaults against the same optimizer with the scalar L-BFGS scaling, from the same plain
+    geodesic, on five far pairs: the preconditioned objective (E + lam E_spline) is no higher (1e-3
+    relative) on every pair and it needs fewer iterations in all. Either can fail: the two runs reach
+    different local minima."""
+    from gphdm.generation.pullback import pullback_geodesic
+
+    model = trained_models[CLAIMS_MODEL]
+    rows = []
+    for a, b in [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("St", "ET")]:
+        A, B = model.class_point(a), model.class_point(b)
+        out = []
+        for pre in (True, False):
+            _, info = pullback_geodesic(model, A, B, steps=50, precondition=pre, return_info=True)
+            out.append((info["energy"] + info["lam"] * info["spline"], info["iterations"], info["preconditioner_failures"]
+                        if pre else 0))
+        rows.append((a, b, *out))
+    print("\npullback (pair, (objective, iterations, failures) preconditioned, scalar):", rows)
+    assert all(p[0] <= s[0] * (1 + 1e-3) for _, _, p, s in rows), rows
+    assert sum(p[1] for _, _, p, _ in rows) < sum(s[1] for _, _, _, s in rows), rows
+    assert all(p[2] == 0 for _, _, p, _ in rows), rows
