@@ -98,8 +98,10 @@ def test_pullback_variance_below_the_geodesic(figures):
     "benchmarks/generation.py 8/10, 4/10 and 7/10 pairs on "
     "the built-in 2-D, 3-D and reversed 2-D models, not rerun): "
     "the path follows the latent trajectories, which a near-optimal GPHDM makes jagged, and its points are "
-    "spread evenly in the latent space, not in the decoded motion's time; not fixed (candidates: resampling "
-    "the path by decoded arc length, the spline weight)"))
+    "spread evenly in the latent space, not in the decoded motion's time; not fixed. Measured on the demo's "
+    "model (5 far pairs): resampling the path at equal decoded arc length cuts its decoded MSJ 30-100x (ET->FH "
+    "0.41 -> 0.0067), to the level of the geodesic resampled alike (lower on 2 of 5), so the time "
+    "parametrization is most of it (other candidate: the spline weight)"))
 def test_pullback_decoded_jerk_below_the_geodesic(figures):
     rows = _report(figures, "pullback", "decoded_msj")
     assert all(v < g for _, _, g, v in rows), rows

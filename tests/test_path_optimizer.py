@@ -124,3 +124,50 @@ def test_preconditioned_pullback_ends_no_higher_and_sooner(trained_models):
     assert all(p[0] <= s[0] * (1 + 1e-3) for _, _, p, s in rows), rows
     assert sum(p[1] for _, _, p, _ in rows) < sum(s[1] for _, _, _, s in rows), rows
     assert all(p[2] == 0 for _, _, p, _ in rows), rows
+
+
+def _line_path():
+    base = torch.zeros(8, 2, dtype=torch.float64)
+    base[-1] = torch.tensor([1.0, 2.0], dtype=torch.float64)
+    return base, torch.arange(1, 7)
+
+
+def test_a_line_search_failure_at_the_precision_floor_is_converged_and_says_so():
+    """A quadratic plus a ripple of 1e-13 (the objective's precision floor): the line search eventually
+    finds no decrease, right after iterations that changed the objective by ~1e-13; that is convergence,
+    and the stop reason says why."""
+    M = Euclidean(2)
+    base, free_idx = _line_path()
+
+    def objective(P):
+        return ((P[1:] - P[:-1]) ** 2).sum() + 1e-13 * torch.sin(1e7 * P).sum()
+
+    path, info = minimize_path(M, base, free_idx, objective, 200, gtol=0.0, window=10**6)  # only the floor can stop it
+    assert info["converged"] and "precision floor" in info["stop_reason"], info["stop_reason"]
+    straight = torch.linspace(0, 1, 8, dtype=torch.float64)[:, None] * base[-1]
+    assert torch.allclose(path, straight, atol=1e-5)
+
+
+def test_a_line_search_failure_that_is_not_at_the_floor_is_not_converged():
+    """A gradient that points uphill: the first line search fails; not converged, and the path returned
+    is the start."""
+    M = Euclidean(2)
+    base, free_idx = _line_path()
+
+    class Uphill(torch.autograd.Function):
+        @staticmethod
+        def forward(ctx, P):
+            ctx.save_for_backward(P)
+            return ((P[1:] - P[:-1]) ** 2).sum()
+
+        @staticmethod
+        def backward(ctx, g):
+            (P,) = ctx.saved_tensors
+            with torch.enable_grad():
+                Q = P.detach().requires_grad_(True)
+                (grad,) = torch.autograd.grad(((Q[1:] - Q[:-1]) ** 2).sum(), Q)
+            return -g * grad
+
+    path, info = minimize_path(M, base, free_idx, Uphill.apply, 50)
+    assert not info["converged"] and "line search" in info["stop_reason"] and info["iterations"] == 0, info
+    assert torch.equal(path, base)

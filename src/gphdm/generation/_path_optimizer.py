@@ -6,7 +6,9 @@ stay exactly where they are. It stops when the objective's relative change over 
 iterations is below ``ftol``, when the largest gradient entry is below ``gtol`` (both: converged), when
 ``iterations`` were run, or when an iteration fails (the line search found no decrease, also after a
 restart along the steepest descent when there was curvature information; or the gradient is zero); the
-point reached is kept and the info says why. The path returned is the last accepted point, which is also the lowest: L-BFGS only
+point reached is kept and the info says why. A failed line search right after an iteration that changed
+the objective by at most FLOOR x ftol (relative) is the objective's precision floor: converged, and the
+stop reason says so. The path returned is the last accepted point, which is also the lowest: L-BFGS only
 accepts points that decrease the objective.
 """
 
@@ -24,6 +26,9 @@ WINDOW = 10
 GTOL = 1e-9
 #: A caller's curvature (the preconditioner) is rebuilt at the current path every this many iterations.
 REFRESH = 10
+#: A line search that finds no decrease right after an iteration that changed the objective by at most
+#: this fraction of ftol (relative) stops at the objective's precision floor: converged, and said so.
+FLOOR = 1e-3
 
 
 def difference_operators(n_points: int, free_idx: torch.Tensor, D: int, dtype=torch.float64, device=None):
@@ -129,6 +134,11 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
         result = opt.step(closure)
         if not result.ok:
             stop = f"stopped at iteration {it}: {result.message}"
+            if len(history) >= 2 and abs(history[-1] - history[-2]) <= FLOOR * ftol * max(abs(history[-1]), 1e-300):
+                last = abs(history[-1] - history[-2]) / max(abs(history[-1]), 1e-300)
+                stop = (f"converged: the objective's precision floor (the last iteration changed it by {last:.1e}, "
+                        f"relative; then {result.message})")
+                info["converged"] = True
             break
         history.append(opt.state["f"])
         info["iterations"] = it
