@@ -3,8 +3,8 @@ shipped defaults to convergence (fit()'s own cap), against the plain geodesic as
 methods can lose to (issue "Generation that is measured"):
 
 - the pullback geodesic has a lower mean predictive variance and a lower decoded (joint-space) jerk than
-  the plain geodesic between the same class points, and its ends decode to the classes' poses (within the
-  spread of each class's training poses);
+  the plain geodesic between the same class points, and each of its ends decodes nearer its own class's
+  training poses than any other class's;
 - the conditional path has a higher dynamics log-density per step than the geodesic and stays near the
   data (mean distance to the nearest training latent at most the geodesic's);
 - mean prediction rolled out from a class's point follows that class's training motion (here the
@@ -65,8 +65,8 @@ def test_pullback_ends_decode_to_the_class_poses(trained_models, figures):
 
     model = trained_models[NAME]
     classes = sorted({n for pair in PAIRS for n in pair} | set(model.start_nodes) | set(model.end_nodes))
-    centres = {c: gphdm.metrics.class_poses(model, c).mean(0) for c in classes
-               if gphdm.metrics.class_poses(model, c).shape[0]}
+    poses = {c: gphdm.metrics.class_poses(model, c) for c in classes}
+    centres = {c: p.mean(0) for c, p in poses.items() if p.shape[0]}
     report = []
     for (m, a, b), (*_, motion) in figures.items():
         if m != "pullback":
