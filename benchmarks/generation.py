@@ -6,7 +6,9 @@ the paper's Sec. V-B claims checked against the plain geodesic (issue "Generatio
 Models (trained with the shipped defaults, to convergence capped at ``--fit-iterations``, and kept in
 ``--models-dir`` for the next run): a 2-D and a 3-D GPHDM on the built-in data, and a 2-D and a 3-D
 GPHDM on one motion per grasp with the reversed motions (grasp back to rest; the paper's Fig. 6 setting,
-where conditional optimization and mean prediction from a grasp are judged). Pairs: ``--pairs`` ordered
+where conditional optimization and mean prediction from a grasp are judged); with ``--models
+gphdm-2d-poses gphdm-3d-poses``, a 2-D and a 3-D GPHDM on the motions towards the 94 recorded poses
+(``--data poses``; they need the shared data folder beside the checkout). Pairs: ``--pairs`` ordered
 class pairs at tree distance >= 5, spread over the taxonomy (each class at most once as a start and once
 as a goal). Methods: pullback (50 points), conditional (40), geodesic (the baseline, as many points as
 the method it is compared to), mean prediction from the start class (50 points at most; it cannot aim).
@@ -26,12 +28,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
 
 STEPS = {"pullback": 50, "conditional": 40, "mean": 50}
-MODELS = {  # name: (latent dim, hand_grasps keyword arguments)
+MODELS = {  # name: (latent dim, hand_grasps keyword arguments, or "poses": the recorded-pose motions)
     "gphdm-2d": (2, {}),
     "gphdm-3d": (3, {}),
     "gphdm-2d-reversed": (2, {"per_grasp": 1, "reverse": True}),
     "gphdm-3d-reversed": (3, {"per_grasp": 1, "reverse": True}),
+    "gphdm-2d-poses": (2, "poses"),
+    "gphdm-3d-poses": (3, "poses"),
 }
+DEFAULT_MODELS = ("gphdm-2d", "gphdm-3d", "gphdm-2d-reversed", "gphdm-3d-reversed")
 TARGETS = {"pullback": 3.0, "conditional": 3.0, "mean": 1.0}
 
 
@@ -41,8 +46,9 @@ def parser():
                    help="where the trained models are kept (trained when missing)")
     p.add_argument("--fit-iterations", type=int, default=1000, help="cap of each model's fit (default 1000)")
     p.add_argument("--pairs", type=int, default=10, help="class pairs (default 10)")
-    p.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS),
-                   help="which of the four models (default all)")
+    p.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(DEFAULT_MODELS),
+                   help="which models (default: the four on the built-in data; the -poses ones need the recorded "
+                        "poses beside the checkout)")
     return p
 
 
@@ -85,7 +91,7 @@ def _models(args):
             model = gphdm.load(path)
             notes.append(f"{name}: loaded {path}")
         else:
-            data = hand_grasps(**data_kw)
+            data = _poses_motions() if data_kw == "poses" else hand_grasps(**data_kw)
             if args.quick:
                 data = data.subset(range(6 if "reversed" not in name else 12))
             model = gphdm.GPHDM(D)
@@ -98,6 +104,14 @@ def _models(args):
                       f"{fi.get('iterations')} iterations, objective {fi.get('final_objective', float('nan')):.3f})")
         out[name] = model
     return out, notes
+
+
+def _poses_motions():
+    """The motions towards the recorded grasp poses (``--data poses``), from the shared folder."""
+    from gphdm.datasets import from_grasp_poses
+
+    folder = common.require_hand_grasps_dir()
+    return from_grasp_poses(folder / "grasp_dataset.npz", folder / "hand_grasps_closure.csv")
 
 
 def _generate(model, method, a, b, steps):
