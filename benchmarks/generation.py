@@ -138,6 +138,7 @@ def run(args):
     rep = common.Report("Generation: quality and time of every method (issue 15)")
     rep.add("Models: " + "; ".join(notes) + f". torch threads: {torch.get_num_threads()}.")
     rows, claims = [], []
+    full_mean = []  # (model name, start class) whose mean rollout ran the full STEPS["mean"] points
     for name, model in models.items():
         pairs = far_pairs(model, n_pairs)
         methods = ("pullback", "conditional", "mean")
@@ -152,6 +153,8 @@ def run(args):
                 ref = a if method == "mean" else None
                 q, g = motion_quality(model, motion, reference=ref), motion_quality(model, geo, reference=ref)
                 info = motion.info or {}
+                if method == "mean" and motion.latent.shape[0] == steps:
+                    full_mean.append((name, a))
                 for kind, qq, s, inf, mo in ((method, q, sec, info, motion), ("geodesic", g, gsec, geo.info or {}, geo)):
                     label = f"{a}->{b}" if method != "mean" else (f"from {a}" if kind == "mean" else f"{a}->{goal}")
                     rows.append([name, label, kind + (" (vs mean)" if kind == "geodesic" and method == "mean" else ""),
@@ -174,7 +177,8 @@ def run(args):
                     hit, total, where = tally.get(key, (0, 0, []))
                     if any(isinstance(v, float) and math.isnan(v) for v in (q.get("dtw_to_class", 0.0), g.get("dtw_to_class", 0.0))):
                         continue  # no training motion starts at the class (a model without reversed motions)
-                    tally[key] = (hit + bool(ok), total + 1, where + ([] if ok else [f"{a}->{b}"]))
+                    tally[key] = (hit + bool(ok), total + 1,
+                                  where + ([] if ok else [f"from {a}" if method == "mean" else f"{a}->{b}"]))
         for (method, what), (hit, total, where) in tally.items():
             if total:
                 claims.append([name, method, what, f"{hit} / {total}", ", ".join(where) or "-"])
@@ -185,8 +189,9 @@ def run(args):
     rep.table(["model", "method", "claim (paper Sec. V-B)", "holds on", "fails on"], claims)
 
     # timings: medians after a warm-up, end to end: pullback and conditional on the first (built-in) model;
-    # mean prediction on the reversed one, where a rollout from a grasp has a motion to follow (from a
-    # grasp of the built-in model, the end of its motions, it comes to rest within a few points)
+    # mean prediction on a rollout that runs its full length (a rollout stops once the dynamics come to
+    # rest, e.g. within a few points from a grasp of the built-in model, the end of its motions):
+    # preferably on a reversed model, where a rollout from a grasp has a motion to follow
     name, model = next(iter(models.items()))
     a, b = far_pairs(model, 1)[0]
     model.invalidate()
@@ -196,20 +201,25 @@ def run(args):
     setup = time.perf_counter() - t
     reps = common.repeats(args, 3)
     timing = [[f"posterior set-up (once per model, {name}, {model.n_points} points)", common.fmt_s(setup), "", ""]]
-    rev_name = next((n for n in models if "reversed" in n), name)
+    ranked = sorted(full_mean, key=lambda nc: ("reversed" not in nc[0], list(models).index(nc[0])))
+    mean_name, mean_from = ranked[0] if ranked else (next((n for n in models if "reversed" in n), name), a)
+    if not ranked:
+        rep.add("No mean rollout ran its full length (every one came to rest early): the mean prediction's time "
+                "below is that of a shorter path.")
     for method in ("pullback", "conditional", "mean"):
-        m = models[rev_name] if method == "mean" else model
+        m = models[mean_name] if method == "mean" else model
+        start = mean_from if method == "mean" else a
         steps = STEPS[method]
         made = {}
 
         def once():
-            made["motion"] = _generate(m, method, a, b, steps)[0]
+            made["motion"] = _generate(m, method, start, b, steps)[0]
 
         med = common.time_median(once, repeats=reps, warmup=1)["median"]
         points = made["motion"].latent.shape[0]
         ok = med <= TARGETS[method]
-        where = f"from {a}" if method == "mean" else f"{a}->{b}"
-        timing.append([f"{method}, {points} points, {where} ({rev_name if method == 'mean' else name}, "
+        where = f"from {start}" if method == "mean" else f"{a}->{b}"
+        timing.append([f"{method}, {points} points, {where} ({mean_name if method == 'mean' else name}, "
                        f"N = {m.n_points})", common.fmt_s(med), f"<= {TARGETS[method]:g} s", common.verdict(ok)])
         rep.target(f"{method} path of {points} points at N = {m.n_points} <= {TARGETS[method]:g} s",
                    common.fmt_s(med), ok)
