@@ -254,6 +254,36 @@ def test_fused_gram_matches_the_torch_reference(kernel, symmetric, monkeypatch):
         assert torch.allclose(a, b, rtol=1e-10, atol=1e-11 * float(a.abs().max())), float((a - b).abs().max())
 
 
+def test_vectorized_exp_and_log_match_libm():
+    """The fused forward's polynomial exp and log against numpy's, over their whole range and edges."""
+    np = pytest.importorskip("numpy")
+    from gphdm.kernels import _fused
+
+    if not _fused.AVAILABLE:
+        pytest.skip("numba not available")
+    rng = np.random.default_rng(0)
+    t = np.concatenate([rng.uniform(-708, 709, 20000), rng.uniform(-1e-6, 1e-6, 1000),
+                        [0.0, -0.0, 1e-300, -707.9, 708.9, np.log(2.0) / 2, -np.log(2.0) / 2]])
+    x = np.concatenate([np.exp(rng.uniform(-700, 700, 20000)), 1.0 + rng.uniform(0, 1e-12, 1000),
+                        [1.0, np.sqrt(2.0), np.nextafter(np.sqrt(2.0), 3), 2.0, 1e-310, 5e-324, 1.7e308]])
+    for f, ref, v in ((_fused.vexp, np.exp, t), (_fused.vlog, np.log, x)):
+        out = np.empty_like(v)
+        buf = np.empty_like(v)
+        f(v, out, buf, buf.view(np.int64), v.shape[0])
+        expect = ref(v)
+        err = np.abs(out - expect) / np.maximum(np.abs(expect), 1e-300)
+        assert err.max() < 4e-16, (f.__name__, v[err.argmax()], err.max())
+    # outside the normal range: 0 / inf below and above exp's, log's special values, NaN kept
+    edge = np.array([-800.0, -708.5, 710.0, np.inf, -np.inf, np.nan])
+    out = np.empty(6)
+    buf = np.empty(6)
+    _fused.vexp(edge, out, buf, buf.view(np.int64), 6)
+    assert out[:5].tolist() == [0.0, 0.0, np.inf, np.inf, 0.0] and np.isnan(out[5])
+    edge = np.array([0.0, -1.0, np.inf, np.nan])
+    _fused.vlog(edge, out, buf, buf.view(np.int64), 4)
+    assert out[0] == -np.inf and np.isnan(out[1]) and out[2] == np.inf and np.isnan(out[3])
+
+
 def test_fused_and_reference_fits_agree(five, monkeypatch):
     """Five iterations of the whole model, once with each path: the same objective to ~1e-10."""
     runs = []

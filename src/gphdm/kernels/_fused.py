@@ -3,12 +3,14 @@
 The plain torch path (``gphdm.kernels.stationary.log_kappa`` on a precomputed q) makes some forty
 passes over every N x M array in the forward and backward of one Gram matrix; each pass at
 N = M = 1,346 moves 14 MB, so the elementwise work cost several times the Cholesky factorizations
-it feeds. These loops compute the same quantities entry by entry, in one pass each way:
+it feeds. These loops compute the same quantities with one pass each way over the N x M arrays:
 
 - forward: q = (1/2)|x - z|_G^2 (with the same refinement of nearly coincident points as
   :meth:`gphdm.manifolds.Manifold.half_chordal_sq`), rho and dq/drho, the residual r(rho) (zero, the
   closed form of H^3, or the quintic Hermite spline), K = sigma^2 exp(r - rho^2 / 2 l^2) and
-  d log K / dq;
+  d log K / dq, row by row in short passes over a row buffer that LLVM vectorizes (exp and log are
+  written out as polynomials, :func:`vexp` and :func:`vlog`: libm's are scalar calls, which made the
+  forward 3x slower);
 - backward: dL/dq = g K d log K / dq, and the sums that the outputscale, the lengthscale and the
   spline coefficients need (the coefficients' gradient is a weighted histogram over the intervals).
 
@@ -18,6 +20,8 @@ The torch path stays the reference: the tests compare both on random, far and co
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 
 try:  # numba is a dependency; without it (or off the CPU) the torch path is used
@@ -63,32 +67,44 @@ def in_row_blocks(n_rows: int, work, triangular: bool = False):
 
 FASTMATH = {"contract", "arcp", "nsz", "afn"}
 
+# constants of vexp / vlog
+_LN2_HI = 6.93147180369123816490e-01  # ln 2 = _LN2_HI + _LN2_LO; _LN2_HI has 32 significant bits, so k _LN2_HI is exact
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e+00
+_SHIFT = 6755399441055744.0  # 1.5 * 2^52: x + _SHIFT holds round(x) in its low mantissa bits
+_SQRT2 = 1.4142135623730951
+_MANTISSA = (1 << 52) - 1
+_ONE_BITS = 1023 << 52  # the bits of 1.0
+_TINY = 2.2250738585072014e-308  # the smallest normal float64
+_TWO54 = 18014398509481984.0
+
 if AVAILABLE:
     _jit = numba.njit(cache=True, nogil=True, fastmath=FASTMATH)
     _inline = numba.njit(cache=True, nogil=True, inline="always", fastmath=FASTMATH)
 
     @_inline
-    def _q_pair(X, Z, i, j, geometry, refine):
+    def _q_pair(X, ZT, i, j, geometry, refine):
+        """q = (1/2)|x_i - z_j|_G^2 of row i of X and column j of ZT, nearly coincident pairs refined."""
         A = X.shape[1]
         if geometry == LORENTZ:
-            inner = -X[i, 0] * Z[j, 0]
+            inner = -X[i, 0] * ZT[0, j]
             for a in range(1, A):
-                inner += X[i, a] * Z[j, a]
+                inner += X[i, a] * ZT[a, j]
             q = -inner - 1.0
-            if q < refine * (X[i, 0] * X[i, 0]) * (Z[j, 0] * Z[j, 0]):
+            if q < refine * (X[i, 0] * X[i, 0]) * (ZT[0, j] * ZT[0, j]):
                 # the polar form: 2 sinh^2((a - b)/2) + |x_s||z_s||theta - phi|^2 / 2, no cancellation
                 nx = 0.0
                 nz = 0.0
                 for a in range(1, A):
                     nx += X[i, a] * X[i, a]
-                    nz += Z[j, a] * Z[j, a]
+                    nz += ZT[a, j] * ZT[a, j]
                 nx = math.sqrt(nx)
                 nz = math.sqrt(nz)
                 sx = nx if nx > 0.0 else 1.0
                 sz = nz if nz > 0.0 else 1.0
                 gap = 0.0
                 for a in range(1, A):
-                    t = X[i, a] / sx - Z[j, a] / sz
+                    t = X[i, a] / sx - ZT[a, j] / sz
                     gap += t * t
                 h = math.sinh(0.5 * (math.asinh(nx) - math.asinh(nz)))
                 q = 2.0 * h * h + 0.5 * nx * nz * gap
@@ -98,13 +114,13 @@ if AVAILABLE:
             xz = 0.0
             for a in range(A):
                 xx += X[i, a] * X[i, a]
-                zz += Z[j, a] * Z[j, a]
-                xz += X[i, a] * Z[j, a]
+                zz += ZT[a, j] * ZT[a, j]
+                xz += X[i, a] * ZT[a, j]
             q = 0.5 * xx + 0.5 * zz - xz
             if q < refine * (1.0 + xx) * (1.0 + zz):
                 q = 0.0
                 for a in range(A):
-                    t = Z[j, a] - X[i, a]
+                    t = ZT[a, j] - X[i, a]
                     q += t * t
                 q *= 0.5
         return q if q > 0.0 else 0.0
@@ -121,57 +137,206 @@ if AVAILABLE:
         frac = x - jf
         return int(jf), (frac if frac < 1.0 else 1.0), frac
 
-    @_inline
-    def _residual(rho, w, kind, C, h):
-        """(r, dr/drho) at rho."""
-        if kind == ZERO:
-            return 0.0, 0.0
-        if kind == H3:
-            r = math.log((rho + 1e-300) / (w + 1e-300))
-            if rho < 1e-3:
-                dr = -rho / 3.0 + rho * rho * rho / 45.0
-            else:
-                dr = 1.0 / rho - math.sqrt(1.0 + w * w) / w
-            return r, dr
-        j, s, frac = _interval(rho, h, C.shape[0])
-        r = C[j, 5]
-        dr = 5.0 * C[j, 5]
-        for c in range(4, -1, -1):
-            r = r * s + C[j, c]
-            if c >= 1:
-                dr = dr * s + c * C[j, c]
-        if frac > 1.0:
-            dr = 0.0
-        return r, dr / h
+    @_jit
+    def vexp(t, out, fb, ib, n):
+        """out[:n] = exp(t[:n]) in passes that LLVM vectorizes (libm's exp is a scalar call).
 
-    @_inline
-    def _entry(X, Z, i, j, geometry, refine, kind, C, h, inv_l2, log_sigma2, dlogk0):
-        q = _q_pair(X, Z, i, j, geometry, refine)
-        if geometry == LORENTZ:
-            w = math.sqrt(q * (q + 2.0))
-            rho = math.log1p(q + w)
-        else:
-            rho = math.sqrt(2.0 * q)
-            w = rho
-        r, dr = _residual(rho, w, kind, C, h)
-        k = math.exp(r - 0.5 * rho * rho * inv_l2 + log_sigma2)
-        d = (dr - rho * inv_l2) / w if w > 0.0 else dlogk0
-        return k, d, rho
+        exp(x) = 2^k exp(r), x = k ln 2 + r with |r| <= ln(2)/2 (Cody-Waite: ln 2 in two parts),
+        exp(r) by its Taylor polynomial to r^13 (truncation < 2e-17 relative), 2^k built in the
+        exponent bits: ``fb`` and ``ib`` are one scratch buffer seen as float64 and as int64.
+        Below -708 the result is 0 (exp < 2.3e-308), above 709 inf; NaN stays NaN.
+        """
+        for j in range(n):
+            x = min(max(t[j], -708.0), 709.0)
+            kd = x * _INV_LN2 + _SHIFT  # k, rounded, in the low mantissa bits
+            k = kd - _SHIFT
+            r = (x - k * _LN2_HI) - k * _LN2_LO
+            p = 1.0 / 6227020800.0
+            p = p * r + 1.0 / 479001600.0
+            p = p * r + 1.0 / 39916800.0
+            p = p * r + 1.0 / 3628800.0
+            p = p * r + 1.0 / 362880.0
+            p = p * r + 1.0 / 40320.0
+            p = p * r + 1.0 / 5040.0
+            p = p * r + 1.0 / 720.0
+            p = p * r + 1.0 / 120.0
+            p = p * r + 1.0 / 24.0
+            p = p * r + 1.0 / 6.0
+            p = p * r + 0.5
+            p = p * r + 1.0
+            p = p * r + 1.0
+            out[j] = p
+            fb[j] = kd
+        for j in range(n):
+            ib[j] = (ib[j] << 52) + _ONE_BITS
+        for j in range(n):
+            x = t[j]
+            v = out[j] * fb[j]
+            v = 0.0 if x < -708.0 else v
+            v = math.inf if x > 709.0 else v
+            out[j] = x if x != x else v
 
     @_jit
-    def gram_forward(X, Z, row0, symmetric, geometry, refine, kind, C, h, inv_l2, log_sigma2, dlogk0, K, dlogk, rho_out):
-        """Fill rows X[row0:row0 + len(block)] of K, d log K / dq and rho ([N, M]).
+    def vlog(x, out, fb, ib, n):
+        """out[:n] = log(x[:n]) for x >= 0, vectorized like :func:`vexp`: x = 2^e m with
+        m in [sqrt(1/2), sqrt(2)), log m = 2 atanh(s), s = (m - 1) / (m + 1), |s| <= 0.172, by its
+        series to s^21 (truncation < 1e-18 relative). log 0 = -inf, log of a negative NaN; inf and NaN
+        pass through."""
+        for j in range(n):
+            v = x[j]
+            tiny = v < _TINY  # subnormal: scale into the normal range first
+            fb[j] = v * _TWO54 if tiny else v
+            out[j] = -54.0 if tiny else 0.0
+        for j in range(n):
+            bits = ib[j]
+            out[j] += float((bits >> 52) - 1023)
+            ib[j] = (bits & _MANTISSA) | _ONE_BITS
+        for j in range(n):
+            m = fb[j]
+            e = out[j]
+            big = m > _SQRT2
+            m = 0.5 * m if big else m
+            e = e + 1.0 if big else e
+            s = (m - 1.0) / (m + 1.0)
+            z = s * s
+            p = 1.0 / 21.0
+            p = p * z + 1.0 / 19.0
+            p = p * z + 1.0 / 17.0
+            p = p * z + 1.0 / 15.0
+            p = p * z + 1.0 / 13.0
+            p = p * z + 1.0 / 11.0
+            p = p * z + 1.0 / 9.0
+            p = p * z + 1.0 / 7.0
+            p = p * z + 1.0 / 5.0
+            p = p * z + 1.0 / 3.0
+            p = p * z + 1.0
+            v = (e * _LN2_HI + 2.0 * s * p) + e * _LN2_LO
+            xv = x[j]
+            v = -math.inf if xv == 0.0 else v
+            v = math.nan if xv < 0.0 else v
+            out[j] = xv if (xv != xv or xv == math.inf) else v
 
-        With ``symmetric`` (Z is X), only the entries j >= i are computed and mirrored: half the work.
+    @_jit
+    def gram_forward(X, ZT, row0, symmetric, geometry, refine, kind, C, h, inv_l2, log_sigma2, dlogk0, K, dlogk, rho_out):
+        """Fill rows X[row0:row0 + len(block)] of K, d log K / dq and rho ([N, M]); ZT is Z transposed.
+
+        Row by row, in passes over a row buffer that LLVM vectorizes: q, then rho and w = dq/drho
+        (log1p(y) = log(u) y / (u - 1) with u = fl(1 + y), accurate to a few ulp for small y), then
+        the residual r(rho) and its slope (zero, the closed form of H^3, or the spline), the exponent
+        and d log K / dq, then K = exp. Nearly coincident pairs get the refined q of :func:`_q_pair`.
+        With ``symmetric`` (Z is X), only the entries j >= i are computed (mirrored by the caller).
         """
-        M = Z.shape[0]
+        M = ZT.shape[1]
+        A = X.shape[1]
+        nC = C.shape[0]
+        q = np.empty(M)
+        w = np.empty(M)
+        rho = np.empty(M)
+        t = np.empty(M)
+        d = np.empty(M)
+        k = np.empty(M)
+        fb = np.empty(M)
+        ib = fb.view(np.int64)
+        xx = 0.0
+        thr = 0.0
         for b in range(K.shape[0]):
             i = row0 + b
-            for j in range(i if symmetric else 0, M):
-                k, d, rho = _entry(X, Z, i, j, geometry, refine, kind, C, h, inv_l2, log_sigma2, dlogk0)
-                K[b, j] = k
-                dlogk[b, j] = d
-                rho_out[b, j] = rho
+            j0 = i if symmetric else 0
+            n = M - j0
+            xi0 = X[i, 0]
+            near = 0
+            if geometry == LORENTZ:
+                thr = refine * xi0 * xi0
+                for jj in range(n):
+                    z0 = ZT[0, j0 + jj]
+                    inner = -xi0 * z0
+                    for a in range(1, A):
+                        inner += X[i, a] * ZT[a, j0 + jj]
+                    v = -inner - 1.0
+                    q[jj] = v
+                    near += 1 if v < thr * z0 * z0 else 0
+            else:
+                xx = 0.0
+                for a in range(A):
+                    xx += X[i, a] * X[i, a]
+                for jj in range(n):
+                    zz = 0.0
+                    xz = 0.0
+                    for a in range(A):
+                        zz += ZT[a, j0 + jj] * ZT[a, j0 + jj]
+                        xz += X[i, a] * ZT[a, j0 + jj]
+                    v = 0.5 * xx + 0.5 * zz - xz
+                    q[jj] = v
+                    near += 1 if v < refine * (1.0 + xx) * (1.0 + zz) else 0
+            if near > 0:  # nearly coincident pairs (few): the refined q of _q_pair
+                for jj in range(n):
+                    j = j0 + jj
+                    if geometry == LORENTZ:
+                        flagged = q[jj] < thr * ZT[0, j] * ZT[0, j]
+                    else:
+                        zz = 0.0
+                        for a in range(A):
+                            zz += ZT[a, j] * ZT[a, j]
+                        flagged = q[jj] < refine * (1.0 + xx) * (1.0 + zz)
+                    if flagged:
+                        q[jj] = _q_pair(X, ZT, i, j, geometry, refine)
+            for jj in range(n):
+                v = q[jj]
+                q[jj] = v if v > 0.0 else 0.0
+            if geometry == LORENTZ:
+                for jj in range(n):
+                    v = q[jj]
+                    ww = math.sqrt(v * (v + 2.0))
+                    w[jj] = ww
+                    t[jj] = 1.0 + (v + ww)
+                vlog(t, rho, fb, ib, n)
+                for jj in range(n):  # rho = log1p(q + w)
+                    y = q[jj] + w[jj]
+                    u = t[jj]
+                    rho[jj] = y if u == 1.0 else rho[jj] * (y / (u - 1.0))
+            else:
+                for jj in range(n):
+                    v = math.sqrt(2.0 * q[jj])
+                    rho[jj] = v
+                    w[jj] = v
+            if kind == H3:  # r = log(rho / sinh rho)
+                for jj in range(n):
+                    t[jj] = (rho[jj] + 1e-300) / (w[jj] + 1e-300)
+                vlog(t, k, fb, ib, n)
+            for jj in range(n):
+                r_ = rho[jj]
+                ww = w[jj]
+                if kind == ZERO:
+                    res = 0.0
+                    dr = 0.0
+                elif kind == H3:
+                    res = k[jj]
+                    dr = (-r_ / 3.0 + r_ * r_ * r_ / 45.0) if r_ < 1e-3 else 1.0 / r_ - math.sqrt(1.0 + ww * ww) / ww
+                else:
+                    x = r_ / h
+                    jf = min(max(math.floor(x), 0.0), nC - 1.0)
+                    frac = x - jf
+                    s = min(frac, 1.0)
+                    c0 = int(jf)
+                    res = C[c0, 5]
+                    dr = 5.0 * C[c0, 5]
+                    res = res * s + C[c0, 4]  # Horner, unrolled (a loop here stops the vectorization)
+                    dr = dr * s + 4.0 * C[c0, 4]
+                    res = res * s + C[c0, 3]
+                    dr = dr * s + 3.0 * C[c0, 3]
+                    res = res * s + C[c0, 2]
+                    dr = dr * s + 2.0 * C[c0, 2]
+                    res = res * s + C[c0, 1]
+                    dr = dr * s + C[c0, 1]
+                    res = res * s + C[c0, 0]
+                    dr = (dr if frac <= 1.0 else 0.0) / h
+                t[jj] = res - 0.5 * r_ * r_ * inv_l2 + log_sigma2
+                d[jj] = (dr - r_ * inv_l2) / ww if ww > 0.0 else dlogk0
+            vexp(t, k, fb, ib, n)
+            for jj in range(n):
+                K[b, j0 + jj] = k[jj]
+                dlogk[b, j0 + jj] = d[jj]
+                rho_out[b, j0 + jj] = rho[jj]
 
     @_jit
     def mirror_upper(A):

@@ -115,8 +115,8 @@ def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
 
     geometry = _fused.LORENTZ if isinstance(kernel.manifold, Lorentz) else _fused.EUCLIDEAN
     Xn = X.detach().contiguous().numpy()
-    Zn = Z.detach().contiguous().numpy()
-    N, M = Xn.shape[0], Zn.shape[0]
+    ZTn = np.ascontiguousarray(Z.detach().numpy().T)  # the loops run along Z's rows
+    N, M = Xn.shape[0], ZTn.shape[1]
     K = torch.empty(N, M, dtype=torch.float64)
     dlogk = torch.empty(N, M, dtype=torch.float64)
     rho = torch.empty(N, M, dtype=torch.float64)
@@ -127,7 +127,7 @@ def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
     Kn, dn, rn = K.numpy(), dlogk.numpy(), rho.numpy()
     args = (geometry, 1e-7, _residual_kind(kernel.profile), C, h, 1.0 / (l * l), float(log_outputscale), dlogk0)
     sym = Z is X
-    _fused.in_row_blocks(N, lambda a, b: _fused.gram_forward(Xn, Zn, a, sym, *args, Kn[a:b], dn[a:b], rn[a:b]), triangular=sym)
+    _fused.in_row_blocks(N, lambda a, b: _fused.gram_forward(Xn, ZTn, a, sym, *args, Kn[a:b], dn[a:b], rn[a:b]), triangular=sym)
     if sym:
         for A in (Kn, dn, rn):
             _fused.mirror_upper(A)
