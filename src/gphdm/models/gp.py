@@ -88,8 +88,15 @@ def _plus_noise(K: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
 
 
 def _factor_with_noise(K: torch.Tensor, noise: torch.Tensor, what: str):
-    """Cholesky factor of K + noise I, factored in place in one fresh buffer (K is checked finite by the caller)."""
-    A = _plus_noise(K, noise)
+    """Cholesky factor of the symmetric K + noise I, factored in place in one fresh buffer (K is checked
+    finite by the caller).
+
+    The buffer is handed to LAPACK transposed: a symmetric row-major matrix is its own column-major
+    transpose, so no layout copy is made (torch copies a row-major ``out`` through a column-major
+    temporary, which cost as much as half the factorization at N ~ 1,300). The factor L is the
+    column-major lower triangle; the solves and the in-place inverse then need no copies either.
+    """
+    A = _plus_noise(K, noise).mT
     info = torch.empty((), dtype=torch.int32, device=K.device)
     L, info = torch.linalg.cholesky_ex(A, out=(A, info))
     if int(info) == 0:
