@@ -170,9 +170,11 @@ def test_fit_records_the_preconditioner(five):
 
 # -- the stopping rule -------------------------------------------------------------------------
 @pytest.mark.slow
-def test_converged_fit_stays_put_for_50_more_iterations(five):
-    """After fit says converged, 50 more L-BFGS iterations change the objective by less than ftol."""
-    m = gphdm.GPHDM(2, geometry="euclidean", dynamics=False).fit(five, max_iterations=4000, progress=False)
+@pytest.mark.parametrize("kw", [dict(geometry="euclidean", dynamics=False), dict()], ids=["GPLVM", "GPHDM"])
+def test_converged_fit_stays_put_for_50_more_iterations(five, kw):
+    """After fit says converged, 50 more L-BFGS iterations change the objective by less than ftol (the
+    free GPLVM climbs in plateaus and bursts: a window of 50 once stopped on a plateau and failed this)."""
+    m = gphdm.GPHDM(2, **kw).fit(five, max_iterations=4000, progress=False)
     info = m.fit_info
     assert info["converged"] is True, info["stop_reason"]
     assert info["iterations"] < 4000 and "converged" in info["stop_reason"]

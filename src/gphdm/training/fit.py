@@ -8,7 +8,7 @@ paper eq. (16) (``model.loss()``).
 Stopping rule (``fit_info["stop_reason"]`` says which one ended the fit):
 
 - converged: the objective's relative change over the last ``window`` iterations,
-  |f_k - f_{k-window}| / max(|f_k|, 1), is at most ``ftol`` (default: less than 0.01 % in 50
+  |f_k - f_{k-window}| / max(|f_k|, 1), is at most ``ftol`` (default: less than 0.01 % in 100
   iterations), or the largest entry of its gradient is at most ``gtol``;
 - not converged: ``max_iterations`` (total, resumed runs included) reached, or the line search found
   no better point even along the steepest direction (the objective is then flat to rounding at
@@ -50,7 +50,9 @@ DEFAULT_MAX_ITERATIONS = 1000
 #: noise is small): L-BFGS and torch.optim.LBFGS alike gain ~1e-5 relative per iteration for thousands of
 #: iterations on a 183-point GPLVM, so a per-iteration test at scipy's 2.2e-9 would never stop.
 FTOL = 1e-4
-WINDOW = 50
+#: 100, not 50: with 50, a free-latent GPLVM on five motions was declared converged on a plateau at
+#: iteration 1,209 and gained 1.3 % more by 3,000 (docs/training.md, "The stopping rule").
+WINDOW = 100
 GTOL = 1e-6
 HISTORY = 20
 #: The dynamics preconditioner (gphdm.models.curvature) is rebuilt every this many iterations.
