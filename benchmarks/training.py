@@ -93,6 +93,7 @@ def iteration_report(args, device, dataset) -> common.Report:
                            repeats=reps, warmup=1, device=device)
     r_floor = common.paired_ratio(t["iteration"], t["floor"])
     r_chol = common.paired_ratio(t["iteration"], t["cholesky"])
+    r_floor_cpu = common.paired_ratio(t["iteration"], t["floor"], key="cpu_all")
     S = int(model.step_src.shape[0])
     rep = common.Report(f"Training: one GPHDM(2) objective + gradient on the built-in data (N = {N}) vs its "
                         "linear-algebra floor")
@@ -103,6 +104,8 @@ def iteration_report(args, device, dataset) -> common.Report:
                    f"{S} x {S}", t["floor"]),
                row(f"one plain Cholesky of {N} x {N}", t["cholesky"]),
                ["ratio iteration / floor (median of paired ratios)", common.fmt_x(r_floor), "", ""],
+               ["ratio iteration / floor, process CPU time (with --threads 1: the work itself, less the "
+                "machine's load)", common.fmt_x(r_floor_cpu), "", ""],
                ["ratio iteration / one Cholesky", common.fmt_x(r_chol), "", ""]],
               caption=f"{len(dataset.trajectories)} trajectories, Dy = {model.Y.shape[1]}; median of {reps} "
                       "interleaved repeats after one warm-up.")
