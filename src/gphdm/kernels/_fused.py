@@ -77,6 +77,10 @@ _MANTISSA = (1 << 52) - 1
 _ONE_BITS = 1023 << 52  # the bits of 1.0
 _TINY = 2.2250738585072014e-308  # the smallest normal float64
 _TWO54 = 18014398509481984.0
+#: Taylor coefficients of exp, highest first (1/13!, ..., 1/2, 1, 1), and of atanh(s) / s in z = s^2
+#: (1/21, 1/19, ..., 1/3, 1): the polynomials of vexp and vlog.
+_EXP_TAYLOR = np.array([1.0 / math.factorial(i) for i in range(13, -1, -1)])
+_ATANH_SERIES = np.array([1.0 / (2 * i + 1) for i in range(10, -1, -1)])
 
 if AVAILABLE:
     _jit = numba.njit(cache=True, nogil=True, fastmath=FASTMATH)
@@ -137,6 +141,14 @@ if AVAILABLE:
         frac = x - jf
         return int(jf), (frac if frac < 1.0 else 1.0), frac
 
+    @_inline
+    def _horner(c, x):
+        """sum_i c[i] x^(len(c) - 1 - i) (a constant-length loop: LLVM unrolls it)."""
+        p = c[0]
+        for i in range(1, c.shape[0]):
+            p = p * x + c[i]
+        return p
+
     @_jit
     def vexp(t, out, fb, ib, n):
         """out[:n] = exp(t[:n]) in passes that LLVM vectorizes (libm's exp is a scalar call).
@@ -151,20 +163,7 @@ if AVAILABLE:
             kd = x * _INV_LN2 + _SHIFT  # k, rounded, in the low mantissa bits
             k = kd - _SHIFT
             r = (x - k * _LN2_HI) - k * _LN2_LO
-            p = 1.0 / 6227020800.0
-            p = p * r + 1.0 / 479001600.0
-            p = p * r + 1.0 / 39916800.0
-            p = p * r + 1.0 / 3628800.0
-            p = p * r + 1.0 / 362880.0
-            p = p * r + 1.0 / 40320.0
-            p = p * r + 1.0 / 5040.0
-            p = p * r + 1.0 / 720.0
-            p = p * r + 1.0 / 120.0
-            p = p * r + 1.0 / 24.0
-            p = p * r + 1.0 / 6.0
-            p = p * r + 0.5
-            p = p * r + 1.0
-            p = p * r + 1.0
+            p = _horner(_EXP_TAYLOR, r)
             out[j] = p
             fb[j] = kd
         for j in range(n):
@@ -199,17 +198,7 @@ if AVAILABLE:
             e = e + 1.0 if big else e
             s = (m - 1.0) / (m + 1.0)
             z = s * s
-            p = 1.0 / 21.0
-            p = p * z + 1.0 / 19.0
-            p = p * z + 1.0 / 17.0
-            p = p * z + 1.0 / 15.0
-            p = p * z + 1.0 / 13.0
-            p = p * z + 1.0 / 11.0
-            p = p * z + 1.0 / 9.0
-            p = p * z + 1.0 / 7.0
-            p = p * z + 1.0 / 5.0
-            p = p * z + 1.0 / 3.0
-            p = p * z + 1.0
+            p = _horner(_ATANH_SERIES, z)
             v = (e * _LN2_HI + 2.0 * s * p) + e * _LN2_LO
             xv = x[j]
             v = -math.inf if xv == 0.0 else v
