@@ -156,7 +156,7 @@ if AVAILABLE:
         exp(x) = 2^k exp(r), x = k ln 2 + r with |r| <= ln(2)/2 (Cody-Waite: ln 2 in two parts),
         exp(r) by its Taylor polynomial to r^13 (truncation < 2e-17 relative), 2^k built in the
         exponent bits: ``fb`` and ``ib`` are one scratch buffer seen as float64 and as int64.
-        Below -708 the result is 0 (exp < 2.3e-308), above 709 inf; NaN stays NaN.
+        Below -708 the result is 0 (exp(-708) = 3.3e-308), above 709 inf; NaN stays NaN.
         """
         for j in range(n):
             x = min(max(t[j], -708.0), 709.0)
