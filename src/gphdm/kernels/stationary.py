@@ -120,12 +120,12 @@ def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
     K = torch.empty(N, M, dtype=torch.float64)
     dlogk = torch.empty(N, M, dtype=torch.float64)
     rho = torch.empty(N, M, dtype=torch.float64)
-    l = float(lengthscale)
+    l = float(lengthscale.detach())
     C = np.zeros((1, 6)) if coeffs is None else coeffs.detach().contiguous().numpy()
     h = float(getattr(kernel.profile, "h", 1.0))
     dlogk0 = float(kernel.profile.dlogk_dq_at_zero(lengthscale.detach()).reshape(-1)[0])
     Kn, dn, rn = K.numpy(), dlogk.numpy(), rho.numpy()
-    args = (geometry, 1e-7, _residual_kind(kernel.profile), C, h, 1.0 / (l * l), float(log_outputscale), dlogk0)
+    args = (geometry, 1e-7, _residual_kind(kernel.profile), C, h, 1.0 / (l * l), float(log_outputscale.detach()), dlogk0)
     sym = Z is X
     _fused.in_row_blocks(N, lambda a, b: _fused.gram_forward(Xn, ZTn, a, sym, *args, Kn[a:b], dn[a:b], rn[a:b]), triangular=sym)
     if sym:
