@@ -258,7 +258,8 @@ def test_fused_gram_matches_the_torch_reference(kernel, symmetric, monkeypatch):
 
 def test_vectorized_exp_and_log_match_libm():
     """The fused forward's polynomial exp and log against numpy's, over their whole range and edges."""
-    np = pytest.importorskip("numpy")
+    import numpy as np
+
     from gphdm.kernels import _fused
 
     if not _fused.AVAILABLE:

@@ -94,7 +94,8 @@ def _factor_with_noise(K: torch.Tensor, noise: torch.Tensor, what: str):
     The buffer is handed to LAPACK transposed: a symmetric row-major matrix is its own column-major
     transpose, so no layout copy is made (torch copies a row-major ``out`` through a column-major
     temporary, which cost as much as half the factorization at N ~ 1,300). The factor L is the
-    column-major lower triangle; the solves and the in-place inverse then need no copies either.
+    column-major lower triangle, which the in-place inverse of the backward takes without a copy too
+    (``torch.cholesky_solve`` still clones it: a few ms at N ~ 1,300).
     """
     A = _plus_noise(K, noise).mT
     info = torch.empty((), dtype=torch.int32, device=K.device)
