@@ -224,17 +224,17 @@ if AVAILABLE:
         t = np.empty(M)
         d = np.empty(M)
         k = np.empty(M)
+        lim = np.empty(M)
         fb = np.empty(M)
         ib = fb.view(np.int64)
-        xx = 0.0
-        thr = 0.0
         for b in range(K.shape[0]):
             i = row0 + b
             j0 = i if symmetric else 0
             n = M - j0
-            xi0 = X[i, 0]
+            # q, and below lim[jj] the pair is nearly coincident (the test of _q_pair)
             near = 0
             if geometry == LORENTZ:
+                xi0 = X[i, 0]
                 thr = refine * xi0 * xi0
                 for jj in range(n):
                     z0 = ZT[0, j0 + jj]
@@ -243,7 +243,8 @@ if AVAILABLE:
                         inner += X[i, a] * ZT[a, j0 + jj]
                     v = -inner - 1.0
                     q[jj] = v
-                    near += 1 if v < thr * z0 * z0 else 0
+                    lim[jj] = thr * z0 * z0
+                    near += 1 if v < lim[jj] else 0
             else:
                 xx = 0.0
                 for a in range(A):
@@ -256,19 +257,12 @@ if AVAILABLE:
                         xz += X[i, a] * ZT[a, j0 + jj]
                     v = 0.5 * xx + 0.5 * zz - xz
                     q[jj] = v
-                    near += 1 if v < refine * (1.0 + xx) * (1.0 + zz) else 0
+                    lim[jj] = refine * (1.0 + xx) * (1.0 + zz)
+                    near += 1 if v < lim[jj] else 0
             if near > 0:  # nearly coincident pairs (few): the refined q of _q_pair
                 for jj in range(n):
-                    j = j0 + jj
-                    if geometry == LORENTZ:
-                        flagged = q[jj] < thr * ZT[0, j] * ZT[0, j]
-                    else:
-                        zz = 0.0
-                        for a in range(A):
-                            zz += ZT[a, j] * ZT[a, j]
-                        flagged = q[jj] < refine * (1.0 + xx) * (1.0 + zz)
-                    if flagged:
-                        q[jj] = _q_pair(X, ZT, i, j, geometry, refine)
+                    if q[jj] < lim[jj]:
+                        q[jj] = _q_pair(X, ZT, i, j0 + jj, geometry, refine)
             for jj in range(n):
                 v = q[jj]
                 q[jj] = v if v > 0.0 else 0.0
@@ -302,11 +296,7 @@ if AVAILABLE:
                     res = k[jj]
                     dr = (-r_ / 3.0 + r_ * r_ * r_ / 45.0) if r_ < 1e-3 else 1.0 / r_ - math.sqrt(1.0 + ww * ww) / ww
                 else:
-                    x = r_ / h
-                    jf = min(max(math.floor(x), 0.0), nC - 1.0)
-                    frac = x - jf
-                    s = min(frac, 1.0)
-                    c0 = int(jf)
+                    c0, s, frac = _interval(r_, h, nC)
                     res = C[c0, 5]
                     dr = 5.0 * C[c0, 5]
                     res = res * s + C[c0, 4]  # Horner, unrolled (a loop here stops the vectorization)
