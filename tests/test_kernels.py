@@ -206,3 +206,40 @@ def test_parameters_positive_and_validated():
     with pytest.raises(GPHDMError, match="latent dimension"):
         HeatKernel(0)
     assert {n for n, _ in k.named_parameters()} == {"raw_lengthscale", "raw_outputscale"}
+
+
+# -- the graph Matérn kernel (the taxonomy-based back-constraints' class kernel) ------------------
+def _random_tree_laplacian(n, rng):
+    A = np.zeros((n, n))
+    for child in range(1, n):
+        parent = int(rng.integers(child))
+        A[parent, child] = A[child, parent] = 1.0
+    return np.diag(A.sum(1)) - A
+
+
+@pytest.mark.parametrize("nu, lengthscale", [(2.5, 1.5), (0.5, 0.3), (1.5, 4.0)])
+def test_graph_matern_is_the_matrix_power_of_the_shifted_laplacian(nu, lengthscale):
+    """k = (2 nu / kappa^2 I + L)^(-nu), scaled to mean variance 1, against scipy's matrix power."""
+    from scipy.linalg import fractional_matrix_power
+
+    from gphdm.kernels.graph import graph_matern_kernel
+
+    L = _random_tree_laplacian(12, np.random.default_rng(3))
+    ref = np.real(fractional_matrix_power(2 * nu / lengthscale ** 2 * np.eye(12) + L, -nu))
+    ref = ref / np.mean(np.diag(ref))
+    K = graph_matern_kernel(L, nu, lengthscale).numpy()
+    assert np.allclose(K, ref, atol=1e-12, rtol=1e-10)
+    assert np.allclose(K, K.T, atol=0) and np.linalg.eigvalsh(K).min() > 0
+
+
+def test_graph_matern_on_one_edge_closed_form():
+    """Two nodes: L has eigenvalues 0 and 2 (eigenvectors (1, 1)/sqrt 2, (1, -1)/sqrt 2)."""
+    from gphdm.kernels.graph import graph_matern_kernel
+
+    nu, kappa = 2.5, 1.5
+    a, b = (2 * nu / kappa ** 2) ** -nu, (2 * nu / kappa ** 2 + 2) ** -nu
+    K = graph_matern_kernel(np.array([[1.0, -1.0], [-1.0, 1.0]]), nu, kappa)
+    assert torch.allclose(K, torch.tensor([[1.0, (a - b) / (a + b)], [(a - b) / (a + b), 1.0]], dtype=torch.float64),
+                          atol=1e-14)
+    with pytest.raises(GPHDMError, match="symmetric"):
+        graph_matern_kernel(np.array([[1.0, -1.0], [0.0, 1.0]]))

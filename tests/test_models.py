@@ -276,6 +276,46 @@ def test_back_constrained_latents(small):
     assert 1 <= lm.rank <= m.n_points and float(lm.eigenvalues.min()) > 1e-8 * float(lm.eigenvalues.max())
 
 
+def test_sample_classes_are_the_motions_grasps():
+    from gphdm.models.latents import sample_classes
+
+    assert sample_classes([2, 3, 1], ["rest", "St", "La"], ["St", "rest", "La"], "rest") == \
+        ["St", "St", "St", "St", "St", "La"]
+
+
+def test_taxonomy_back_constraints_are_the_data_kernel_times_the_class_kernel(small, tmp_path):
+    """K_bc = K_rbf * K_class (the class kernel the graph Matérn of each sample's grasp): the map's basis
+    spans the range of that product, and the model keeps it through a file."""
+    from gphdm.kernels.graph import graph_matern_kernel
+    from gphdm.models.latents import BackConstrainedLatents
+
+    m = gphdm.GPHDM(2, back_constraints=True, back_constraint_kernel="taxonomy").fit(small, iterations=3, progress=False)
+    assert m.name == "GPHDM (taxonomy back-constrained)"
+    tax, lm = small.taxonomy, m.latent_map
+    Kg = graph_matern_kernel(tax.laplacian()).numpy()
+    grasp = np.concatenate([[tax.index(e)] * len(t) for t, e in zip(small.trajectories, small.end_nodes)])
+    K = torch.exp(-torch.cdist(m.Y, m.Y) ** 2 / (2 * lm.lengthscale ** 2)) * torch.as_tensor(Kg[np.ix_(grasp, grasp)])
+    lam, U = torch.linalg.eigh(K)
+    U = U[:, lam > 1e-8 * lam.max()]
+    assert lm.rank == U.shape[1]
+    assert torch.allclose(U @ (U.T @ lm.basis), lm.basis, atol=1e-9)  # the same range
+    v = lm.basis @ lm.coefficients.detach()
+    assert torch.allclose(K @ lm.weights, v, atol=1e-9)  # v = K W with the reported weights
+    m.save(tmp_path / "t.pt")
+    back = gphdm.load(tmp_path / "t.pt")
+    assert back.config["back_constraint_kernel"] == "taxonomy"
+    assert torch.allclose(back.latent_matrix().detach(), m.latent_matrix().detach(), atol=1e-12)
+    # classes that the class kernel keeps apart are mapped independently: each basis vector lives in one class
+    blocks = torch.as_tensor(grasp[:, None] == grasp[None, :], dtype=F64)
+    apart = BackConstrainedLatents(m.manifold, m.Y, m.latent_matrix().detach(), lm.lengthscale, blocks)
+    support = [set(grasp[(apart.basis[:, j].abs() > 1e-10).numpy()]) for j in range(apart.rank)]
+    assert all(len(s) == 1 for s in support)
+    with pytest.raises(GPHDMError, match="needs back_constraints=True"):
+        gphdm.GPHDM(2, back_constraint_kernel="taxonomy")
+    with pytest.raises(GPHDMError, match="must be one of 'data', 'taxonomy'"):
+        gphdm.GPHDM(2, back_constraints=True, back_constraint_kernel="classes")
+
+
 def test_back_constrained_model_file_of_format_2_loads_with_its_points(small, tmp_path):
     """Format 2 kept the map's (row-sum scaled) matrix and weights; they are matched exactly in the eigenbasis."""
     m = gphdm.GPHDM(2, back_constraints=True).fit(small, iterations=3, progress=False)

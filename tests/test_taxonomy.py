@@ -35,6 +35,14 @@ def test_small_tree_structure():
     assert len(tax) == 6 and "b1" in tax and "zz" not in tax
 
 
+def test_laplacian_is_degree_minus_adjacency_whatever_the_edge_lengths():
+    """nodes r, a, b, a1, a2, b1: degrees 2, 3, 2, 1, 1, 1; the edge lengths do not enter."""
+    expected = np.array([[2, -1, -1, 0, 0, 0], [-1, 3, 0, -1, -1, 0], [-1, 0, 2, 0, 0, -1],
+                         [0, -1, 0, 1, 0, 0], [0, -1, 0, 0, 1, 0], [0, 0, -1, 0, 0, 1]], dtype=float)
+    np.testing.assert_array_equal(Taxonomy.from_edges(SMALL).laplacian(), expected)
+    np.testing.assert_array_equal(Taxonomy(SMALL, weights=[2, 1, 3, 1, 5]).laplacian(), expected)
+
+
 def test_small_tree_distances():
     tax = Taxonomy.from_edges(SMALL)
     assert tax.distance("a1", "a2") == 2.0

@@ -38,3 +38,11 @@ def number(value, name: str, allow_zero: bool = True) -> float:
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
         raise GPHDMError(f"{name} must be {what} finite number, got {value!r}")
     return v
+
+
+def choice(value, name: str, options) -> str:
+    """One of the strings ``options`` (compared lower-case, stripped)."""
+    text = value.strip().lower() if isinstance(value, str) else None
+    if text not in options:
+        raise GPHDMError(f"{name} must be one of {', '.join(map(repr, options))}, got {value!r}")
+    return text

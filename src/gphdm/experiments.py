@@ -22,10 +22,11 @@ import statistics
 import time
 from pathlib import Path
 
-from gphdm._validate import integer
+from gphdm._validate import choice, integer
 from gphdm.errors import GPHDMError
 from gphdm.estimator import GPHDM
 from gphdm.metrics import evaluate, format_mean_spread
+from gphdm.models.gphdm import BACK_CONSTRAINT_KERNELS
 
 #: The paper's order within a dimension block: (name, geometry, dynamics).
 MODELS = (("GPLVM", "euclidean", False), ("GPDM", "euclidean", True),
@@ -101,17 +102,18 @@ class TableOne:
         first = next(iter(models.values()))
         data = first.dataset
         bc = {bool(m.config["back_constraints"]) for m in models.values()}
+        bc_kernel = {m.config.get("back_constraint_kernel", "data") for m in models.values()}
         weights = {str(m.config["dynamics_weight"]) for m in models.values()}
         names = {name for name, _, _ in MODELS}
         if any(key[0] not in names for key in models):
             raise GPHDMError(f"from_models: model names must be among {sorted(names)}, not {sorted({k[0] for k in models} - names)}")
-        if len(bc) > 1 or any(m.n_points != first.n_points for m in models.values()):
+        if len(bc) > 1 or len(bc_kernel) > 1 or any(m.n_points != first.n_points for m in models.values()):
             raise GPHDMError("from_models: the models must share one dataset and one protocol")
         runs = [_run_record(m, name, seed, (m.fit_info or {}).get("seconds", math.nan))
                 for (name, D, seed), m in models.items()]
         settings = {"dataset": data.name, "n_points": int(data.n_points), "n_trajectories": len(data),
                     "latent_dims": sorted({D for _, D, _ in models}), "seeds": sorted({s for _, _, s in models}),
-                    "back_constraints": bc.pop(), "max_iterations": max_iterations,
+                    "back_constraints": bc.pop(), "back_constraint_kernel": bc_kernel.pop(), "max_iterations": max_iterations,
                     "dynamics_weight": weights.pop() if len(weights) == 1 else "mixed"}
         return cls(runs, settings, models)
 
@@ -169,8 +171,11 @@ class TableOne:
     def protocol(self) -> str:
         """The protocol in one sentence (tables and reports state it)."""
         s = self.settings
-        latents = ("back-constrained latents (the paper's protocol, Sec. V-A)" if s["back_constraints"]
-                   else "free latents (no back-constraints)")
+        kernel = s.get("back_constraint_kernel", "data")
+        latents = ("free latents (no back-constraints)" if not s["back_constraints"] else
+                   "back-constrained latents (the paper's protocol, Sec. V-A)" if kernel == "data" else
+                   "taxonomy-based back-constraints (the paper's protocol, Sec. V-A, with the GPHLVM authors' "
+                   "map: data kernel times taxonomy class kernel)")
         seeds = ", ".join(str(v) for v in s["seeds"])
         return (f"{latents}, stress initialization of the start and end points with inner points on the geodesics, "
                 f"each model trained until fit()'s stopping rule (cap {s['max_iterations']} iterations), "
@@ -213,7 +218,8 @@ def _extra_columns(row: dict) -> dict:
 
 
 def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=(0,), max_iterations=None,
-              dynamics_weight="balanced", models_dir=None, log=None, on_fit=None, fit_kwargs=None) -> TableOne:
+              dynamics_weight="balanced", models_dir=None, log=None, on_fit=None, fit_kwargs=None,
+              back_constraint_kernel: str = "data") -> TableOne:
     """Train the four models of the paper for each latent dimension and seed, and evaluate them.
 
     Parameters
@@ -221,6 +227,8 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
     dataset : a :class:`gphdm.datasets.Dataset`
     latent_dims : the latent dimensions D (one block of four models each)
     back_constraints : True (the paper's protocol) or False (free latents)
+    back_constraint_kernel : "data" (an RBF of the joint angles) or "taxonomy" (that RBF times the graph
+        Matérn kernel of the samples' taxonomy classes, the GPHLVM authors' map; :class:`gphdm.GPHDM`)
     seeds : the seeds of the initialization (the dataset is the same for all)
     max_iterations : fit()'s cap (None: its default); each model stops earlier when converged
     dynamics_weight : beta2 of every model ("balanced": Dy/D with dynamics, 1 without)
@@ -233,18 +241,22 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
     seeds = [integer(s, "seed", 0) for s in dict.fromkeys(seeds)]
     if not dims or not seeds:
         raise GPHDMError("table_one needs at least one latent dimension and one seed")
+    bc_kernel = choice(back_constraint_kernel, "back_constraint_kernel", BACK_CONSTRAINT_KERNELS)
+    if bc_kernel != "data" and not back_constraints:
+        raise GPHDMError(f"back_constraint_kernel={bc_kernel!r} needs back_constraints=True")
     from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
     cap = DEFAULT_MAX_ITERATIONS if max_iterations is None else integer(max_iterations, "max_iterations", 1)
     settings = {"dataset": dataset.name, "n_points": int(dataset.n_points), "n_trajectories": len(dataset),
                 "latent_dims": dims, "seeds": seeds, "back_constraints": bool(back_constraints),
+                "back_constraint_kernel": bc_kernel,
                 "max_iterations": cap, "dynamics_weight": dynamics_weight}
     runs, models = [], {}
     for D in dims:
         for seed in seeds:
             for name, geometry, dynamics in MODELS:
                 model = GPHDM(D, geometry=geometry, dynamics=dynamics, back_constraints=back_constraints,
-                              dynamics_weight=dynamics_weight)
+                              dynamics_weight=dynamics_weight, back_constraint_kernel=bc_kernel)
                 if log is not None:
                     log(f"training {name} {space_label(geometry, D, ascii=True)}, seed {seed}")
                 t = time.perf_counter()

@@ -124,6 +124,15 @@ class Taxonomy:
         """The edge lengths, aligned with :attr:`edges`."""
         return list(self._weights)
 
+    def laplacian(self) -> np.ndarray:
+        """The [n, n] Laplacian D - A of the undirected tree, in :attr:`nodes` order, every edge of weight 1
+        (the tree's shape; the edge lengths are distances, not connection strengths)."""
+        n = len(self._nodes)
+        A = np.zeros((n, n))
+        for parent, child in self._edges:
+            A[self._index[parent], self._index[child]] = A[self._index[child], self._index[parent]] = 1.0
+        return np.diag(A.sum(1)) - A
+
     @property
     def root(self) -> str:
         """The only node without a parent."""

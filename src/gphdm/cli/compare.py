@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from gphdm.cli import context
 from gphdm.cli.context import Log, atomic_write_text, output_folder, say, write_json
+from gphdm.errors import GPHDMError
 
 
 def criteria_markdown(criteria: list[dict]) -> str:
@@ -39,11 +40,16 @@ def cmd_compare(args, signals) -> int:
     dims = list(dict.fromkeys(args.latent_dims))
     seeds = list(dict.fromkeys(args.seeds))
     back_constraints = not args.free_latents
+    if args.free_latents and args.back_constraint_kernel != "data":
+        raise GPHDMError(f"--back-constraint-kernel {args.back_constraint_kernel} needs back-constraints, "
+                         "not --free-latents")
+    protocol = ("free latents" if not back_constraints else "back-constrained, the paper protocol"
+                if args.back_constraint_kernel == "data" else "taxonomy-based back-constraints, the paper protocol")
     dataset = resolve_source(args.data)
     if context.THREADS_NOTE:
         log(f"note: {context.THREADS_NOTE}")
     log(f"data {dataset.name}: {len(dataset)} trajectories, {dataset.n_points} samples of {dataset.dim} joints; "
-        f"{4 * len(dims) * len(seeds)} models ({'back-constrained, the paper protocol' if back_constraints else 'free latents'}), "
+        f"{4 * len(dims) * len(seeds)} models ({protocol}), "
         f"each to convergence (at most {args.iterations} iterations), seed{'s' if len(seeds) > 1 else ''} "
         + ", ".join(map(str, seeds)))
 
@@ -55,6 +61,7 @@ def cmd_compare(args, signals) -> int:
             log("  " + line)
 
     table = table_one(dataset, latent_dims=dims, back_constraints=back_constraints, seeds=seeds,
+                      back_constraint_kernel=args.back_constraint_kernel,
                       max_iterations=args.iterations, dynamics_weight=args.dynamics_weight, models_dir=out, log=log,
                       on_fit=report, fit_kwargs={"threads": context.THREADS_GIVEN, "callback": poll})
     unconverged = [f"{r['name']} D={r['latent_dim']} seed {r['seed']}" for r in table.runs if not r["converged"]]

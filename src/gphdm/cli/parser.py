@@ -135,6 +135,10 @@ def _model_options(p, fresh_defaults: bool):
     g.add_argument("--back-constraints", action="store_true", default=d(False) if fresh_defaults else None,
                    help="back-constrained latents: x = Exp_mu0(kernel map of the data); optimizes the map's "
                         "weights instead of the points (default off)")
+    g.add_argument("--back-constraint-kernel", choices=("data", "taxonomy"), default=d("data"),
+                   help="the back-constraint map's kernel: data (an RBF of the joint angles, the default) or "
+                        "taxonomy (that RBF times a graph Matern kernel of each sample's taxonomy class, the "
+                        "GPHLVM authors' taxonomy-based back-constraints); needs --back-constraints")
     g.add_argument("--stress-weight", type=nonnegative_float, default=None, metavar="W",
                    help="beta3, weight of the taxonomy stress loss (default 60 x number of samples: the ratio "
                         "5500 / 94 of the GPHLVM authors' experiment, per sample)")
@@ -332,6 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
                               "and MSJ criteria apply)")
     latents.add_argument("--back-constraints", action="store_true",
                          help="back-constrained models: the default, the paper's protocol (kept for scripts)")
+    p.add_argument("--back-constraint-kernel", choices=("data", "taxonomy"), default="data",
+                   help="the back-constraint map's kernel: data (an RBF of the joint angles, the default) or "
+                        "taxonomy (that RBF times a graph Matern kernel of each sample's taxonomy class, the "
+                        "GPHLVM authors' taxonomy-based back-constraints); not with --free-latents")
     p.add_argument("--dynamics-weight", type=weight_or_balanced, default="balanced", metavar="B2",
                    help="beta2: 'balanced' (the default) weights the dynamics prior of GPDM and GPHDM by Dy/D "
                         "(joints over latent dimensions) and the latent prior of GPLVM and GPHLVM by 1; a number "

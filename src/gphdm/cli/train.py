@@ -37,10 +37,12 @@ def cmd_train(args, signals) -> int:
     given = {"geometry": args.geometry, "latent_dim": args.latent_dim,
              "dynamics": (False if args.no_dynamics else None),
              "back_constraints": (True if args.back_constraints else None),
+             "back_constraint_kernel": args.back_constraint_kernel,
              "stress_weight": args.stress_weight, "graph_radius": None if radius_given is None else graph_radius,
              "likelihood_weight": args.likelihood_weight, "dynamics_weight": args.dynamics_weight}
     option = {"geometry": "--geometry", "latent_dim": "--latent-dim", "dynamics": "--no-dynamics",
-              "back_constraints": "--back-constraints", "stress_weight": "--stress-weight",
+              "back_constraints": "--back-constraints", "back_constraint_kernel": "--back-constraint-kernel",
+              "stress_weight": "--stress-weight",
               "graph_radius": "--graph-radius", "likelihood_weight": "--likelihood-weight",
               "dynamics_weight": "--dynamics-weight"}
     if args.resume:
@@ -72,6 +74,7 @@ def cmd_train(args, signals) -> int:
         model = gphdm.GPHDM(
             latent_dim=args.latent_dim or 2, geometry=args.geometry or "hyperbolic",
             dynamics=not args.no_dynamics, back_constraints=bool(args.back_constraints),
+            back_constraint_kernel=args.back_constraint_kernel or "data",
             likelihood_weight=1.0 if args.likelihood_weight is None else args.likelihood_weight,
             dynamics_weight="balanced" if args.dynamics_weight is None else args.dynamics_weight,
             stress_weight=args.stress_weight, graph_radius=graph_radius)

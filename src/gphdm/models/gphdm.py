@@ -22,20 +22,23 @@ import math
 import torch
 from torch import nn
 
-from gphdm._validate import integer, number
+from gphdm._validate import choice, integer, number
 from gphdm.errors import GPHDMError
 from gphdm.kernels import make_kernel
+from gphdm.kernels.graph import graph_matern_kernel
 from gphdm.manifolds import make_manifold
 from gphdm.models import priors
 from gphdm.models.dynamics import local_steps, step_indices
 from gphdm.models.gp import record_jitter
-from gphdm.models.latents import BackConstrainedLatents, FreeLatents
+from gphdm.models.latents import BackConstrainedLatents, FreeLatents, sample_classes
 from gphdm.models.objective import map_objective_terms
 from gphdm.models.posterior import make_gaussian_process
 from gphdm.models.stress import anchors, graph_distance_matrix
 
 MODEL_NAMES = {("euclidean", False): "GPLVM", ("euclidean", True): "GPDM",
                ("hyperbolic", False): "GPHLVM", ("hyperbolic", True): "GPHDM"}
+#: The back-constraint map's kernels: an RBF of the joint angles, or that RBF times a taxonomy class kernel.
+BACK_CONSTRAINT_KERNELS = ("data", "taxonomy")
 
 
 #: Noise floors, relative to the variance of each GP's targets (the data for the likelihood, the latent
@@ -58,6 +61,11 @@ class GPHDM(nn.Module):
         Use the (hyperbolic) dynamics prior (GPDM / GPHDM) instead of an i.i.d. latent prior.
     back_constraints : bool
         Latents as a kernel map of the data, x_t = Exp_mu0((0, sum_m w_m k(y_t, y_m))) (the back-constraint map of Sec. III-C).
+    back_constraint_kernel : "data" or "taxonomy"
+        The map's kernel: "data" (the default), an RBF of the joint angles; "taxonomy", that RBF times
+        the graph Matérn kernel (nu 2.5, lengthscale 1.5) of the samples' taxonomy classes, the
+        taxonomy-based back-constraints of the GPHLVM authors' code (:mod:`gphdm.models.latents`).
+        Needs ``back_constraints=True``.
     likelihood_weight, dynamics_weight, stress_weight : float
         beta1, beta2, beta3 of Eq. (22), Sec. III-C. ``dynamics_weight="balanced"`` (the default) is Dy/D for a
         model with dynamics (the likelihood's Dy joint columns against the prior's D latent columns, as
@@ -76,7 +84,8 @@ class GPHDM(nn.Module):
     def __init__(self, latent_dim: int, geometry: str = "hyperbolic", dynamics: bool = True,
                  back_constraints: bool = False, likelihood_weight: float = 1.0, dynamics_weight="balanced",
                  stress_weight: float | None = None, graph_radius: float | None = 5.0,
-                 back_constraint_lengthscale: float | None = None, gp: str = "exact", device="cpu"):
+                 back_constraint_lengthscale: float | None = None, back_constraint_kernel: str = "data",
+                 gp: str = "exact", device="cpu"):
         super().__init__()
         latent_dim = integer(latent_dim, "latent_dim", 1)
         self.config = {
@@ -89,8 +98,12 @@ class GPHDM(nn.Module):
             "graph_radius": None if graph_radius is None else number(graph_radius, "graph_radius", allow_zero=False),
             "back_constraint_lengthscale": None if back_constraint_lengthscale is None
             else number(back_constraint_lengthscale, "back_constraint_lengthscale", allow_zero=False),
+            "back_constraint_kernel": choice(back_constraint_kernel, "back_constraint_kernel", BACK_CONSTRAINT_KERNELS),
             "gp": str(gp).strip().lower(),
         }
+        if self.config["back_constraint_kernel"] != "data" and not self.config["back_constraints"]:
+            raise GPHDMError(f"back_constraint_kernel={self.config['back_constraint_kernel']!r} needs "
+                             "back_constraints=True (free latents have no kernel map)")
         self.gp = make_gaussian_process(self.config["gp"])
         self.manifold = make_manifold(geometry, int(latent_dim))
         self.device = torch.device(device)
@@ -113,7 +126,8 @@ class GPHDM(nn.Module):
     @property
     def name(self) -> str:
         c = self.config
-        return MODEL_NAMES[(c["geometry"], c["dynamics"])] + (" (back-constrained)" if c["back_constraints"] else "")
+        kind = " (taxonomy back-constrained)" if c.get("back_constraint_kernel") == "taxonomy" else " (back-constrained)"
+        return MODEL_NAMES[(c["geometry"], c["dynamics"])] + (kind if c["back_constraints"] else "")
 
     @property
     def geometry(self) -> str:
@@ -235,9 +249,19 @@ class GPHDM(nn.Module):
         ``bc_lengthscale`` replaces the configured back-constraint lengthscale (a loaded model's)."""
         if self.config["back_constraints"]:
             ls = bc_lengthscale if bc_lengthscale is not None else self.config["back_constraint_lengthscale"]
-            self.latent_map = BackConstrainedLatents(self.manifold, self.Y, X0, ls)
+            self.latent_map = BackConstrainedLatents(self.manifold, self.Y, X0, ls, self._class_kernel())
         else:
             self.latent_map = FreeLatents(self.manifold, X0)
+
+    def _class_kernel(self) -> torch.Tensor | None:
+        """[N, N] graph Matérn kernel of the samples' taxonomy classes (taxonomy-based back-constraints), or None."""
+        if self.config["back_constraint_kernel"] != "taxonomy":
+            return None
+        taxonomy = self.dataset.taxonomy
+        K = graph_matern_kernel(taxonomy.laplacian())
+        idx = torch.as_tensor([taxonomy.index(c) for c in sample_classes(
+            self.lengths, self.start_nodes, self.end_nodes, taxonomy.root)])
+        return K[idx][:, idx].to(self.device)
 
     @property
     def bc_lengthscale(self) -> float | None:

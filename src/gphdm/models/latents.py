@@ -6,7 +6,9 @@ quasi-Newton optimizers apply:
 
 - :class:`FreeLatents`: v is a parameter, one row per sample (``coords``);
 - :class:`BackConstrainedLatents`: v = K_bc W, with K_bc the RBF kernel map of the data (back-constraints,
-  paper Sec. III-C), parametrized by coefficients in an orthonormal basis of the map's range.
+  paper Sec. III-C), parametrized by coefficients in an orthonormal basis of the map's range; optionally
+  the RBF times a kernel of the samples' taxonomy classes (taxonomy-based back-constraints, the GPHLVM
+  authors' variant; :func:`sample_classes`, :func:`gphdm.kernels.graph.graph_matern_kernel`).
 """
 
 from __future__ import annotations
@@ -55,9 +57,16 @@ class BackConstrainedLatents(nn.Module):
     scaled by its mean row sum, ridge-initialized) and 126.25 on c. The initial coefficients are the
     projection of the initial latents X0 onto the basis (their nearest map values).
     ``lengthscale=None``: the median heuristic, sqrt(median |y - y'|^2 / 2).
+
+    ``class_kernel`` [N, N] (None: none) multiplies the RBF entry by entry, K_bc = K_rbf * K_class: with
+    the taxonomy's graph Matérn kernel of each sample's class (:func:`sample_classes`), the taxonomy-based
+    back-constraints of the GPHLVM authors' code. Samples of distant classes are then mapped nearly
+    independently, however alike their joint angles (the rest poses that all grasps start from), so the
+    map has more directions (rank 660 of 669 against 354 on ``hand_grasps(per_grasp=1)``).
     """
 
-    def __init__(self, manifold, Y: torch.Tensor, X0: torch.Tensor, lengthscale: float | None = None):
+    def __init__(self, manifold, Y: torch.Tensor, X0: torch.Tensor, lengthscale: float | None = None,
+                 class_kernel: torch.Tensor | None = None):
         super().__init__()
         self.manifold = manifold
         with torch.no_grad():
@@ -65,7 +74,10 @@ class BackConstrainedLatents(nn.Module):
             if lengthscale is None:
                 lengthscale = float(torch.sqrt(0.5 * d2[d2 > 0].median())) if (d2 > 0).any() else 1.0
             self.lengthscale = float(lengthscale)
-            lam, U = torch.linalg.eigh(torch.exp(-d2 / (2 * self.lengthscale ** 2)))
+            K = torch.exp(-d2 / (2 * self.lengthscale ** 2))
+            if class_kernel is not None:
+                K = K * class_kernel.to(K)
+            lam, U = torch.linalg.eigh(K)
             keep = lam > BC_RANK_TOL * lam.max()
             U, lam = U[:, keep].flip(1).contiguous(), lam[keep].flip(0).contiguous()  # largest first
         self.register_buffer("basis", U)
@@ -109,3 +121,12 @@ class BackConstrainedLatents(nn.Module):
 
     def forward(self) -> torch.Tensor:
         return from_chart(self.manifold, self.basis @ self.coefficients)
+
+
+def sample_classes(lengths: list[int], start_nodes: list[str], end_nodes: list[str], root: str) -> list[str]:
+    """Each sample's class for the taxonomy-based back-constraints: its trajectory's end node, or its start
+    node where the trajectory ends at the root (a motion back to rest keeps its grasp's class)."""
+    out = []
+    for T, s, e in zip(lengths, start_nodes, end_nodes):
+        out += [s if e == root else e] * int(T)
+    return out
