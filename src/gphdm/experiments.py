@@ -22,11 +22,10 @@ import statistics
 import time
 from pathlib import Path
 
-from gphdm._validate import choice, integer
+from gphdm._validate import integer
 from gphdm.errors import GPHDMError
 from gphdm.estimator import GPHDM
 from gphdm.metrics import evaluate, format_mean_spread
-from gphdm.models.gphdm import BACK_CONSTRAINT_KERNELS
 
 #: The paper's order within a dimension block: (name, geometry, dynamics).
 MODELS = (("GPLVM", "euclidean", False), ("GPDM", "euclidean", True),
@@ -102,7 +101,7 @@ class TableOne:
         first = next(iter(models.values()))
         data = first.dataset
         bc = {bool(m.config["back_constraints"]) for m in models.values()}
-        bc_kernel = {m.config.get("back_constraint_kernel", "data") for m in models.values()}
+        bc_kernel = {m.config["back_constraint_kernel"] for m in models.values()}
         weights = {str(m.config["dynamics_weight"]) for m in models.values()}
         names = {name for name, _, _ in MODELS}
         if any(key[0] not in names for key in models):
@@ -241,9 +240,9 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
     seeds = [integer(s, "seed", 0) for s in dict.fromkeys(seeds)]
     if not dims or not seeds:
         raise GPHDMError("table_one needs at least one latent dimension and one seed")
-    bc_kernel = choice(back_constraint_kernel, "back_constraint_kernel", BACK_CONSTRAINT_KERNELS)
-    if bc_kernel != "data" and not back_constraints:
-        raise GPHDMError(f"back_constraint_kernel={bc_kernel!r} needs back_constraints=True")
+    # the model class validates the protocol's options (before any training)
+    bc_kernel = GPHDM(dims[0], back_constraints=back_constraints,
+                      back_constraint_kernel=back_constraint_kernel).config["back_constraint_kernel"]
     from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
     cap = DEFAULT_MAX_ITERATIONS if max_iterations is None else integer(max_iterations, "max_iterations", 1)

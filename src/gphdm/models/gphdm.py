@@ -126,7 +126,7 @@ class GPHDM(nn.Module):
     @property
     def name(self) -> str:
         c = self.config
-        kind = " (taxonomy back-constrained)" if c.get("back_constraint_kernel") == "taxonomy" else " (back-constrained)"
+        kind = " (taxonomy back-constrained)" if c["back_constraint_kernel"] == "taxonomy" else " (back-constrained)"
         return MODEL_NAMES[(c["geometry"], c["dynamics"])] + (kind if c["back_constraints"] else "")
 
     @property
