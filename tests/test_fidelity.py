@@ -1,6 +1,7 @@
 """The paper's Table I criteria at the shipped defaults (slow): the four 2-D models trained as ``gphdm compare``
 trains them (fit()'s stopping rule under its default cap, the 'balanced' dynamics weight, seed 0), by the
-paper's protocol (back-constrained) and with free latents, on what CI affords (tests/trained.py: the eight
+paper's protocol (back-constrained), with the taxonomy-based back-constraints (the map's RBF times a class
+kernel, as the GPHLVM authors' code) and with free latents, on what CI affords (tests/trained.py: the eight
 grasps' forward motions, one per grasp, 278 samples). The full table, 2-D and 3-D on both datasets and
 several seeds, is made by ``gphdm compare`` (docs/table-one.md).
 
@@ -14,7 +15,8 @@ from gphdm.experiments import MODELS as PAPER_MODELS
 from gphdm.experiments import TableOne
 from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
-PROTOCOLS = {"bc": True, "free": False}
+#: protocol: (back_constraints, back_constraint_kernel)
+PROTOCOLS = {"bc": (True, "data"), "tax": (True, "taxonomy"), "free": (False, "data")}
 KEYS = {(name, p): f"table-{name.lower()}-2d-{p}" for name, _, _ in PAPER_MODELS for p in PROTOCOLS}
 pytestmark = [pytest.mark.slow, pytest.mark.trained(*KEYS.values())]
 
@@ -36,7 +38,8 @@ def tables(trained_models):
 def test_models_are_what_their_names_say(trained_models):
     for (name, protocol), key in KEYS.items():
         m = trained_models[key]
-        assert (m.name.split(" ")[0], m.latent_dim, m.config["back_constraints"]) == (name, 2, PROTOCOLS[protocol])
+        assert (m.name.split(" ")[0], m.latent_dim, m.config["back_constraints"],
+                m.config["back_constraint_kernel"]) == (name, 2, *PROTOCOLS[protocol])
         assert m.config["dynamics_weight"] == "balanced" and m.fit_info["stop_reason"]
 
 
@@ -53,7 +56,8 @@ def test_dynamics_make_latent_trajectories_ten_times_smoother(tables, protocol):
     assert c["holds"], c
 
 
-def test_dynamics_cost_little_reconstruction_with_back_constraints(tables):
-    (c,) = [c for c in tables["bc"].criteria() if c["criterion"].startswith("MSE")]
+@pytest.mark.parametrize("protocol", ["bc", "tax"])
+def test_dynamics_cost_little_reconstruction_with_back_constraints(tables, protocol):
+    (c,) = [c for c in tables[protocol].criteria() if c["criterion"].startswith("MSE")]
     assert c["holds"], c
     assert not any(c["criterion"].startswith("MSE") for c in tables["free"].criteria())

@@ -59,14 +59,16 @@ RECIPES = {
     "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), iterations=None,
                                       subset=CLAIM_MOTIONS, dynamics_weight="balanced"),
 }
-# Table I by the paper's protocol (back-constrained) and with free latents, every model to convergence under
-# fit()'s default cap with the default weights (the 'balanced' dynamics weight), as gphdm compare trains them
+# Table I by the paper's protocol (back-constrained), with the taxonomy-based back-constraints and with free
+# latents, every model to convergence under fit()'s default cap with the default weights (the 'balanced'
+# dynamics weight), as gphdm compare trains them
 for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euclidean", True),
                                     ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True)):
-    for _bc in (True, False):
-        RECIPES[f"table-{_name}-2d-{'bc' if _bc else 'free'}"] = dict(
+    for _protocol, _bc in (("bc", True), ("free", False), ("tax", True)):
+        RECIPES[f"table-{_name}-2d-{_protocol}"] = dict(
             _recipe(2, _geometry, _dynamics, per_grasp=1), iterations=None, subset=TABLE_MOTIONS,
-            dynamics_weight="balanced", back_constraints=_bc)
+            dynamics_weight="balanced", back_constraints=_bc,
+            **({"back_constraint_kernel": "taxonomy"} if _protocol == "tax" else {}))
 # rough single-core cost, to start the longest fits first
 _COST = {"hyperbolic": 3.0, "euclidean": 1.0}
 
@@ -75,7 +77,7 @@ import json, sys, torch, gphdm, gphdm.datasets
 torch.set_num_threads(1)
 r = json.loads(sys.argv[1])
 m = gphdm.GPHDM(r["latent_dim"], geometry=r["geometry"], dynamics=r["dynamics"], dynamics_weight=r["dynamics_weight"],
-                back_constraints=r["back_constraints"])
+                back_constraints=r["back_constraints"], back_constraint_kernel=r.get("back_constraint_kernel", "data"))
 data = gphdm.datasets.hand_grasps(**r["data"])
 if r.get("subset") is not None:
     data = data.subset(r["subset"])
