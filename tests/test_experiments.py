@@ -77,6 +77,13 @@ def test_table_one_trains_the_four_models_per_dimension_and_seed(tmp_path):
     assert not a.allclose(b)
     again = TableOne.from_models({k: m for k, m in t.models.items() if k[2] == 0}, max_iterations=2)
     assert [r["stress"] for r in again.runs] == [r["stress"] for r in t.runs if r["seed"] == 0]
+    # without max_iterations, the cap is the one the training records name, or "not known" if they differ
+    assert all(m.fit_info["max_iterations"] == 2 for m in t.models.values())
+    assert "(cap 2 iterations)" in TableOne.from_models({k: m for k, m in t.models.items() if k[2] == 0}).protocol()
+    other = t.models[("GPLVM", 2, 3)]
+    other.fit_info = {**other.fit_info, "max_iterations": 5}
+    mixed = TableOne.from_models(t.models)
+    assert mixed.settings["max_iterations"] is None and "(cap not known)" in mixed.protocol()
     with pytest.raises(GPHDMError, match="at least one"):
         table_one(data, latent_dims=(), seeds=(0,))
     with pytest.raises(GPHDMError, match="model names"):

@@ -95,7 +95,8 @@ class TableOne:
     def from_models(cls, models: dict, max_iterations: int | None = None) -> "TableOne":
         """The table of models trained elsewhere: ``models`` maps (name, latent dimension, seed) to a fitted
         model (name one of GPLVM, GPDM, GPHLVM, GPHDM), all on one dataset by one protocol; the seconds
-        are each model's ``fit_info["seconds"]``."""
+        are each model's ``fit_info["seconds"]``. ``max_iterations`` None: the cap the models' training
+        records name, where they name one and the same (else the protocol says the cap is not known)."""
         if not models:
             raise GPHDMError("from_models needs at least one model")
         first = next(iter(models.values()))
@@ -108,6 +109,9 @@ class TableOne:
             raise GPHDMError(f"from_models: model names must be among {sorted(names)}, not {sorted({k[0] for k in models} - names)}")
         if len(bc) > 1 or len(bc_kernel) > 1 or any(m.n_points != first.n_points for m in models.values()):
             raise GPHDMError("from_models: the models must share one dataset and one protocol")
+        if max_iterations is None:
+            caps = {(m.fit_info or {}).get("max_iterations") for m in models.values()}
+            max_iterations = caps.pop() if len(caps) == 1 else None
         runs = [_run_record(m, name, seed, (m.fit_info or {}).get("seconds", math.nan))
                 for (name, D, seed), m in models.items()]
         settings = {"dataset": data.name, "n_points": int(data.n_points), "n_trajectories": len(data),
@@ -176,8 +180,9 @@ class TableOne:
                    "taxonomy-based back-constraints (the paper's protocol, Sec. V-A, with the GPHLVM authors' "
                    "map: data kernel times taxonomy class kernel)")
         seeds = ", ".join(str(v) for v in s["seeds"])
+        cap = "cap not known" if s["max_iterations"] is None else f"cap {s['max_iterations']} iterations"
         return (f"{latents}, stress initialization of the start and end points with inner points on the geodesics, "
-                f"each model trained until fit()'s stopping rule (cap {s['max_iterations']} iterations), "
+                f"each model trained until fit()'s stopping rule ({cap}), "
                 f"seed{'s' if len(s['seeds']) > 1 else ''} {seeds}, dynamics weight {s['dynamics_weight']}")
 
     def markdown(self) -> str:

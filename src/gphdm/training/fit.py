@@ -187,6 +187,7 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
         threads = 1 if model.n_points < SMALL_PROBLEM else before_threads
     threads = integer(threads, "threads", 1)
     record["threads"] = threads
+    record["max_iterations"] = cap
     try:
         if threads != before_threads:
             torch.set_num_threads(threads)
