@@ -119,7 +119,7 @@ def test_euclidean_gpdm_prior_is_the_classical_one(small):
     from gphdm.models.dynamics import dynamics_log_prior
 
     t = dynamics_log_prior(m.manifold, m.gp, m.kernel_x, m.noise_x, m.latent_matrix().detach(), m.step_src, m.step_dst, m.step_first)
-    assert abs(float(t["first"] + t["gp"] + t["volume"]) - ref) < 1e-8 * abs(ref)
+    assert abs(float((t["first"] + t["gp"] + t["volume"]).detach()) - ref) < 1e-8 * abs(ref)
     assert float(t["volume"]) == 0.0
 
 
