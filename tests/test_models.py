@@ -130,7 +130,7 @@ def test_likelihood_term_matches_scipy(small):
     K = m.kernel_y.k_rho(D).detach().numpy() + m.noise_y.item() * np.eye(X.shape[0])
     Y = m.Y.numpy()
     ref = sum(multivariate_normal(np.zeros(len(Y)), K).logpdf(Y[:, d]) for d in range(Y.shape[1]))
-    assert abs(float(m.objective_terms()["loglik"]) - ref) < 1e-8 * abs(ref)
+    assert abs(float(m.objective_terms()["loglik"].detach()) - ref) < 1e-8 * abs(ref)
 
 
 def test_stress_term_matches_manual(small):
