@@ -145,7 +145,7 @@ def test_stress_term_matches_manual(small):
             dg = tax.distance(nodes[i], nodes[j]) * scale
             dl = float(m.manifold.pointwise_dist(X[i], X[j]))
             vals.append((dg - dl) ** 2)
-    assert abs(float(m.objective_terms()["stress"]) - np.mean(vals)) < 1e-10
+    assert abs(float(m.objective_terms()["stress"].detach()) - np.mean(vals)) < 1e-10
     assert abs(evaluate_stress(m) - np.mean(vals)) < 1e-10
 
 
@@ -172,7 +172,7 @@ def test_objective_gradient_matches_finite_differences(small, geometry, dynamics
             def at(s):
                 with torch.no_grad():
                     p.copy_(m.manifold.exp(X, s * U))
-                return float(m.loss())
+                return float(m.loss().detach())
 
             num = (at(eps) - at(-eps)) / (2 * eps)
             with torch.no_grad():
@@ -185,7 +185,7 @@ def test_objective_gradient_matches_finite_differences(small, geometry, dynamics
             def at(s):
                 with torch.no_grad():
                     p.copy_(base + s * direction)
-                return float(m.loss())
+                return float(m.loss().detach())
 
             num = (at(eps) - at(-eps)) / (2 * eps)
             with torch.no_grad():
@@ -389,13 +389,13 @@ def test_kernels_own_their_priors_and_the_objective_survives_a_round_trip(small,
     from gphdm.kernels.priors import LogNormalPrior
 
     k = HeatKernel(2, lengthscale=0.5, outputscale=2.0)
-    assert float(k.log_prior()) == pytest.approx(float(LogNormalPrior(0.0, 1.0).log_prob(torch.tensor(math.log(0.5), dtype=F64))))
+    assert float(k.log_prior().detach()) == pytest.approx(float(LogNormalPrior(0.0, 1.0).log_prob(torch.tensor(math.log(0.5), dtype=F64))))
     k.outputscale_prior = LogNormalPrior(1.0, 2.0)
     manual = LogNormalPrior(0.0, 1.0).log_prob(torch.tensor(math.log(0.5), dtype=F64)) + LogNormalPrior(1.0, 2.0).log_prob(
         torch.tensor(math.log(2.0), dtype=F64))
-    assert float(k.log_prior()) == pytest.approx(float(manual), rel=1e-12)
+    assert float(k.log_prior().detach()) == pytest.approx(float(manual), rel=1e-12)
     m = gphdm.GPHDM(2).fit(small, iterations=2, progress=False)
     assert m.kernel_y.outputscale_prior is not None and m.kernel_x.outputscale_prior is not None
     m.save(tmp_path / "m.pt")
     back = gphdm.load(tmp_path / "m.pt")
-    assert float(back.objective_terms()["objective"]) == float(m.objective_terms()["objective"])
+    assert float(back.objective_terms()["objective"].detach()) == float(m.objective_terms()["objective"].detach())
