@@ -293,7 +293,8 @@ def test_nonfinite_objective_after_the_start_stops_the_fit_and_says_why(small, m
     assert m.fitted_iterations == len(m.history) < 10
 
 
-def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small, tmp_path, monkeypatch):
+@pytest.mark.parametrize("precondition", ["dynamics", "two-level"])
+def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small, tmp_path, monkeypatch, precondition):
     """Interrupted at iteration 4 with the preconditioner rebuilt every 3 iterations: the resumed fit
     rebuilds the one of iteration 3 from the checkpoint and takes the same steps."""
     import importlib
@@ -307,16 +308,22 @@ def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small
 
     m = gphdm.GPHDM(2)
     with pytest.raises(KeyboardInterrupt):
-        m.fit(small, iterations=8, seed=1, progress=False, checkpoint_path=ckpt, checkpoint_every=2, callback=stop)
+        m.fit(small, iterations=8, seed=1, progress=False, checkpoint_path=ckpt, checkpoint_every=2, callback=stop,
+              precondition=precondition)
     assert gphdm.load(ckpt).fitted_iterations == 4
     resumed = gphdm.GPHDM(2)
-    resumed.fit(iterations=8, seed=1, progress=False, checkpoint_path=ckpt, resume=True)
-    straight = gphdm.GPHDM(2).fit(small, iterations=8, seed=1, progress=False)
+    resumed.fit(iterations=8, seed=1, progress=False, checkpoint_path=ckpt, resume=True, precondition=precondition)
+    straight = gphdm.GPHDM(2).fit(small, iterations=8, seed=1, progress=False, precondition=precondition)
     assert resumed.fitted_iterations == 8
     for (n, p), (_, q) in zip(resumed.named_parameters(), straight.named_parameters()):
         assert torch.equal(p, q), n
     assert [h["objective"] for h in resumed.history] == [h["objective"] for h in straight.history]
     assert resumed.fit_info["evaluations"] == straight.fit_info["evaluations"]
+    other = "two-level" if precondition == "dynamics" else "dynamics"
+    with pytest.raises(gphdm.GPHDMError, match=f"started with precondition='{precondition}'"):
+        gphdm.GPHDM(2).fit(iterations=9, progress=False, checkpoint_path=ckpt, resume=True, precondition=other)
+    strip = lambda stages: [{k: v for k, v in st.items() if k != "seconds"} for st in stages]
+    assert strip(resumed.fit_info["stages"]) == strip(straight.fit_info["stages"])
 
 
 @pytest.mark.slow
@@ -328,3 +335,18 @@ def test_ten_seeds_never_nan(D):
         assert all(math.isfinite(v) for h in m.history for v in h.values()), seed
         assert all(torch.isfinite(p).all() for p in m.parameters()), seed
         assert m.manifold.constraint_violation(m.latent_matrix().detach()).max() < 1e-10
+
+
+@pytest.mark.parametrize("raw", [-400.0, 400.0], ids=["lengthscale-underflow", "lengthscale-overflow"])
+def test_a_kernel_lengthscale_out_of_range_is_a_numerical_error_not_a_crash(raw):
+    """A trial step that sends exp(raw lengthscale) to 0 or inf: the fused Gram loops raised ZeroDivisionError
+    (an L-BFGS trial on five motions hit it); now NumericalError, which the fit counts as a non-finite trial."""
+    from gphdm.kernels import stationary
+
+    assert stationary.use_fused(torch.zeros(1, dtype=torch.float64))  # numba is a dependency: the fused path runs
+    k = HeatKernel(2)
+    with torch.no_grad():
+        k.raw_lengthscale.fill_(raw)
+    X = gphdm.manifolds.Lorentz(2).from_coordinates(torch.randn(6, 2, dtype=torch.float64))
+    with pytest.raises(NumericalError, match="out of range"):
+        k(X, X)

@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from gphdm._validate import number
+from gphdm.errors import NumericalError
 from gphdm.kernels import _fused, priors
 from gphdm.kernels.profiles import HeatProfile, RBFProfile
 from gphdm.manifolds import Euclidean, Lorentz, Manifold
@@ -121,6 +122,10 @@ def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
     dlogk = torch.empty(N, M, dtype=torch.float64)
     rho = torch.empty(N, M, dtype=torch.float64)
     l = float(lengthscale.detach())
+    if not (0.0 < l * l < math.inf) or not math.isfinite(float(log_outputscale.detach())):
+        # a trial step so long that exp(raw) under- or overflowed: non-finite, as the torch path's NaN would be
+        raise NumericalError(f"kernel lengthscale {l:g} / log-outputscale {float(log_outputscale.detach()):g} out of "
+                             "range (the parameters diverged)")
     C = np.zeros((1, 6)) if coeffs is None else coeffs.detach().contiguous().numpy()
     h = float(getattr(kernel.profile, "h", 1.0))
     dlogk0 = float(kernel.profile.dlogk_dq_at_zero(lengthscale.detach()).reshape(-1)[0])
