@@ -399,3 +399,17 @@ def test_kernels_own_their_priors_and_the_objective_survives_a_round_trip(small,
     m.save(tmp_path / "m.pt")
     back = gphdm.load(tmp_path / "m.pt")
     assert float(back.objective_terms()["objective"].detach()) == float(m.objective_terms()["objective"].detach())
+
+
+def test_geometry_is_named_once_whatever_name_it_was_given(small):
+    """make_manifold accepted "lorentz" while the model's name table did not (a KeyError from GPHDM.name):
+    every accepted name now becomes the canonical one in the configuration."""
+    for given, canonical, name in ((" Lorentz", "hyperbolic", "GPHDM"), ("HYPERBOLIC", "hyperbolic", "GPHDM"),
+                                   ("euclidean", "euclidean", "GPDM")):
+        m = gphdm.GPHDM(2, geometry=given)
+        assert m.config["geometry"] == canonical and m.name == name
+        assert type(m.manifold).__name__ == ("Lorentz" if canonical == "hyperbolic" else "Euclidean")
+    m = gphdm.GPHDM(2, geometry="lorentz").fit(small, iterations=2, progress=False)
+    assert m.geometry == "hyperbolic" and m.latent_matrix().shape[1] == 3
+    with pytest.raises(gphdm.GPHDMError, match="geometry must be 'hyperbolic'.*got 'poincare'"):
+        gphdm.GPHDM(2, geometry="poincare")

@@ -27,6 +27,7 @@ from gphdm.errors import GPHDMError
 from gphdm.kernels import make_kernel
 from gphdm.kernels.graph import graph_matern_kernel
 from gphdm.manifolds import make_manifold
+from gphdm.manifolds.select import geometry_name
 from gphdm.models import priors
 from gphdm.models.dynamics import local_steps, step_indices
 from gphdm.models.gp import record_jitter
@@ -89,7 +90,7 @@ class GPHDM(nn.Module):
         super().__init__()
         latent_dim = integer(latent_dim, "latent_dim", 1)
         self.config = {
-            "latent_dim": int(latent_dim), "geometry": str(geometry), "dynamics": bool(dynamics),
+            "latent_dim": int(latent_dim), "geometry": geometry_name(geometry), "dynamics": bool(dynamics),
             "back_constraints": bool(back_constraints),
             "likelihood_weight": number(likelihood_weight, "likelihood_weight"),
             "dynamics_weight": "balanced" if isinstance(dynamics_weight, str) and dynamics_weight.strip().lower() == "balanced"
