@@ -36,7 +36,7 @@ _SUBPACKAGES = ("manifolds", "distributions", "kernels", "taxonomy", "datasets",
                 "metrics", "plotting", "cli")
 
 
-def __getattr__(name):  # lazy, so that `import gphdm` stays light (no matplotlib, no geoopt)
+def __getattr__(name):  # lazy, so that `import gphdm` stays light (no matplotlib)
     if name == "GPHDM":
         from gphdm.estimator import GPHDM
 

@@ -130,10 +130,6 @@ class Manifold(abc.ABC):
         """(rho, d q / d rho) as functions of q: the distance and the chain-rule factor of kernels."""
 
     @abc.abstractmethod
-    def geoopt_manifold(self):
-        """The matching geoopt manifold, for Riemannian optimizers."""
-
-    @abc.abstractmethod
     def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
         """q as a function of the geodesic distance (inverse of :meth:`dist_from_half_chordal_sq`)."""
 

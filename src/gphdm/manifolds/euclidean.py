@@ -56,11 +56,6 @@ class Euclidean(Manifold):
         rho = torch.sqrt(2.0 * q)
         return rho, rho
 
-    def geoopt_manifold(self):
-        import geoopt
-
-        return geoopt.Euclidean(ndim=1)
-
     def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
         return 0.5 * rho * rho
 

@@ -85,11 +85,6 @@ class Lorentz(Manifold):
         w = torch.sqrt(q * (q + 2.0))
         return torch.log1p(q + w), w
 
-    def geoopt_manifold(self):
-        import geoopt
-
-        return geoopt.Lorentz()
-
     def q_of_dist(self, rho: torch.Tensor) -> torch.Tensor:
         return 2.0 * torch.sinh(0.5 * rho) ** 2
 
