@@ -1,6 +1,6 @@
 """Optimizers on flat parameter vectors, used by training and by generation (a leaf: imports no
 other part of gphdm)."""
 
-from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner, StepResult
+from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner, CoarseSplit, StepResult
 
-__all__ = ["LBFGS", "BlockPreconditioner", "StepResult"]
+__all__ = ["LBFGS", "BlockPreconditioner", "CoarseSplit", "StepResult"]

@@ -12,9 +12,9 @@ Each :meth:`LBFGS.step` is one iteration: a search direction from the two-loop r
 the scalar (s'y / y'y) I or a caller's preconditioner (:class:`BlockPreconditioner`), a line search that satisfies the strong
 Wolfe conditions (Alg. 3.5 and 3.6, cubic interpolation), and the curvature pair of the step.
 Trial points where the objective is not finite are treated as too long a step and halved
-(counted in ``nonfinite_trials``). A failed line search discards the curvature pairs once and
-retries along the steepest descent (counted in ``restarts``); a second failure ends the iteration
-with ``ok=False``.
+(counted in ``nonfinite_trials``). A pair without positive curvature is not kept (counted in
+``pairs_skipped``). A failed line search discards the curvature pairs once and retries along the steepest descent (counted in ``restarts``); a second failure ends
+the iteration with ``ok=False``.
 """
 
 from __future__ import annotations
@@ -49,6 +49,36 @@ def _cubic_min(t1, f1, g1, t2, f2, g2, lo, hi):
     return 0.5 * (lo + hi)
 
 
+class CoarseSplit:
+    """A block's H0 operator M = P^-1 split into a coarse part and the rest, for separate scaling.
+
+    ``solve(Q)`` applies P^-1 and ``multiply(Q)`` applies P to the columns of a [n, k] matrix (P SPD);
+    ``basis`` [n, k] spans the coarse subspace. The coarse part is the P-orthogonal projection onto that
+    span, M_c = V (V'PV)^-1 V', and the rest M - M_c; both are positive semi-definite and they add up
+    to M. :class:`BlockPreconditioner` scales each part by its own secant (a two-level preconditioner
+    whose two levels need not share one step scale).
+    """
+
+    def __init__(self, solve, multiply, basis: torch.Tensor):
+        self.solve, self.multiply, self.basis = solve, multiply, basis
+        C = basis.T @ multiply(basis)
+        C = 0.5 * (C + C.T)
+        C.diagonal().add_(1e-12 * float(C.diagonal().abs().mean()) + 1e-300)
+        self.factor = torch.linalg.cholesky(C)
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        return self.solve(q[:, None])[:, 0]
+
+    def coarse(self, q: torch.Tensor) -> torch.Tensor:
+        """M_c q = V (V'PV)^-1 V'q."""
+        return self.basis @ torch.cholesky_solve((self.basis.T @ q)[:, None], self.factor)[:, 0]
+
+    def coarse_pair(self, s: torch.Tensor, y: torch.Tensor) -> float:
+        """s'P M_c y: the curvature pair's product restricted to the coarse subspace (P-orthogonally)."""
+        Ps = self.multiply(s[:, None])[:, 0]
+        return float((self.basis.T @ Ps) @ torch.cholesky_solve((self.basis.T @ y)[:, None], self.factor)[:, 0])
+
+
 class BlockPreconditioner:
     """H0 = blockdiag(gamma_b M_b) for consecutive blocks of the parameter vector.
 
@@ -56,7 +86,8 @@ class BlockPreconditioner:
     SPD operator (an approximate inverse Hessian of that block up to scale), or None for the identity.
     Each block's scale gamma_b = s_b'y_b / y_b'M_b y_b comes from the newest curvature pair (the
     scalar L-BFGS scaling, per block); a block whose pair has no positive curvature takes the scale of
-    the whole vector.
+    the whole vector. A block whose solve is a :class:`CoarseSplit` is two: its coarse part M_c and the
+    rest M - M_c, scaled by s'P M_c y / y'M_c y and (s_b'y_b - s'P M_c y) / (y_b'M_b y_b - y'M_c y).
     """
 
     def __init__(self, blocks):
@@ -78,8 +109,16 @@ class BlockPreconditioner:
         sy = [float(a.dot(b)) for (a, _), (b, _) in zip(self._parts(s), self._parts(y))]
         ymy = [float(a.dot(b)) for (a, _), b in zip(self._parts(y), my)]
         whole = sum(sy) / sum(ymy) if sum(ymy) > 0 else 1.0
-        scales = [a / b if a > 0 and b > 0 else whole for a, b in zip(sy, ymy)]
-        return torch.cat([g * part for g, part in zip(scales, mq)])
+        scale = lambda a, b: a / b if a > 0 and b > 0 else whole
+        out = []
+        for (qb, solve), (sb, _), (yb, _), m, a, b in zip(self._parts(q), self._parts(s), self._parts(y), mq, sy, ymy):
+            if isinstance(solve, CoarseSplit):
+                mc = solve.coarse(qb)
+                ac, bc = solve.coarse_pair(sb, yb), float(yb.dot(solve.coarse(yb)))
+                out.append(scale(a - ac, b - bc) * (m - mc) + scale(ac, bc) * mc)
+            else:
+                out.append(scale(a, b) * m)
+        return torch.cat(out)
 
 
 class LBFGS:
@@ -175,6 +214,8 @@ class LBFGS:
             if len(st["S"]) > self.history:
                 st["S"].pop(0)
                 st["Y"].pop(0)
+        else:  # no positive curvature along the step: the pair is not kept (counted)
+            st["pairs_skipped"] = st.get("pairs_skipped", 0) + 1
         st["x"] = st["x"] + s
         st["f"], st["g"] = float(f), g
         st["iteration"] += 1

@@ -1,4 +1,4 @@
-"""Fitting the models: MAP with Riemannian Adam, checkpoints and resume."""
+"""Fitting the models: MAP to convergence with preconditioned L-BFGS, the training record, checkpoints and resume."""
 
 from gphdm.training.fit import fit
 

@@ -3,7 +3,7 @@
 The optimizer is :class:`gphdm.optim.LBFGS` (history 20, strong-Wolfe line search) on every
 trainable parameter at once: the latents in the exponential chart at the origin (or the
 back-constraints' weights), and the log-hyperparameters. It minimizes the negated objective of
-paper eq. (16) (``model.loss()``).
+paper Eq. (22) (``model.loss()``).
 
 Stopping rule (``fit_info["stop_reason"]`` says which one ended the fit):
 
@@ -18,7 +18,9 @@ Nothing is silent. ``model.fit_info`` records ``converged``, ``iterations``, ``s
 ``seconds`` (wall time, resumed runs added), ``evaluations``, ``rollbacks`` (times the curvature
 memory was discarded and the search restarted along the gradient after a failed line search),
 ``lr_cuts`` (trial steps halved because the objective was not finite there), ``max_jitter`` and
-``jitter_count`` (Cholesky jitter added to any kernel matrix). Ctrl-C (KeyboardInterrupt) writes the
+``jitter_count`` (Cholesky jitter added to any kernel matrix), and ``stages``: one entry per stage of the
+fit (``stage``, ``points``, ``iterations``, ``seconds``, ``objective``, ``converged``, ``stop_reason``); the
+fit is one stage on all the points. Ctrl-C (KeyboardInterrupt) writes the
 last accepted point as a checkpoint (when a checkpoint path is given) and re-raises; resuming
 restores the optimizer's whole state, so a resumed fit ends bitwise equal to an uninterrupted one.
 """
@@ -31,11 +33,11 @@ import time
 import torch
 from tqdm.auto import tqdm
 
-from gphdm._validate import integer, number
+from gphdm._validate import choice, integer, number
 from gphdm.errors import GPHDMError, NumericalError
-from gphdm.models.curvature import dynamics_curvature
+from gphdm.models.curvature import dynamics_curvature, trajectory_modes
 from gphdm.models.gp import record_jitter
-from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner
+from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner, CoarseSplit
 
 #: Below this many samples fit() uses one thread unless told otherwise: the factorizations are too small
 #: to gain from a second thread, and idle threads waiting for a busy core cost several times the work
@@ -55,6 +57,8 @@ FTOL = 1e-4
 WINDOW = 100
 GTOL = 1e-6
 HISTORY = 20
+#: fit(precondition=...): the choices (see fit's docstring).
+PRECONDITIONERS = ("dynamics", "two-level", "none")
 #: The dynamics preconditioner (gphdm.models.curvature) is rebuilt every this many iterations.
 PRECONDITIONER_REFRESH = 25
 
@@ -78,12 +82,15 @@ def set_flat_parameters(model, x: torch.Tensor) -> None:
     model.invalidate()
 
 
-def make_preconditioner(model):
+def make_preconditioner(model, split: bool = False):
     """The optimizer's H0 for ``model`` at its current parameters (a
     :class:`gphdm.optim.BlockPreconditioner`): the latent parameters the inverse of the dynamics prior's
-    curvature (:mod:`gphdm.models.curvature`), one solve per latent dimension; the hyperparameters
-    together one scaled identity (one scale for all of them: a scale per single log-hyperparameter, from
-    its own secant, took wild trial steps where its gradient vanishes). None for a model without dynamics."""
+    curvature (:mod:`gphdm.models.curvature`), one solve per latent dimension, scaled by one secant (with
+    ``split=True``: each trajectory's translation and linear stretch,
+    :func:`gphdm.models.curvature.trajectory_modes`, split off and scaled by a secant of their own,
+    :class:`gphdm.optim.CoarseSplit`); the hyperparameters together one scaled identity (one scale for all of them: a scale per single
+    log-hyperparameter, from its own secant, took wild trial steps where its gradient vanishes). None for a
+    model without dynamics."""
     factors = dynamics_curvature(model)
     if factors is None:
         return None
@@ -92,11 +99,22 @@ def make_preconditioner(model):
         if name.startswith("latent_map."):
             rows, dims = p.shape
 
-            def solve(q, rows=rows, dims=dims):
-                Q = q.view(rows, dims)
-                return torch.cat([torch.cholesky_solve(Q[:, d : d + 1], factors[d]) for d in range(dims)], 1).reshape(-1)
+            def solve(Q, rows=rows, dims=dims):  # P^-1 on the columns of Q [rows * dims, k]
+                Q = Q.reshape(rows, dims, -1)
+                return torch.stack([torch.cholesky_solve(Q[:, d], factors[d]) for d in range(dims)], 1).reshape(rows * dims, -1)
 
-            blocks.append((p.numel(), solve))
+            def multiply(Q, rows=rows, dims=dims):  # P = L L' on the columns of Q
+                Q = Q.reshape(rows, dims, -1)
+                return torch.stack([factors[d] @ (factors[d].mT @ Q[:, d]) for d in range(dims)], 1).reshape(rows * dims, -1)
+
+            if split:
+                modes = trajectory_modes(model)
+                basis = torch.zeros(rows, dims, modes.shape[1] * dims, dtype=modes.dtype, device=modes.device)
+                for d in range(dims):
+                    basis[:, d, d * modes.shape[1] : (d + 1) * modes.shape[1]] = modes
+                blocks.append((p.numel(), CoarseSplit(solve, multiply, basis.reshape(rows * dims, -1))))
+            else:
+                blocks.append((p.numel(), lambda q, solve=solve: solve(q[:, None])[:, 0]))
         elif blocks and blocks[-1][1] is None:  # consecutive hyperparameters share one block
             blocks[-1] = (blocks[-1][0] + p.numel(), None)
         else:
@@ -129,7 +147,7 @@ def make_closure(model):
 def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *, iterations: int | None = None,
         ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, progress: bool | None = None,
         checkpoint_path=None, checkpoint_every: int | None = None, resume: bool = False, callback=None,
-        threads: int | None = None, precondition: bool = True):
+        threads: int | None = None, precondition: bool | str = True):
     """Fit ``model`` to ``dataset`` by maximizing its MAP objective until convergence.
 
     Parameters
@@ -146,8 +164,10 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     threads : torch threads during the fit (restored after); None: one below ``SMALL_PROBLEM`` samples,
         else torch's current setting. ``fit_info["threads"]`` records it.
     precondition : for models with dynamics, precondition L-BFGS with the dynamics prior's curvature
-        (:func:`make_preconditioner`, rebuilt every ``PRECONDITIONER_REFRESH`` iterations); False: the
-        scalar L-BFGS scaling. ``fit_info["preconditioner"]`` says which.
+        (:func:`make_preconditioner`, rebuilt every ``PRECONDITIONER_REFRESH`` iterations): "dynamics" (or
+        True, the default) with one scale for the latent block, "two-level" with each trajectory's coarse
+        moves scaled apart (docs/training.md: ahead on 669 points, a draw on 1,346 and on small data, so not
+        the default), "none" (or False) the scalar L-BFGS scaling. ``fit_info["preconditioner"]`` says which.
     """
     from gphdm.training.checkpoints import load_checkpoint, save_checkpoint
 
@@ -186,19 +206,21 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     if threads is None:
         threads = 1 if model.n_points < SMALL_PROBLEM else before_threads
     threads = integer(threads, "threads", 1)
+    precondition = {True: "dynamics", False: "none"}.get(precondition, precondition)
+    precondition = choice(precondition, "precondition", PRECONDITIONERS) if model.dynamics else "none"
     record["threads"] = threads
     record["max_iterations"] = cap
     try:
         if threads != before_threads:
             torch.set_num_threads(threads)
         return _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint_path, checkpoint_every,
-                    callback, save_checkpoint, bool(precondition) and model.dynamics)
+                    callback, save_checkpoint, precondition)
     finally:
         if torch.get_num_threads() != before_threads:
             torch.set_num_threads(before_threads)
 
 
-def _refresh_preconditioner(model, optimizer, record, anchor=None, count=True) -> None:
+def _refresh_preconditioner(model, optimizer, record, kind, anchor=None, count=True) -> None:
     """Build the preconditioner at ``anchor`` (flat parameters; default: the current point) and keep the
     anchor in the optimizer's state, so that a resumed fit rebuilds the very same one. A failed build is
     counted in ``record["preconditioner_failures"]`` (unless ``count`` is False: a resumed fit rebuilding one
@@ -207,8 +229,8 @@ def _refresh_preconditioner(model, optimizer, record, anchor=None, count=True) -
     anchor = here if anchor is None else anchor
     try:
         set_flat_parameters(model, anchor)
-        optimizer.preconditioner = make_preconditioner(model)
-    except NumericalError:
+        optimizer.preconditioner = make_preconditioner(model, split=kind == "two-level")
+    except (NumericalError, torch.linalg.LinAlgError):
         optimizer.preconditioner = None
         if count:
             record["preconditioner_failures"] = int(record.get("preconditioner_failures", 0)) + 1
@@ -235,10 +257,18 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
             optimizer.extra = terms
         st = optimizer.state
         it = model.fitted_iterations
-        record["preconditioner"] = (f"dynamics prior curvature, rebuilt every {PRECONDITIONER_REFRESH} iterations"
-                                    if precondition else "none (scalar L-BFGS scaling)")
-        if precondition and "preconditioner_anchor" in st.get("aux", {}):  # resumed: the same preconditioner
-            _refresh_preconditioner(model, optimizer, record, st["aux"]["preconditioner_anchor"], count=False)
+        record["preconditioner"] = {
+            "two-level": f"two-level: dynamics prior curvature, each trajectory's translation and linear stretch "
+                         f"scaled apart, rebuilt every {PRECONDITIONER_REFRESH} iterations",
+            "dynamics": f"dynamics prior curvature, rebuilt every {PRECONDITIONER_REFRESH} iterations",
+            "none": "none (scalar L-BFGS scaling)"}[precondition]
+        saved_kind = st.get("aux", {}).get("preconditioner_kind")
+        if saved_kind is not None and saved_kind != precondition:
+            raise GPHDMError(f"this fit was started with precondition={saved_kind!r}; continue it with the same, "
+                             f"not {precondition!r}")
+        st.setdefault("aux", {})["preconditioner_kind"] = precondition
+        if precondition != "none" and "preconditioner_anchor" in st.get("aux", {}):  # resumed: the same one
+            _refresh_preconditioner(model, optimizer, record, precondition, st["aux"]["preconditioner_anchor"], count=False)
         bar = tqdm(total=cap, initial=min(it, cap), disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
                    dynamic_ncols=True, leave=False)
         stop, converged = "", False
@@ -256,8 +286,8 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
                 if it >= cap:
                     stop = f"max_iterations {cap} reached before convergence"
                     break
-                if precondition and it % PRECONDITIONER_REFRESH == 0:
-                    _refresh_preconditioner(model, optimizer, record)
+                if precondition != "none" and it % PRECONDITIONER_REFRESH == 0:
+                    _refresh_preconditioner(model, optimizer, record, precondition)
                 result = optimizer.step(closure)
                 if not result.ok:
                     set_flat_parameters(model, st["x"])
@@ -309,9 +339,15 @@ def _update_record(record, model, optimizer, jitter, seconds_before, started, co
     record.update(converged=bool(converged), iterations=int(model.fitted_iterations), stop_reason=stop,
                   seconds=seconds_before + (time.perf_counter() - started), evaluations=int(st["evaluations"]),
                   rollbacks=int(st["restarts"]), lr_cuts=int(st["nonfinite_trials"]),
+                  pairs_skipped=int(st.get("pairs_skipped", 0)),
                   final_objective=-float(st["f"]), gradient_max=float(st["g"].abs().max()) if st["g"].numel() else 0.0,
                   optimizer=f"L-BFGS (history {optimizer.history}, strong Wolfe line search)")
     record["max_jitter"] = max(float(record.get("max_jitter", 0.0)), jitter.max)
     record["jitter_count"] = int(record.get("jitter_count", 0)) + jitter.count
     jitter.count, jitter.max = 0, 0.0  # counted into the record once
+    # the fit is one stage: every iteration on all the points (a continued or resumed fit goes on in it)
+    record["stages"] = [{"stage": "all points", "points": int(model.n_points), "iterations": record["iterations"],
+                         "seconds": record["seconds"], "objective": record["final_objective"],
+                         "converged": record["converged"], "stop_reason": stop,
+                         "preconditioner": record.get("preconditioner", "")}]
     model.fit_info = dict(record)
