@@ -1,4 +1,4 @@
-"""Training: the iteration against its linear-algebra floor, and fits to convergence against fixed-step Adam.
+"""Training: the iteration against its linear-algebra floor, and the shipped fit against the direct one.
 
 1. On the built-in dataset (``hand_grasps()``, N ~ 1,300 points), an H^2 GPHDM (``GPHDM(2)``, set up
    with seed 0): one objective + gradient (what each L-BFGS evaluation costs, as in ``fit``), the
@@ -8,12 +8,16 @@
    steps' inputs; plain ``torch.linalg.cholesky`` / ``cholesky_solve`` / ``cholesky_inverse``), and one
    plain Cholesky of N x N. Interleaved round-robin, medians after a warm-up. Target: iteration /
    floor <= 1.5. A profile of the iteration shows where the time goes.
-2. With ``--fit`` (the default unless ``--quick``): the 2-D and 3-D GPHDM and the 2-D GPHLVM fitted to
-   convergence (``model.fit``, default stopping rule and cap), then the same initial model trained
-   by the former optimizer, fixed-step Riemannian Adam (geoopt, lr 0.05, on the latent points), for 5x
-   the iterations L-BFGS used: the converged objective must be at least as high (within 1e-4 relative).
+2. With ``--fit`` (the default unless ``--quick``): each model of ``--models`` (default the 2-D and 3-D
+   GPHDM, the 2-D GPHLVM and the 2-D GPHDM with the taxonomy back-constraints) fitted from the same
+   set-up model (seed 0) by the shipped fit (``fit()``'s default, the two-level preconditioner) and by
+   the direct fit it replaced (``precondition="dynamics"``), default stopping rule and cap: the objective
+   against wall time (a row per 10 s), and for each fit the time to within 0.1 % of the reference (the
+   long run's objective from ``--reference``, else the best of the fits) and to the stopping rule.
+   Targets (2-D GPHDM): within 0.1 % in <= 60 s, the stopping rule in <= 90 s.
 
-    python benchmarks/training.py [--threads 1] [--repeats 7] [--per-grasp 2] [--max-iterations N] [--quick]
+    python benchmarks/training.py [--threads 2] [--repeats 7] [--per-grasp 2] [--max-iterations N] [--quick]
+        [--models gphdm2 ...] [--reference benchmarks/results/long-runs.json]
 """
 
 from __future__ import annotations
@@ -115,60 +119,88 @@ def iteration_report(args, device, dataset) -> common.Report:
     return rep
 
 
-def adam_objective(model0, iterations: int, lr: float = 0.05) -> float:
-    """The former optimizer: fixed-step Riemannian Adam on the latent points and the log-hyperparameters."""
+#: The models of the fit comparison: (label, latent_dim, dynamics, GPHDM keywords).
+FIT_MODELS = {
+    "gphdm2": ("GPHDM 2-D", 2, True, {}),
+    "gphdm3": ("GPHDM 3-D", 3, True, {}),
+    "gphlvm2": ("GPHLVM 2-D", 2, False, {}),
+    "gphdm2-taxonomy": ("GPHDM 2-D, taxonomy back-constraints", 2, True,
+                        {"back_constraints": True, "back_constraint_kernel": "taxonomy"}),
+    "gphdm3-taxonomy": ("GPHDM 3-D, taxonomy back-constraints", 3, True,
+                        {"back_constraints": True, "back_constraint_kernel": "taxonomy"}),
+    "gphlvm2-taxonomy": ("GPHLVM 2-D, taxonomy back-constraints", 2, False,
+                         {"back_constraints": True, "back_constraint_kernel": "taxonomy"}),
+}
+#: The fits compared: the shipped one (fit()'s default) and the direct fit it replaced.
+FITS = {"shipped (two-level)": "two-level", "direct (dynamics preconditioner)": "dynamics"}
+
+
+def timed_fit(start, precondition: str, cap):
+    """(model, [(seconds, objective)] per iteration) of ``fit`` from a copy of the set-up model ``start``."""
     import copy
 
-    import geoopt
-
-    model = copy.deepcopy(model0)
-    X = geoopt.ManifoldParameter(model.latent_matrix().detach().clone(), manifold=model.manifold.geoopt_manifold())
-    hyper = [p for n, p in model.named_parameters() if p.requires_grad and n != "latent_map.coords"]
-    opt = geoopt.optim.RiemannianAdam([X, *hyper], lr=lr)
-    best = -float("inf")
-    for _ in range(iterations):
-        opt.zero_grad(set_to_none=True)
-        terms = model.objective_terms(X)
-        (-terms["objective"]).backward()
-        opt.step()
-        best = max(best, float(terms["objective"].detach()))
-    with torch.no_grad():
-        final = float(model.objective_terms(X)["objective"])
-    return final, best
+    model = copy.deepcopy(start)
+    trace = []
+    t0 = time.perf_counter()
+    model.fit(None, max_iterations=cap, progress=False, precondition=precondition,
+              callback=lambda it, rec: trace.append((time.perf_counter() - t0, rec["objective"])))
+    return model, trace
 
 
-def fit_report(args, device, dataset) -> common.Report:
-    import copy
+def time_to(trace, target: float):
+    """Seconds until the objective first reached ``target`` (None: never)."""
+    return next((t for t, f in trace if f >= target), None)
+
+
+def fit_report(args, device, dataset) -> list[common.Report]:
+    import json
 
     from gphdm import GPHDM
     from gphdm.metrics import evaluate
 
-    rep = common.Report(f"Training to convergence on {dataset.name} ({common.n_points(dataset)} points), and the "
-                        "former fixed-step Riemannian Adam with 5x the iterations")
-    rows, ok_all = [], True
-    for name, D, dyn in (("GPHDM", 2, True), ("GPHDM", 3, True), ("GPHLVM", 2, False)):
-        model = GPHDM(D, dynamics=dyn, device=device)
-        model.setup(dataset, seed=0)
-        start = copy.deepcopy(model)
-        model.fit(None, max_iterations=args.max_iterations, progress=False)
-        info = model.fit_info
-        m = evaluate(model)
-        t = time.perf_counter()
-        adam_final, adam_best = adam_objective(start, 5 * info["iterations"])
-        adam_s = time.perf_counter() - t
-        ok = info["final_objective"] >= adam_final - 1e-4 * abs(adam_final)
-        ok_all &= ok
-        rows.append([f"{name} {D}-D", "yes" if info["converged"] else "no", info["iterations"], info["evaluations"],
-                     common.fmt_s(info["seconds"]), f"{info['final_objective']:.6g}", f"{m['stress']['mean']:.4g}",
-                     f"{100 * m['msj']['mean']:.3g}", f"{100 * m['mse']['mean']:.3g}",
-                     f"{adam_final:.6g} (best {adam_best:.6g}, {common.fmt_s(adam_s)})"])
-        rep.add(f"{name} {D}-D stopped: {info['stop_reason']}")
-    rep.table(["model", "converged", "iterations", "evaluations", "wall time", "objective", "stress", "MSJ x100",
-               "MSE x100", "Adam, 5x the iterations: objective"], rows,
-              caption="L-BFGS (history 20, strong Wolfe) from the stress initialization, seed 0, default stopping rule "
-                      f"(cap {args.max_iterations or 'default'}); Adam from the same initial model.")
-    rep.target("converged objective >= Adam's after 5x the iterations (1e-4 relative)", "see table", ok_all)
-    return rep
+    reference = json.loads(Path(args.reference).read_text()) if args.reference else {}
+    reports = []
+    for key in args.models:
+        label, D, dyn, kw = FIT_MODELS[key]
+        start = GPHDM(D, dynamics=dyn, device=device, **kw)
+        start.setup(dataset, seed=0)
+        fits = {name: timed_fit(start, pre, args.max_iterations) for name, pre in FITS.items()} if dyn else \
+            {"shipped (no dynamics: no preconditioner)": timed_fit(start, "none", args.max_iterations)}
+        ref = reference.get(key)
+        ref_note = (f"the long run's objective {ref['objective']:.6g} ({ref['note']})" if ref else
+                    "the best objective of the fits below (no --reference given for this model)")
+        ref_value = ref["objective"] if ref else max(m.fit_info["final_objective"] for m, _ in fits.values())
+        rep = common.Report(f"Fit to convergence on {dataset.name} ({common.n_points(dataset)} points): {label}")
+        names = list(fits)
+        horizon = max(tr[-1][0] for _, tr in fits.values())
+        rows = []
+        for k in range(1, int(horizon // 10) + 2):
+            t = 10.0 * k
+            rows.append([f"{t:.0f} s"] + [next((f"{f:.6g}" for s, f in reversed(tr) if s <= t), "-") for _, tr in fits.values()])
+        rep.table(["wall time"] + names, rows, caption="Objective (higher is better) reached by each wall time, one row per 10 s.")
+        summary = []
+        for name, (model, tr) in fits.items():
+            info, m = model.fit_info, evaluate(model)
+            hit = time_to(tr, ref_value - 1e-3 * abs(ref_value))
+            summary.append([name, "yes" if info["converged"] else "no (" + info["stop_reason"] + ")", info["iterations"],
+                            info["evaluations"], common.fmt_s(info["seconds"]), f"{info['final_objective']:.6g}",
+                            common.fmt_s(hit) if hit is not None else "not reached",
+                            common.fmt_s(info["seconds"]) if info["converged"] else "not reached",
+                            f"{m['stress']['mean']:.4g}", f"{100 * m['msj']['mean']:.3g}", f"{100 * m['mse']['mean']:.3g}"])
+        rep.table(["fit", "converged", "iterations", "evaluations", "wall time", "objective",
+                   "time to within 0.1 % of the reference", "time to the stopping rule", "stress", "MSJ x100", "MSE x100"],
+                  summary, caption=f"Reference: {ref_note}. Seed 0, default stopping rule, cap "
+                                   f"{args.max_iterations or 'default'}.")
+        if key == "gphdm2" and dyn:
+            shipped = fits[names[0]]
+            hit = time_to(shipped[1], ref_value - 1e-3 * abs(ref_value))
+            rep.target("2-D GPHDM: within 0.1 % of the reference in <= 60 s", common.fmt_s(hit) if hit else "not reached",
+                       hit is not None and hit <= 60)
+            info = shipped[0].fit_info
+            rep.target("2-D GPHDM: the stopping rule in <= 90 s", common.fmt_s(info["seconds"]) if info["converged"]
+                       else "not reached", bool(info["converged"]) and info["seconds"] <= 90)
+        reports.append(rep)
+    return reports
 
 
 def run(args) -> list[common.Report]:
@@ -178,7 +210,7 @@ def run(args) -> list[common.Report]:
     dataset = common.hand_grasps_n(200) if args.quick else hand_grasps(seed=0, per_grasp=args.per_grasp)
     reports = [iteration_report(args, device, dataset)]
     if args.fit and not args.quick:
-        reports.append(fit_report(args, device, dataset))
+        reports.extend(fit_report(args, device, dataset))
     return reports
 
 
@@ -187,6 +219,11 @@ def parser():
     p.add_argument("--per-grasp", type=int, default=2, help="motions per grasp of the built-in data (default 2)")
     p.add_argument("--max-iterations", type=int, default=None, help="cap of the fits (default: fit()'s own)")
     p.add_argument("--no-fit", dest="fit", action="store_false", help="only the iteration against its floor")
+    p.add_argument("--models", nargs="+", default=["gphdm2", "gphdm3", "gphlvm2", "gphdm2-taxonomy"],
+                   choices=sorted(FIT_MODELS), help="models of the fit comparison (default: 2-D and 3-D GPHDM, "
+                   "2-D GPHLVM, 2-D GPHDM with the taxonomy back-constraints)")
+    p.add_argument("--reference", default=None, help="JSON {model: {objective, note}}: the long runs' objectives "
+                   "(benchmarks/results/long-runs.json) to time the fits against")
     return p
 
 
