@@ -10,8 +10,8 @@
    floor <= 1.5. A profile of the iteration shows where the time goes.
 2. With ``--fit`` (the default unless ``--quick``): each model of ``--models`` (default the 2-D and 3-D
    GPHDM, the 2-D GPHLVM and the 2-D GPHDM with the taxonomy back-constraints) fitted from the same
-   set-up model (seed 0) by the shipped fit (``fit()``'s default, the two-level preconditioner) and by
-   the direct fit it replaced (``precondition="dynamics"``), default stopping rule and cap: the objective
+   set-up model (seed 0) by the shipped fit (``fit()``'s default, the dynamics preconditioner) and by
+   the two-level option (``precondition="two-level"``), default stopping rule and cap: the objective
    against wall time (a row per 10 s), and for each fit the time to within 0.1 % of the reference (the
    long run's objective from ``--reference``, else the best of the fits) and to the stopping rule.
    Targets (2-D GPHDM): within 0.1 % in <= 60 s, the stopping rule in <= 90 s.
@@ -131,8 +131,9 @@ FIT_MODELS = {
     "gphlvm2-taxonomy": ("GPHLVM 2-D, taxonomy back-constraints", 2, False,
                          {"back_constraints": True, "back_constraint_kernel": "taxonomy"}),
 }
-#: The fits compared: the shipped one (fit()'s default) and the direct fit it replaced.
-FITS = {"shipped (two-level)": "two-level", "direct (dynamics preconditioner)": "dynamics"}
+#: The fits compared: the shipped one (fit()'s default, the direct fit with the dynamics preconditioner) first,
+#: then the two-level option.
+FITS = {"shipped (dynamics preconditioner)": "dynamics", "two-level option": "two-level"}
 
 
 def timed_fit(start, precondition: str, cap):
