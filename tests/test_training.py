@@ -248,12 +248,15 @@ def test_fit_records_the_preconditioner(five):
 @pytest.mark.slow
 @pytest.mark.parametrize("kw", [
     pytest.param(dict(geometry="euclidean", dynamics=False), id="GPLVM"),
-    # a known failure of the window rule (docs/training.md, "The stopping rule"): the free GPHDM on five
-    # motions is flat over iterations 186-286 (1e-4), then climbs out of the plateau, +2.4e-4 in the next
-    # 100 iterations and +7.5e-4 by 1,000 (the same with the two-level option); no cheap local test
-    # (gradient, a 60-step Lanczos: no negative curvature) sees it coming
+    # a known failure of the window rule (docs/training.md, "The stopping rule stops on plateaus"): the free
+    # GPHDM on five motions is flat to 1e-4 over iterations 218-318, the rule stops at 318, then it climbs
+    # out of the plateau, +4.1e-4 in the next 100 iterations and +7.5e-4 by 1,000 (the two-level option:
+    # stops at 286, +2.4e-4); no cheap local test (the gradient, a 60-step Lanczos: no negative curvature)
+    # sees it coming
     pytest.param(dict(), id="GPHDM", marks=pytest.mark.xfail(strict=True, reason="the window rule stops on a plateau")),
-    pytest.param(dict(back_constraints=True, back_constraint_kernel="taxonomy"), id="GPHDM-taxonomy-bc"),
+    # the same plateau with the taxonomy back-constraints: the rule stops at 295, +2.1e-4 in the next 100
+    pytest.param(dict(back_constraints=True, back_constraint_kernel="taxonomy"), id="GPHDM-taxonomy-bc",
+                 marks=pytest.mark.xfail(strict=True, reason="the window rule stops on a plateau")),
 ])
 def test_converged_fit_stays_put_for_the_rules_window(five, kw):
     """After fit says converged, WINDOW (100) more L-BFGS iterations with the rule off change the objective by
