@@ -401,3 +401,45 @@ def test_fused_and_reference_fits_agree(five, monkeypatch):
         monkeypatch.setattr(stationary, "FUSED", fused)
         runs.append(gphdm.GPHDM(2).fit(five, iterations=5, progress=False).history[-1]["objective"])
     assert runs[0] == pytest.approx(runs[1], rel=1e-9)
+
+
+def test_a_non_descent_direction_is_counted_apart_from_failed_line_searches():
+    """A preconditioner that points uphill: the optimizer steps along the gradient instead and counts it in
+    nondescent_restarts; restarts (failed line searches, fit_info's rollbacks) stays 0."""
+
+    class Uphill:
+        def apply(self, q, s, y):
+            return -q
+
+    quad = lambda x: (float(0.5 * x @ x), x.clone(), None)
+    opt = LBFGS(history=3)
+    opt.preconditioner = Uphill()
+    x0 = torch.ones(4, dtype=F64)
+    opt.initialize(x0, *quad(x0)[:2])
+    assert opt.step(quad).ok
+    assert opt.state["nondescent_restarts"] == 1 and opt.state["restarts"] == 0
+    assert float(opt.state["f"]) < 2.0
+
+
+def test_the_preconditioners_jitter_is_recorded_apart_from_the_objectives():
+    from gphdm.models.gp import cholesky_with_jitter, record_jitter, separate_jitter
+
+    singular = torch.ones(3, 3, dtype=F64)
+    with record_jitter() as outer:
+        with separate_jitter() as inner:
+            cholesky_with_jitter(singular, "test matrix")
+        assert inner.count == 1 and outer.count == 0
+        cholesky_with_jitter(singular, "test matrix")
+    assert outer.count == 1
+
+
+def test_fit_records_which_code_computed_the_gram_matrices(five, monkeypatch):
+    from gphdm.cli.context import training_report
+
+    m = gphdm.GPHDM(2).fit(five, iterations=2, progress=False)
+    assert m.fit_info["gram"].startswith("fused CPU loops")
+    assert not any("torch reference" in line for line in training_report(m))
+    monkeypatch.setattr(stationary, "FUSED", False)
+    m = gphdm.GPHDM(2).fit(five, iterations=2, progress=False)
+    assert m.fit_info["gram"].startswith("torch reference")
+    assert any(line.startswith("note: the Gram matrices were computed by the torch reference") for line in training_report(m))

@@ -195,6 +195,16 @@ def training_report(model) -> list[str]:
     if info.get("rollbacks"):
         lines.append(f"note: the line search failed {info['rollbacks']} time(s); the optimizer discarded its curvature "
                      "memory and restarted along the gradient")
+    if info.get("nondescent_restarts"):
+        lines.append(f"note: {info['nondescent_restarts']} quasi-Newton direction(s) were not descent directions; the "
+                     "optimizer discarded its curvature memory and stepped along the gradient instead")
+    if info.get("pairs_skipped"):
+        lines.append(f"note: {info['pairs_skipped']} step(s) had no positive curvature; their curvature pairs were not kept")
+    if info.get("preconditioner_jitter_count"):
+        lines.append(f"note: the dynamics preconditioner needed Cholesky jitter {info['preconditioner_jitter_count']} "
+                     f"time(s) (largest {info['preconditioner_max_jitter']:.2g}); it changes the path, not the objective")
+    if info.get("gram", "").startswith("torch reference"):
+        lines.append(f"note: the Gram matrices were computed by the {info['gram']}: slower, the same values")
     if info.get("lr_cuts"):
         lines.append(f"note: {info['lr_cuts']} trial step(s) had a non-finite objective and were halved")
     if info.get("preconditioner_failures"):

@@ -48,6 +48,21 @@ def record_jitter():
         _RECORDS.remove(rec)
 
 
+@contextlib.contextmanager
+def separate_jitter():
+    """Like :func:`record_jitter`, but the jitter added inside is hidden from the blocks already open
+    (the training preconditioner's factorizations, reported apart from the objective's)."""
+    saved = list(_RECORDS)
+    _RECORDS.clear()
+    rec = JitterRecord()
+    _RECORDS.append(rec)
+    try:
+        yield rec
+    finally:
+        _RECORDS.clear()
+        _RECORDS.extend(saved)
+
+
 def _finite(A: torch.Tensor) -> bool:
     """No NaN or inf in A (one reduction: a non-finite entry makes the sum non-finite)."""
     return bool(torch.isfinite(A.sum()))

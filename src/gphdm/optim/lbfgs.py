@@ -13,8 +13,10 @@ the scalar (s'y / y'y) I or a caller's preconditioner (:class:`BlockPrecondition
 Wolfe conditions (Alg. 3.5 and 3.6, cubic interpolation), and the curvature pair of the step.
 Trial points where the objective is not finite are treated as too long a step and halved
 (counted in ``nonfinite_trials``). A pair without positive curvature is not kept (counted in
-``pairs_skipped``). A failed line search discards the curvature pairs once and retries along the steepest descent (counted in ``restarts``); a second failure ends
-the iteration with ``ok=False``.
+``pairs_skipped``). A failed line search discards the curvature pairs once and retries along the
+steepest descent (counted in ``restarts``); a second failure ends the iteration with ``ok=False``. A
+direction that is not a descent direction (the curvature pairs no longer describe the objective) is
+replaced by the steepest descent the same way, counted apart in ``nondescent_restarts``.
 """
 
 from __future__ import annotations
@@ -189,7 +191,7 @@ class LBFGS:
         d = self.direction()
         gtd = float(st["g"].dot(d))
         if not (gtd < 0.0):  # not a descent direction (lost curvature information): steepest descent
-            self._restart()
+            self._restart("nondescent_restarts")
             d = -st["g"].clone()
             gtd = float(st["g"].dot(d))
             if not (gtd < 0.0):
@@ -223,9 +225,10 @@ class LBFGS:
         self.extra = extra
         return StepResult(True, self._ls_evals)
 
-    def _restart(self) -> None:
+    def _restart(self, counter: str = "restarts") -> None:
+        """Discard the curvature memory, counted in ``counter`` (failed line searches: ``restarts``)."""
         self.state["S"], self.state["Y"] = [], []
-        self.state["restarts"] += 1
+        self.state[counter] = self.state.get(counter, 0) + 1
 
     def _evaluate(self, closure, d, t):
         self._ls_evals += 1

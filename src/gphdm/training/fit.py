@@ -36,7 +36,7 @@ from tqdm.auto import tqdm
 from gphdm._validate import choice, integer, number
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.models.curvature import dynamics_curvature, trajectory_modes
-from gphdm.models.gp import record_jitter
+from gphdm.models.gp import record_jitter, separate_jitter
 from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner, CoarseSplit
 
 #: Below this many samples fit() uses one thread unless told otherwise: the factorizations are too small
@@ -224,12 +224,17 @@ def _refresh_preconditioner(model, optimizer, record, kind, anchor=None, count=T
     """Build the preconditioner at ``anchor`` (flat parameters; default: the current point) and keep the
     anchor in the optimizer's state, so that a resumed fit rebuilds the very same one. A failed build is
     counted in ``record["preconditioner_failures"]`` (unless ``count`` is False: a resumed fit rebuilding one
-    already counted) and the scalar scaling is used until the next refresh."""
+    already counted) and the scalar scaling is used until the next refresh. Jitter its factorizations needed
+    is counted apart (``preconditioner_jitter_count``, ``preconditioner_max_jitter``), once."""
     here = optimizer.state["x"]
     anchor = here if anchor is None else anchor
     try:
         set_flat_parameters(model, anchor)
-        optimizer.preconditioner = make_preconditioner(model, split=kind == "two-level")
+        with separate_jitter() as jitter:  # the preconditioner's own jitter, apart from the objective's
+            optimizer.preconditioner = make_preconditioner(model, split=kind == "two-level")
+        if count and jitter.count:
+            record["preconditioner_jitter_count"] = int(record.get("preconditioner_jitter_count", 0)) + jitter.count
+            record["preconditioner_max_jitter"] = max(float(record.get("preconditioner_max_jitter", 0.0)), jitter.max)
     except (NumericalError, torch.linalg.LinAlgError):
         optimizer.preconditioner = None
         if count:
@@ -334,12 +339,22 @@ def _window_change(history, it, window):
     return abs(now - then) / max(abs(now), 1.0)
 
 
+def _gram_path(model) -> str:
+    """Which code computed the Gram matrices: the fused numba loops, or the torch reference (numba missing,
+    another device or dtype)."""
+    from gphdm.kernels.stationary import use_fused
+
+    fused = use_fused(model.Y)
+    return "fused CPU loops (numba)" if fused else "torch reference (the fused loops need numba and CPU float64)"
+
+
 def _update_record(record, model, optimizer, jitter, seconds_before, started, converged, stop) -> None:
     st = optimizer.state
     record.update(converged=bool(converged), iterations=int(model.fitted_iterations), stop_reason=stop,
                   seconds=seconds_before + (time.perf_counter() - started), evaluations=int(st["evaluations"]),
                   rollbacks=int(st["restarts"]), lr_cuts=int(st["nonfinite_trials"]),
-                  pairs_skipped=int(st.get("pairs_skipped", 0)),
+                  pairs_skipped=int(st.get("pairs_skipped", 0)), nondescent_restarts=int(st.get("nondescent_restarts", 0)),
+                  gram=_gram_path(model),
                   final_objective=-float(st["f"]), gradient_max=float(st["g"].abs().max()) if st["g"].numel() else 0.0,
                   optimizer=f"L-BFGS (history {optimizer.history}, strong Wolfe line search)")
     record["max_jitter"] = max(float(record.get("max_jitter", 0.0)), jitter.max)
