@@ -317,8 +317,10 @@ def test_one_default_budget():
     from gphdm.cli.main import build_parser
 
     parser = build_parser()
+    documented = 1000  # docs/training.md, README and docs/cli.md: "default 1000"
+    assert DEFAULT_MAX_ITERATIONS == documented
     for argv in (["train", "--out", "m.pt"], ["compare", "--out", "d"]):
-        assert parser.parse_args(argv).iterations == DEFAULT_MAX_ITERATIONS
+        assert parser.parse_args(argv).iterations == documented
     import inspect
 
     from gphdm.training import fit
@@ -443,3 +445,15 @@ def test_fit_records_which_code_computed_the_gram_matrices(five, monkeypatch):
     m = gphdm.GPHDM(2).fit(five, iterations=2, progress=False)
     assert m.fit_info["gram"].startswith("torch reference")
     assert any(line.startswith("note: the Gram matrices were computed by the torch reference") for line in training_report(m))
+
+
+def test_the_cli_prints_a_line_per_stage_when_there_are_several(five):
+    from gphdm.cli.context import training_report
+
+    m = gphdm.GPHDM(2).fit(five, iterations=2, progress=False)
+    assert not any(line.startswith("stage ") for line in training_report(m))  # one stage: the headline says it
+    second = dict(m.fit_info["stages"][0], stage="all points, again", converged=True, stop_reason="converged: test")
+    m.fit_info = dict(m.fit_info, stages=[m.fit_info["stages"][0], second])
+    lines = [line for line in training_report(m) if line.startswith("stage ")]
+    assert len(lines) == 2 and lines[0].startswith("stage 1/2 (all points, ") and "NOT converged" in lines[0]
+    assert lines[1].startswith("stage 2/2 (all points, again, ") and lines[1].endswith("converged: converged: test")

@@ -192,6 +192,12 @@ def training_report(model) -> list[str]:
     lines = [f"{head} after {info.get('iterations')} iterations ({info.get('evaluations')} evaluations, "
              f"{info.get('seconds', 0.0):.1f} s{threads}), objective {info.get('final_objective', float('nan')):.6g}: "
              f"{info.get('stop_reason')}"]
+    stages = info.get("stages") or []
+    if len(stages) > 1:  # one stage is the line above
+        for i, st in enumerate(stages, 1):
+            lines.append(f"stage {i}/{len(stages)} ({st['stage']}, {st['points']} points): {st['iterations']} iterations, "
+                         f"{st['seconds']:.1f} s, objective {st['objective']:.6g}, "
+                         f"{'converged' if st['converged'] else 'NOT converged'}: {st['stop_reason']}")
     if info.get("rollbacks"):
         lines.append(f"note: the line search failed {info['rollbacks']} time(s); the optimizer discarded its curvature "
                      "memory and restarted along the gradient")
