@@ -19,7 +19,7 @@ import gphdm
 from gphdm.cli.main import build_parser, main
 from gphdm.datasets import hand_grasps, save
 
-COMMANDS = ("demo", "train", "evaluate", "generate", "plot", "compare")
+COMMANDS = ("demo", "train", "evaluate", "generate", "explore", "plot", "compare")
 
 
 def run_main(argv, capsys):
@@ -91,6 +91,15 @@ def test_top_help_lists_commands(capsys):
     assert code == 0
     for c in COMMANDS:
         assert c in out
+
+
+def test_package_docstring_lists_every_command():
+    import gphdm.cli
+
+    sub = next(a for a in build_parser()._actions if a.__class__.__name__ == "_SubParsersAction")
+    assert set(sub.choices) == set(COMMANDS)  # a new command joins COMMANDS, and so the help tests
+    for c in sub.choices:
+        assert f"``{c}``" in gphdm.cli.__doc__, f"gphdm.cli's docstring does not list the command {c!r}"
 
 
 def test_console_script_is_declared():

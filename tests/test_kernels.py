@@ -92,11 +92,25 @@ def test_higher_dimensions_match_recursion(D, l):
         assert abs(v - ref) <= 1e-9 * abs(ref) + 1e-13, (D, rho, v, ref)
 
 
-def test_profile_is_deterministic_and_normalized():
-    k = HeatKernel(2, lengthscale=0.7, outputscale=1.7)
-    X = Lorentz(2).random(50, scale=1.0)
-    assert torch.equal(k(X), k(X))
-    assert torch.allclose(k(X).diagonal(), torch.full((50,), 1.7, dtype=F64), rtol=1e-14)
+def test_gram_matches_quadrature_and_is_normalized():
+    """Entries of the Gram matrix against scipy quad at distances computed here from the Lorentz
+    coordinates (rho = arccosh(x0 z0 - <xs, zs>)); k(X, Z) against k(Z, X)^T; the diagonal is sigma^2."""
+    l, s2 = 0.7, 1.7
+    k = HeatKernel(2, lengthscale=l, outputscale=s2)
+    M = Lorentz(2)
+    X, Z = M.random(50, scale=1.0), M.random(30, scale=1.0)
+    K = k(X).detach()
+    Kxz = k(X, Z).detach()
+    Xn, Zn = X.numpy(), Z.numpy()
+    rng = np.random.default_rng(0)
+    for (A, B, G) in [(Xn, Xn, K), (Xn, Zn, Kxz)]:
+        for i, j in zip(rng.integers(0, A.shape[0], 12), rng.integers(0, B.shape[0], 12)):
+            c = A[i, 0] * B[j, 0] - A[i, 1:] @ B[j, 1:]
+            rho = float(np.arccosh(max(c, 1.0)))
+            ref = s2 * h2_reference(rho, l)
+            assert abs(float(G[i, j]) - ref) < 1e-9, (i, j, rho, float(G[i, j]), ref)
+    assert torch.allclose(Kxz, k(Z, X).detach().T, rtol=1e-13, atol=1e-300)
+    assert torch.allclose(K.diagonal(), torch.full((50,), s2, dtype=F64), rtol=1e-14)
 
 
 @pytest.mark.parametrize("D", [1, 2, 3, 4])

@@ -210,7 +210,29 @@ def test_predict_save_load_round_trip(small, tmp_path):
     m = gphdm.GPHDM(3).fit(small, iterations=10, progress=False)
     X = m.latents[2]
     mean, var = m.predict(X)
-    assert mean.shape == (X.shape[0], 24) and var.shape == (X.shape[0],) and (var >= 0).all()
+    assert mean.shape == (X.shape[0], 24) and var.shape == (X.shape[0],)
+    # the variances against the textbook formula k(x, x) - k_x^T (K + s^2 I)^-1 k_x, solved densely here
+    # on the model's own kernel matrices, at the training latents X and at points far from all of them
+    M, Xall = m.manifold, m.latent
+    gen = torch.Generator().manual_seed(5)
+    far = M.exp(M.origin(4), M.from_local(M.origin(4), 6.0 * torch.randn(4, M.dim, generator=gen, dtype=F64)))
+    assert m.prediction_jitter == 0.0  # else the factorizations solved K + (s^2 + jitter) I
+    src = Xall[m.step_src]
+    for P in (X, far):
+        with torch.no_grad():
+            ks, kss = m.kernel_y(P, Xall), m.kernel_y(P).diagonal()
+            A = m.kernel_y(Xall) + m.noise_y * torch.eye(Xall.shape[0], dtype=F64)
+            var_ref = kss - (ks * torch.linalg.solve(A, ks.T).T).sum(1)
+            _, v = m.predict(P)
+            assert torch.allclose(v, var_ref, rtol=1e-8, atol=1e-10), (v, var_ref)
+            ks, kss = m.kernel_x(P, src), m.kernel_x(P).diagonal()
+            _, vs = m.dynamics_step(P)
+            for d in range(M.dim):
+                A = m.kernel_x(src) + m.noise_x[d] * torch.eye(src.shape[0], dtype=F64)
+                ref = kss - (ks * torch.linalg.solve(A, ks.T).T).sum(1) + m.noise_x[d]
+                assert torch.allclose(vs[:, d], ref, rtol=1e-8, atol=1e-10), (d, vs[:, d], ref)
+    # far from the data the posterior falls back to the prior
+    assert torch.allclose(m.predict(far)[1], m.kernel_y.outputscale.detach().expand(4), rtol=1e-3)
     # the posterior mean at the training latents is close to the data
     assert ((mean - small.trajectories[2]) ** 2).mean() < 0.1 * small.trajectories[2].var()
     path = tmp_path / "m.pt"
@@ -222,7 +244,7 @@ def test_predict_save_load_round_trip(small, tmp_path):
     assert loaded.dataset.joint_names == small.joint_names
     assert evaluate(loaded)["mse"]["mean"] == pytest.approx(evaluate(m)["mse"]["mean"], rel=1e-10)
     ms, vs = m.dynamics_step(X[:4])
-    assert ms.shape == (4, 3) and (vs > 0).all()
+    assert ms.shape == (4, 3) and vs.shape == (4, 3)
 
 
 @pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
