@@ -6,6 +6,7 @@ comparison packages (GPy, geometric-kernels) may be missing: the scripts then sa
 
 import contextlib
 import importlib
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -25,6 +26,8 @@ SMOKE_ARGS = {
     "scaling": ["--quick", "--sizes", "40", "80", "--dims", "2", "--repeats", "1"],
     "concurrency": ["--quick", "--iterations", "2"],
     "generation": ["--quick", "--models-dir", str(Path(tempfile.gettempdir()) / "gphdm-bench-smoke")],
+    "long_run": ["--quick"],
+    "slow_directions": ["--quick"],
 }
 
 
@@ -68,7 +71,15 @@ def test_common_helpers():
 
     t = common.interleaved({"a": lambda: None, "b": lambda: sum(range(1000))}, repeats=3, warmup=0)
     assert set(t) == {"a", "b"} and t["a"]["n"] == 3
-    assert common.paired_ratio(t["b"], t["b"]) == pytest.approx(1.0)
+    # the median of the per-repeat ratios, worked by hand: wall 2/1, 9/3, 1/4 (the pair with a zero
+    # denominator skipped) -> 2, where the ratio of the medians is 3.5 / 2; CPU 1/2, 2/4, 6/1 -> 0.5, where
+    # the ratio of the medians is 2 / 2
+    a = {"all": [2.0, 9.0, 1.0, 5.0], "cpu_all": [1.0, 2.0, 6.0]}
+    b = {"all": [1.0, 3.0, 4.0, 0.0], "cpu_all": [2.0, 4.0, 1.0]}
+    assert common.paired_ratio(a, b) == pytest.approx(2.0)
+    assert common.paired_ratio(a, b, key="cpu_all") == pytest.approx(0.5)
+    assert common.paired_ratio(b, a) == pytest.approx(5.0 / 12.0)  # 1/2, 3/9, 4/1, 0/5 -> (1/3 + 1/2) / 2
+    assert math.isnan(common.paired_ratio({"all": []}, {"all": []}))
     mem = common.peak_memory(lambda: torch.ones(1_000_000, dtype=torch.float64).sum())
     assert mem["peak_bytes"] > 0
     table = common.markdown_table(["x", "y"], [[1, 2]])

@@ -1,0 +1,137 @@
+"""Where the fit goes: one long run of the shipped fit, recorded every K iterations, and its curve.
+
+The 2-D GPHDM (``--bc taxonomy``: with the taxonomy back-constraints) on the built-in data, seed 0, the
+shipped ``fit`` and stopping rule up to ``--cap`` iterations; every ``--every`` iterations a record of the
+objective, each of its weighted terms per sample (likelihood, dynamics prior, minus the stress term,
+hyperparameter priors), the stress, every hyperparameter (raw, as optimized), the root-mean-square move of
+the latent chart coordinates since the last record and the largest gradient entry. ``--out`` writes the
+records as JSON (rewritten at every record, so an interrupted run keeps what it had); ``--plot PNG``
+draws the objective and its terms against the iteration from such a file (``--from JSON``, no fit).
+
+    python benchmarks/long_run.py --cap 8000 --out long-run.json [--bc taxonomy] [--threads 1]
+    python benchmarks/long_run.py --from long-run.json --plot docs/images/long-run.png
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import common  # noqa: E402
+
+
+def hyperparameters(model) -> dict:
+    """Every trainable parameter that is not a latent one, as a list of floats."""
+    return {n: p.detach().reshape(-1).tolist() for n, p in model.named_parameters()
+            if p.requires_grad and not n.startswith("latent_map")}
+
+
+def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None) -> dict:
+    import torch
+
+    import gphdm
+    from gphdm.models.latents import chart_coords
+
+    kw = {} if bc == "none" else {"back_constraints": True, "back_constraint_kernel": bc}
+    model = gphdm.GPHDM(2, **kw)
+    rows, last = [], {}
+    t0 = time.perf_counter()
+
+    def record(it, rec):
+        if it % every and it != 1:
+            return
+        with torch.no_grad():
+            v = chart_coords(model.manifold, model.latent_matrix().detach())
+        move = float(((v - last["v"]) ** 2).sum(1).mean().sqrt()) if "v" in last else None
+        last["v"] = v
+        N = model.n_points
+        rows.append({"iteration": it, "seconds": time.perf_counter() - t0, "objective": rec["objective"],
+                     "stress": rec["stress"], "gradient_max": rec["gradient_max"], "rms_move": move,
+                     "weighted": {"likelihood": model.config["likelihood_weight"] * rec["loglik"] / N,
+                                  "dynamics": model.resolved_dynamics_weight * rec["log_prior_x"] / N,
+                                  "minus_stress": -model.stress_weight * rec["stress"] / N,
+                                  "hyperparameter_priors": rec["log_prior_theta"] / N},
+                     "hyperparameters": hyperparameters(model)})
+        if out:
+            Path(out).write_text(json.dumps({"model": model.name, "rows": rows}))
+
+    model.fit(dataset, seed=0, max_iterations=cap, callback=record, threads=threads)
+    result = {"model": model.name, "points": model.n_points, "fit_info": model.fit_info, "rows": rows,
+              "machine": common.machine_line("cpu")}
+    if out:
+        Path(out).write_text(json.dumps(result))
+    return result
+
+
+def plot(result: dict, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = result["rows"]
+    it = [r["iteration"] for r in rows]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    axes[0].plot(it, [r["objective"] for r in rows], color="k")
+    axes[0].set(xlabel="L-BFGS iteration", ylabel="objective (per sample)", title=f"{result['model']}: objective")
+    axes[0].axvline(1000, color="0.6", ls="--", lw=1)
+    axes[0].text(1000, axes[0].get_ylim()[0], " default cap", color="0.4", va="bottom", fontsize=8)
+    for key, label in (("likelihood", "likelihood"), ("dynamics", "dynamics prior"), ("minus_stress", "- stress term")):
+        base = rows[1]["weighted"][key] if len(rows) > 1 else rows[0]["weighted"][key]
+        axes[1].plot(it, [r["weighted"][key] - base for r in rows], label=label)
+    axes[1].set(xlabel="L-BFGS iteration", ylabel=f"change since iteration {rows[1]['iteration'] if len(rows) > 1 else 1}",
+                title="weighted terms")
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run(args) -> list[common.Report]:
+    common.setup_run(args)
+    if args.from_json:
+        result = json.loads(Path(args.from_json).read_text())
+    else:
+        from gphdm.datasets import hand_grasps
+
+        data = hand_grasps(per_grasp=1).subset(range(3)) if args.quick else hand_grasps(seed=0)
+        result = long_run(data, args.bc, 20 if args.quick else args.cap, 5 if args.quick else args.every,
+                          args.out, args.threads)
+    if args.plot:
+        plot(result, args.plot)
+    rows = result["rows"]
+    rep = common.Report(f"Long run: {result['model']} on {result.get('points', '?')} points")
+    rep.table(["iteration", "seconds", "objective", "likelihood", "dynamics", "- stress", "stress", "RMS move"],
+              [[r["iteration"], f"{r['seconds']:.0f}", f"{r['objective']:.4f}", f"{r['weighted']['likelihood']:.2f}",
+                f"{r['weighted']['dynamics']:.2f}", f"{r['weighted']['minus_stress']:.2f}", f"{r['stress']:.3f}",
+                "-" if r["rms_move"] is None else f"{r['rms_move']:.3f}"] for r in rows],
+              caption="Weighted terms per sample, as the objective; RMS move: of the latent chart coordinates "
+                      "since the previous record.")
+    info = result.get("fit_info")
+    if info:
+        rep.add(f"Stopped: {info['stop_reason']} ({info['iterations']} iterations, {info['seconds']:.0f} s).")
+        rep.target("the long run reaches the stopping rule within its cap", info["stop_reason"], bool(info["converged"]))
+    return [rep]
+
+
+def parser():
+    p = common.base_parser(__doc__.splitlines()[0])
+    p.add_argument("--bc", default="none", choices=["none", "data", "taxonomy"], help="back-constraints (default none)")
+    p.add_argument("--cap", type=int, default=8000, help="iterations at most (default 8000)")
+    p.add_argument("--every", type=int, default=100, help="record every this many iterations (default 100)")
+    p.add_argument("--out", default=None, help="write the records (JSON) here")
+    p.add_argument("--from", dest="from_json", default=None, help="read the records from this JSON instead of fitting")
+    p.add_argument("--plot", default=None, help="draw the curve into this PNG")
+    return p
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    common.emit(run(args), "cpu")
+
+
+if __name__ == "__main__":
+    main()
