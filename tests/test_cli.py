@@ -367,7 +367,8 @@ def test_demo_quick_end_to_end(tmp_path):
 
 @pytest.mark.slow
 def test_compare_tiny(tmp_path, small_data):
-    """The table's form, by the default protocol (back-constrained); two seeds give a spread over seeds."""
+    """The table's form, by the default protocol (the taxonomy-based back-constraints); two seeds give a
+    spread over seeds."""
     import matplotlib.image as mpimg
 
     out = tmp_path / "cmp"
@@ -379,9 +380,10 @@ def test_compare_tiny(tmp_path, small_data):
         for seed in (0, 1):
             m = gphdm.load(out / f"{name.lower()}_d2_s{seed}.pt")
             assert m.fitted_iterations == 3 and m.config["back_constraints"]
+            assert m.config["back_constraint_kernel"] == "taxonomy"
     rows = [ln for ln in table.splitlines() if ln.startswith("| GP")]
     assert len(rows) == 4 and all(ln.count("±") == 3 and "| 0/2 |" in ln for ln in rows)
-    assert "**" in table and "back-constrained latents (the paper's protocol" in table
+    assert "**" in table and "taxonomy-based back-constraints (the paper's protocol" in table
     assert "standard deviation over the seeds" in table and "MSE GPHDM <= 3 x MSE GPHLVM" in table
     data = json.loads((out / "table.json").read_text())
     assert [m["name"] for m in data["rows"]] == ["GPLVM", "GPDM", "GPHLVM", "GPHDM"]

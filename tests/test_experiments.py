@@ -94,14 +94,15 @@ def test_table_one_with_taxonomy_back_constraints_says_so():
     from gphdm.datasets import hand_grasps
 
     data = hand_grasps(per_grasp=1).subset(range(3))
-    t = table_one(data, latent_dims=(2,), max_iterations=1, back_constraint_kernel="taxonomy")
+    t = table_one(data, latent_dims=(2,), max_iterations=1)  # the default protocol: the taxonomy-based map
     assert all(m.config["back_constraint_kernel"] == "taxonomy" for m in t.models.values())
     assert t.settings["back_constraint_kernel"] == "taxonomy" and "taxonomy-based back-constraints" in t.protocol()
     assert TableOne.from_models(t.models).settings["back_constraint_kernel"] == "taxonomy"
-    assert "taxonomy" not in table_one(data, latent_dims=(2,), max_iterations=1).protocol()
+    assert "taxonomy" not in table_one(data, latent_dims=(2,), max_iterations=1, back_constraint_kernel="data").protocol()
     with pytest.raises(GPHDMError, match="one protocol"):
         TableOne.from_models({**t.models, ("GPHDM", 2, 1): table_one(data, latent_dims=(2,), max_iterations=1,
-                                                                   seeds=(1,)).models[("GPHDM", 2, 1)]})
+                                                                   seeds=(1,), back_constraint_kernel="data"
+                                                                   ).models[("GPHDM", 2, 1)]})
     with pytest.raises(GPHDMError, match="needs back_constraints=True"):
         table_one(data, latent_dims=(2,), back_constraints=False, back_constraint_kernel="taxonomy")
 

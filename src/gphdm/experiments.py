@@ -223,7 +223,7 @@ def _extra_columns(row: dict) -> dict:
 
 def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=(0,), max_iterations=None,
               dynamics_weight="balanced", models_dir=None, log=None, on_fit=None, fit_kwargs=None,
-              back_constraint_kernel: str = "data") -> TableOne:
+              back_constraint_kernel: str | None = None) -> TableOne:
     """Train the four models of the paper for each latent dimension and seed, and evaluate them.
 
     Parameters
@@ -231,8 +231,10 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
     dataset : a :class:`gphdm.datasets.Dataset`
     latent_dims : the latent dimensions D (one block of four models each)
     back_constraints : True (the paper's protocol) or False (free latents)
-    back_constraint_kernel : "data" (an RBF of the joint angles) or "taxonomy" (that RBF times the graph
-        Matérn kernel of the samples' taxonomy classes, the GPHLVM authors' map; :class:`gphdm.GPHDM`)
+    back_constraint_kernel : "taxonomy" (the default with back-constraints: an RBF of the joint angles times
+        the graph Matérn kernel of the samples' taxonomy classes, the GPHLVM authors' map, the closest reading
+        of the paper's protocol; :class:`gphdm.GPHDM`) or "data" (the RBF alone); None: "taxonomy" with
+        back-constraints, "data" (unused) without
     seeds : the seeds of the initialization (the dataset is the same for all)
     max_iterations : fit()'s cap (None: its default); each model stops earlier when converged
     dynamics_weight : beta2 of every model ("balanced": Dy/D with dynamics, 1 without)
@@ -245,6 +247,8 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
     seeds = [integer(s, "seed", 0) for s in dict.fromkeys(seeds)]
     if not dims or not seeds:
         raise GPHDMError("table_one needs at least one latent dimension and one seed")
+    if back_constraint_kernel is None:
+        back_constraint_kernel = "taxonomy" if back_constraints else "data"
     # the model class validates the protocol's options (before any training)
     bc_kernel = GPHDM(dims[0], back_constraints=back_constraints,
                       back_constraint_kernel=back_constraint_kernel).config["back_constraint_kernel"]

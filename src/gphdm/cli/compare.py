@@ -40,11 +40,12 @@ def cmd_compare(args, signals) -> int:
     dims = list(dict.fromkeys(args.latent_dims))
     seeds = list(dict.fromkeys(args.seeds))
     back_constraints = not args.free_latents
-    if args.free_latents and args.back_constraint_kernel != "data":
+    if args.free_latents and args.back_constraint_kernel is not None:
         raise GPHDMError(f"--back-constraint-kernel {args.back_constraint_kernel} needs back-constraints, "
                          "not --free-latents")
-    protocol = ("free latents" if not back_constraints else "back-constrained, the paper protocol"
-                if args.back_constraint_kernel == "data" else "taxonomy-based back-constraints, the paper protocol")
+    kernel = args.back_constraint_kernel or ("taxonomy" if back_constraints else "data")
+    protocol = ("free latents" if not back_constraints else "back-constrained with the data kernel's map"
+                if kernel == "data" else "taxonomy-based back-constraints, the paper protocol")
     dataset = resolve_source(args.data)
     if context.THREADS_NOTE:
         log(f"note: {context.THREADS_NOTE}")
@@ -61,7 +62,7 @@ def cmd_compare(args, signals) -> int:
             log("  " + line)
 
     table = table_one(dataset, latent_dims=dims, back_constraints=back_constraints, seeds=seeds,
-                      back_constraint_kernel=args.back_constraint_kernel,
+                      back_constraint_kernel=kernel,
                       max_iterations=args.iterations, dynamics_weight=args.dynamics_weight, models_dir=out, log=log,
                       on_fit=report, fit_kwargs={"threads": context.THREADS_GIVEN, "callback": poll})
     unconverged = [f"{r['name']} D={r['latent_dim']} seed {r['seed']}" for r in table.runs if not r["converged"]]

@@ -336,10 +336,11 @@ def build_parser() -> argparse.ArgumentParser:
                               "and MSJ criteria apply)")
     latents.add_argument("--back-constraints", action="store_true",
                          help="back-constrained models: the default, the paper's protocol (kept for scripts)")
-    p.add_argument("--back-constraint-kernel", choices=("data", "taxonomy"), default="data",
-                   help="the back-constraint map's kernel: data (an RBF of the joint angles, the default) or "
-                        "taxonomy (that RBF times a graph Matern kernel of each sample's taxonomy class, the "
-                        "GPHLVM authors' taxonomy-based back-constraints); not with --free-latents")
+    p.add_argument("--back-constraint-kernel", choices=("data", "taxonomy"), default=None,
+                   help="the back-constraint map's kernel: taxonomy (the default: an RBF of the joint angles times "
+                        "a graph Matern kernel of each sample's taxonomy class, the GPHLVM authors' taxonomy-based "
+                        "back-constraints, the closest reading of the paper's protocol) or data (the RBF alone); "
+                        "not with --free-latents")
     p.add_argument("--dynamics-weight", type=weight_or_balanced, default="balanced", metavar="B2",
                    help="beta2: 'balanced' (the default) weights the dynamics prior of GPDM and GPHDM by Dy/D "
                         "(joints over latent dimensions) and the latent prior of GPLVM and GPHLVM by 1; a number "
