@@ -88,9 +88,9 @@ def make_preconditioner(model, split: bool = False):
     curvature (:mod:`gphdm.models.curvature`), one solve per latent dimension, scaled by one secant (with
     ``split=True``: each trajectory's translation and linear stretch,
     :func:`gphdm.models.curvature.trajectory_modes`, split off and scaled by a secant of their own,
-    :class:`gphdm.optim.CoarseSplit`); the hyperparameters together one scaled identity (one scale for all of them: a scale per single
-    log-hyperparameter, from its own secant, took wild trial steps where its gradient vanishes). None for a
-    model without dynamics."""
+    :class:`gphdm.optim.CoarseSplit`); the hyperparameters together one scaled identity (one scale for all
+    of them: a scale per single log-hyperparameter, from its own secant, took wild trial steps where its
+    gradient vanishes). None for a model without dynamics."""
     factors = dynamics_curvature(model)
     if factors is None:
         return None
@@ -177,6 +177,10 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     cap = DEFAULT_MAX_ITERATIONS if cap is None else integer(cap, "max_iterations", 1)
     ftol, gtol = number(ftol, "ftol"), number(gtol, "gtol")
     window = integer(window, "window", 1)
+    precondition = {True: "dynamics", False: "none"}.get(precondition, precondition)
+    precondition = choice(precondition, "precondition", PRECONDITIONERS)
+    if not model.dynamics:
+        precondition = "none"  # the preconditioner is the dynamics prior's curvature
     if checkpoint_every is not None:
         integer(checkpoint_every, "checkpoint_every", 1)
         if checkpoint_path is None:
@@ -206,8 +210,6 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     if threads is None:
         threads = 1 if model.n_points < SMALL_PROBLEM else before_threads
     threads = integer(threads, "threads", 1)
-    precondition = {True: "dynamics", False: "none"}.get(precondition, precondition)
-    precondition = choice(precondition, "precondition", PRECONDITIONERS) if model.dynamics else "none"
     record["threads"] = threads
     record["max_iterations"] = cap
     try:
