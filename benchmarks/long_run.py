@@ -72,18 +72,18 @@ def plot(result: dict, path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = result["rows"]
+    rows = [r for r in result["rows"] if r["iteration"] >= 100] or result["rows"]  # past the first fast climb
     it = [r["iteration"] for r in rows]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     axes[0].plot(it, [r["objective"] for r in rows], color="k")
-    axes[0].set(xlabel="L-BFGS iteration", ylabel="objective (per sample)", title=f"{result['model']}: objective")
+    axes[0].set(xlabel="L-BFGS iteration", ylabel="objective (per sample)",
+                title=f"{result['model']}, {result.get('points', '?')} points: objective")
     axes[0].axvline(1000, color="0.6", ls="--", lw=1)
     axes[0].text(1000, axes[0].get_ylim()[0], " default cap", color="0.4", va="bottom", fontsize=8)
     for key, label in (("likelihood", "likelihood"), ("dynamics", "dynamics prior"), ("minus_stress", "- stress term")):
-        base = rows[1]["weighted"][key] if len(rows) > 1 else rows[0]["weighted"][key]
-        axes[1].plot(it, [r["weighted"][key] - base for r in rows], label=label)
-    axes[1].set(xlabel="L-BFGS iteration", ylabel=f"change since iteration {rows[1]['iteration'] if len(rows) > 1 else 1}",
-                title="weighted terms")
+        axes[1].plot(it, [r["weighted"][key] - rows[0]["weighted"][key] for r in rows], label=label)
+    axes[1].set(xlabel="L-BFGS iteration", ylabel=f"change since iteration {rows[0]['iteration']}",
+                title="weighted terms (per sample)")
     axes[1].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
