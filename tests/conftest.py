@@ -1,3 +1,4 @@
+import os
 import pathlib
 
 import pytest
@@ -45,3 +46,23 @@ def trained_models(trained_paths):
     import gphdm
 
     return {n: gphdm.load(p) for n, p in trained_paths.items()}
+
+
+#: A skip whose reason contains this is one CI cannot meet either (none today); any other skip fails under CI.
+CI_CANNOT = "[CI cannot]"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Under CI (CI set in the environment, as .ci/run runs) nothing skips silently: a skip is turned into
+    a failure that says what was missing, unless its reason says CI cannot meet it (``CI_CANNOT``). In a
+    user's clone the skips stay skips, each naming what is missing."""
+    outcome = yield
+    report = outcome.get_result()
+    if not os.environ.get("CI") or not report.skipped or hasattr(report, "wasxfail"):
+        return
+    reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+    if CI_CANNOT in reason:
+        return
+    report.outcome = "failed"
+    report.longrepr = f"skipped under CI (CI must provide what it needs, or the reason must say {CI_CANNOT}): {reason}"
