@@ -60,8 +60,14 @@ def _run(name, argv):
     return reports
 
 
+#: The scripts that read the shared data folder (the recorded poses): only these need it beside the checkout.
+NEEDS_SHARED_DATA = {"predecessor", "concurrency"}
+
+
 @pytest.mark.parametrize("name", list(SMOKE_ARGS))
-def test_benchmark_smallest_configuration(name, hand_grasps_dir):
+def test_benchmark_smallest_configuration(name, request):
+    if name in NEEDS_SHARED_DATA:
+        request.getfixturevalue("hand_grasps_dir")  # skips (fails under CI) without the shared folder
     reports = _run(name, SMOKE_ARGS[name])
     assert any(r.targets for r in reports), f"{name} reports no target"
 
