@@ -102,7 +102,7 @@ CLAIMS_MODEL = "gphdm-2d-reversed-default"
 
 @pytest.mark.slow
 @pytest.mark.trained(CLAIMS_MODEL)
-def test_preconditioned_pullback_ends_no_higher_and_sooner(trained_models):
+def test_preconditioned_pullback_is_sooner_on_all_and_no_higher_on_three_of_five_pairs(trained_models):
     """On the generation claims' model (tests/trained.py, fit()'s default cap), the pullback geodesic of
     the shipped defaults against the same optimizer with the scalar L-BFGS scaling, from the same plain
     geodesic, on five far pairs: the preconditioned run needs fewer iterations on every pair, and its
@@ -110,7 +110,10 @@ def test_preconditioned_pullback_ends_no_higher_and_sooner(trained_models):
     the two runs can reach different local minima. Once this model was retrained with rounding-level
     changes of the Gram and Cholesky code (2026-12-17), ET -> LD ended 20 % higher preconditioned
     (0.691 against 0.574, both converged at ftol 1e-9) and La -> St 0.4 % higher, while the scalar one
-    took 3-7x the iterations; on the model before, the preconditioned run was no higher on all five."""
+    took 3-7x the iterations; on the model before, the preconditioned run was no higher on all five. The
+    excess is bounded too: no pair ends more than 25 % higher (measured 2026-12-17 on the retrained model:
+    ET -> LD 20.2 % higher, 0.691 against 0.575, the scalar run at its 300-iteration cap; the others within
+    0.4 %, two of them lower)."""
     from gphdm.generation.pullback import pullback_geodesic
 
     model = trained_models[CLAIMS_MODEL]
@@ -125,6 +128,7 @@ def test_preconditioned_pullback_ends_no_higher_and_sooner(trained_models):
         rows.append((a, b, *out))
     print("\npullback (pair, (objective, iterations, failures) preconditioned, scalar):", rows)
     assert sum(p[0] <= s[0] * (1 + 1e-3) for _, _, p, s in rows) >= 3, rows
+    assert all(p[0] <= 1.25 * s[0] for _, _, p, s in rows), rows
     assert all(p[1] < s[1] for _, _, p, s in rows), rows
     assert all(p[2] == 0 for _, _, p, _ in rows), rows
 
