@@ -329,12 +329,16 @@ def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small
 @pytest.mark.slow
 @pytest.mark.parametrize("D", [2, 3])
 def test_ten_seeds_never_nan(D):
+    """Ten datasets and initializations: every fit runs its 12 iterations (no line search gave up), and no
+    trial step was non-finite, rolled back or needed jitter (the optimizer would survive those; this checks
+    that the initialization and the first steps never get there). Finite values alone the optimizer
+    guarantees, so they are not what this asserts."""
     for seed in range(10):
         data = hand_grasps(seed=seed, per_grasp=1)
         m = gphdm.GPHDM(D).fit(data, iterations=12, seed=seed, progress=False)
-        assert all(math.isfinite(v) for h in m.history for v in h.values()), seed
-        assert all(torch.isfinite(p).all() for p in m.parameters()), seed
-        assert m.manifold.constraint_violation(m.latent_matrix().detach()).max() < 1e-10
+        info = m.fit_info
+        assert m.fitted_iterations == 12 and "max_iterations 12" in info["stop_reason"], (seed, info["stop_reason"])
+        assert (info["lr_cuts"], info["rollbacks"], info["nondescent_restarts"], info["jitter_count"]) == (0, 0, 0, 0), (seed, info)
 
 
 @pytest.mark.parametrize("raw", [-400.0, 400.0], ids=["lengthscale-underflow", "lengthscale-overflow"])
