@@ -221,6 +221,14 @@ def _extra_columns(row: dict) -> dict:
             "seconds": f"{statistics.fmean(row['seconds']):.0f}"}
 
 
+def protocol_kernel(back_constraints: bool, back_constraint_kernel: str | None = None) -> str:
+    """The back-constraint map's kernel of the Table I protocol: the one given, else "taxonomy" (the GPHLVM
+    authors' map, the closest reading of the paper) with back-constraints and "data" (unused) without."""
+    if back_constraint_kernel is not None:
+        return back_constraint_kernel
+    return "taxonomy" if back_constraints else "data"
+
+
 def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=(0,), max_iterations=None,
               dynamics_weight="balanced", models_dir=None, log=None, on_fit=None, fit_kwargs=None,
               back_constraint_kernel: str | None = None) -> TableOne:
@@ -247,8 +255,7 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
     seeds = [integer(s, "seed", 0) for s in dict.fromkeys(seeds)]
     if not dims or not seeds:
         raise GPHDMError("table_one needs at least one latent dimension and one seed")
-    if back_constraint_kernel is None:
-        back_constraint_kernel = "taxonomy" if back_constraints else "data"
+    back_constraint_kernel = protocol_kernel(back_constraints, back_constraint_kernel)
     # the model class validates the protocol's options (before any training)
     bc_kernel = GPHDM(dims[0], back_constraints=back_constraints,
                       back_constraint_kernel=back_constraint_kernel).config["back_constraint_kernel"]

@@ -32,7 +32,7 @@ def criteria_markdown(criteria: list[dict]) -> str:
 def cmd_compare(args, signals) -> int:
     from gphdm.cli.context import training_report
     from gphdm.datasets import resolve_source
-    from gphdm.experiments import space_label, table_one
+    from gphdm.experiments import protocol_kernel, space_label, table_one
     from gphdm.plotting import plot_latent_grid, save_figure
 
     log = Log("compare")
@@ -43,7 +43,7 @@ def cmd_compare(args, signals) -> int:
     if args.free_latents and args.back_constraint_kernel is not None:
         raise GPHDMError(f"--back-constraint-kernel {args.back_constraint_kernel} needs back-constraints, "
                          "not --free-latents")
-    kernel = args.back_constraint_kernel or ("taxonomy" if back_constraints else "data")
+    kernel = protocol_kernel(back_constraints, args.back_constraint_kernel)
     protocol = ("free latents" if not back_constraints else "back-constrained with the data kernel's map"
                 if kernel == "data" else "taxonomy-based back-constraints, the paper protocol")
     dataset = resolve_source(args.data)
