@@ -65,7 +65,6 @@ def dynamics_curvature(model) -> list[torch.Tensor] | None:
     return factors
 
 
-
 def trajectory_modes(model, profiles: int = MODE_PROFILES) -> torch.Tensor:
     """[R, k] coarse moves of the latents in the model's latent parameters (R rows: samples for free
     latents, basis directions for back-constrained ones): per trajectory, its chart coordinates moved by
@@ -74,7 +73,7 @@ def trajectory_modes(model, profiles: int = MODE_PROFILES) -> torch.Tensor:
     N, f64 = model.n_points, torch.float64
     cols, offset = [], 0
     for T in model.lengths:
-        t = torch.linspace(0.0, 1.0, T, dtype=f64) if T > 1 else torch.zeros(1, dtype=f64)
+        t = torch.linspace(0.0, 1.0, T, dtype=f64)
         shapes = [torch.ones_like(t), t] + [torch.sin(j * torch.pi * t) for j in range(1, profiles - 1)]
         for shape in shapes[:profiles]:
             c = torch.zeros(N, dtype=f64)
