@@ -128,12 +128,18 @@ def families(model, n, lat, hyper_idx) -> dict:
     return fam
 
 
-def fraction(u, V, metric) -> float:
-    """The share of u's P-norm in the span of the vectors V (P-orthogonal projection)."""
+def projector(V, metric):
+    """fraction(u): the share of u's P-norm in the span of the vectors V (P-orthogonal projection); P V and
+    V'PV computed once for every u."""
     V = torch.stack(V, 1)
     PV = torch.stack([metric.mul(V[:, i]) for i in range(V.shape[1])], 1)
-    c = PV.T @ u
-    return float(c @ torch.linalg.lstsq(V.T @ PV, c).solution) / float(u @ metric.mul(u))
+    G = V.T @ PV
+
+    def fraction(u):
+        c = PV.T @ u
+        return float(c @ torch.linalg.lstsq(G, c).solution) / float(u @ metric.mul(u))
+
+    return fraction
 
 
 def analyse(model, steps: int) -> dict:
@@ -188,12 +194,12 @@ def analyse(model, steps: int) -> dict:
     e1[0] = 1.0
     y = torch.linalg.solve(T, e1) * float(gz.norm())
     newton = metric.inv_sqrt_t(-(Qm @ y))
-    fam = families(model, n, lat, hyper_idx)
+    fam = {k: projector(V, metric) for k, V in families(model, n, lat, hyper_idx).items() if V}
     lowest = []
     for j in range(min(5, m)):
         u = metric.inv_sqrt_t(Qm @ S[:, j])
         lowest.append({"theta": float(theta[j]), "residual": abs(beta[m - 1] * float(S[-1, j])),
-                       "fractions": {k: fraction(u, V, metric) for k, V in fam.items() if V}})
+                       "fractions": {k: frac(u) for k, frac in fam.items()}})
     trials = []
     for t in (1.0, 0.5, 0.25, 0.125):
         f, _, _ = closure(x0 + t * newton)
@@ -201,7 +207,7 @@ def analyse(model, steps: int) -> dict:
     set_flat_parameters(model, x0)
     return {"objective": -f0, "steps": m, "evaluations": evaluations[0], "seconds": time.perf_counter() - t0,
             "ritz": theta.tolist(), "lowest": lowest, "predicted_gain": 0.5 * float(gz.norm()) * float(y[0]),
-            "newton_fractions": {k: fraction(newton, V, metric) for k, V in fam.items() if V}, "newton_trials": trials}
+            "newton_fractions": {k: frac(newton) for k, frac in fam.items()}, "newton_trials": trials}
 
 
 def run(args) -> list[common.Report]:
