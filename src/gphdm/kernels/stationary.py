@@ -9,6 +9,7 @@ coincident points (the gradient is finite on the diagonal).
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import torch
@@ -128,7 +129,7 @@ def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
                              "range (the parameters diverged)")
     C = np.zeros((1, 6)) if coeffs is None else coeffs.detach().contiguous().numpy()
     h = float(getattr(kernel.profile, "h", 1.0))
-    dlogk0 = float(kernel.profile.dlogk_dq_at_zero(lengthscale.detach()).reshape(-1)[0])
+    dlogk0 = kernel.dlogk0(lengthscale)
     Kn, dn, rn = K.numpy(), dlogk.numpy(), rho.numpy()
     args = (geometry, 1e-7, _residual_kind(kernel.profile), C, h, 1.0 / (l * l), float(log_outputscale.detach()), dlogk0)
     sym = Z is X
@@ -210,10 +211,41 @@ class StationaryKernel(nn.Module):
             self.raw_outputscale.fill_(math.log(number(value, "outputscale", allow_zero=False)))
 
     def spline(self, rho_max: float):
-        """The residual's spline coefficients covering [0, rho_max] (None for closed forms)."""
-        c = self.profile.coefficients(rho_max, self.lengthscale)
+        """The residual's spline coefficients covering [0, rho_max] (None for closed forms); inside
+        :meth:`fixed_hyperparameters`, computed once (over twice the range asked) and reused."""
+        cache = getattr(self, "_spline_cache", None)
+        if cache is not None and cache.get("lengthscale") == float(self.lengthscale.detach()) and rho_max <= cache["rho_max"]:
+            c = cache["coeffs"]
+        elif cache is not None:
+            c = self.profile.coefficients(2.0 * rho_max, self.lengthscale)
+            cache.update(lengthscale=float(self.lengthscale.detach()), rho_max=2.0 * rho_max, coeffs=c)
+        else:
+            c = self.profile.coefficients(rho_max, self.lengthscale)
         self._last_coeff_count = 0 if c is None else c.shape[0]
         return c
+
+    def dlogk0(self, lengthscale: torch.Tensor) -> float:
+        """d log k / dq at q = 0 for ``lengthscale`` (a float; cached inside :meth:`fixed_hyperparameters`)."""
+        l = float(lengthscale.detach())
+        cache = getattr(self, "_spline_cache", None)
+        if cache is not None and cache.get("dlogk0_lengthscale") == l:
+            return cache["dlogk0"]
+        value = float(self.profile.dlogk_dq_at_zero(lengthscale.detach()).reshape(-1)[0])
+        if cache is not None:
+            cache.update(dlogk0_lengthscale=l, dlogk0=value)
+        return value
+
+    @contextlib.contextmanager
+    def fixed_hyperparameters(self):
+        """A block in which the kernel's hyperparameters do not change, for a caller that evaluates many
+        Gram matrices with them (embedding a motion): the residual's spline is computed once per range and
+        reused, where it would be rebuilt at every call (the same nodes and exact node values, so the same
+        accuracy, ~1e-11). A changed lengthscale inside the block is noticed and rebuilds it."""
+        self._spline_cache = {}
+        try:
+            yield self
+        finally:
+            self._spline_cache = None
 
     def _rho_max(self, X, Z) -> float:
         if self.profile.closed_form:
