@@ -30,7 +30,7 @@ from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
 from gphdm.models.gp import cholesky_with_jitter
 
-__all__ = ["conditional_path", "conditional_objective", "initial_path", "DEFAULT_ITERATIONS"]
+__all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "initial_path", "DEFAULT_ITERATIONS"]
 
 #: The cap on L-BFGS iterations (the demo's 40-point paths converge in fewer).
 DEFAULT_ITERATIONS = 200
@@ -56,27 +56,35 @@ def _gram_pair(kernel, X: torch.Tensor, Z: torch.Tensor):
     return 0.5 * (Kxx + Kxx.T), K[:, n:]
 
 
+def conditional_dynamics_log_prob(model, X: torch.Tensor):
+    """(log N(X~*; conditional mean, covariance) summed over the latent dimensions, the volume terms) of the
+    M - 1 local steps of a path X [M, A] under the dynamics prior conditioned on the training latents
+    (the second term of Eq. (25), Sec. IV-A; the module's docstring). Differentiable in X."""
+    post_x = model.dynamics_posterior()
+    M = model.manifold
+    Xin = X[:-1]
+    steps = local_steps(M, Xin, X[1:])
+    Kss, kx = _gram_pair(model.kernel_x, Xin, post_x.inputs)  # [M-1, M-1], [M-1, S]
+    means = post_x.mean(Xin, kx)
+    eye = torch.eye(Xin.shape[0], dtype=X.dtype, device=X.device)
+    dyn = X.new_zeros(())
+    for d, cov in enumerate(post_x.covariance(Xin, Kss, kx)):
+        cov = cov + post_x.noise[d] * eye
+        dyn = dyn + _gaussian_logpdf(steps[:, d], means[:, d], 0.5 * (cov + cov.T), "conditional dynamics covariance")
+    r = torch.sqrt((steps * steps).sum(-1) + 1e-300)
+    return dyn, M.volume_log_ratio(r).sum()
+
+
 def conditional_objective(model, X: torch.Tensor, parts: bool = False):
     """log p(Y* | X*, Y, X) + log p(X* | X) (up to constants of X*) for a path X [M, A]."""
-    post_y, post_x = model.posterior(), model.dynamics_posterior()
-    M = model.manifold
+    post_y = model.posterior()
     Dy = model.Y.shape[1]
     eye = lambda n: torch.eye(n, dtype=X.dtype, device=X.device)  # noqa: E731
     # the observation term at Y* = posterior mean: -Dy/2 log|Sigma_Y(X*)|
     Kyy, ks = _gram_pair(model.kernel_y, X, post_y.inputs)
     Sy = post_y.covariance(X, Kyy, ks)[0] + post_y.noise * eye(X.shape[0])
     obs = -0.5 * Dy * _logdet(0.5 * (Sy + Sy.T), "predictive covariance of the path")
-    # the conditional dynamics prior of the M - 1 steps
-    Xin = X[:-1]
-    steps = local_steps(M, Xin, X[1:])
-    Kss, kx = _gram_pair(model.kernel_x, Xin, post_x.inputs)  # [M-1, M-1], [M-1, S]
-    means = post_x.mean(Xin, kx)
-    dyn = X.new_zeros(())
-    for d, cov in enumerate(post_x.covariance(Xin, Kss, kx)):
-        cov = cov + post_x.noise[d] * eye(Xin.shape[0])
-        dyn = dyn + _gaussian_logpdf(steps[:, d], means[:, d], 0.5 * (cov + cov.T), "conditional dynamics covariance")
-    r = torch.sqrt((steps * steps).sum(-1) + 1e-300)
-    vol = M.volume_log_ratio(r).sum()
+    dyn, vol = conditional_dynamics_log_prob(model, X)
     total = obs + dyn + vol
     if parts:
         return total, {"observation": float(obs.detach()), "dynamics": float(dyn.detach()), "volume": float(vol.detach())}
