@@ -19,7 +19,7 @@ import gphdm
 from gphdm.cli.main import build_parser, main
 from gphdm.datasets import hand_grasps, save
 
-COMMANDS = ("demo", "train", "evaluate", "generate", "explore", "plot", "compare")
+COMMANDS = ("demo", "train", "evaluate", "generate", "explore", "plot", "compare", "embed", "recognize")
 
 
 def run_main(argv, capsys):
@@ -652,3 +652,15 @@ def test_threads_option_overrides_the_small_problem_choice(small_data, tmp_path,
     assert gphdm.load(out).fit_info["threads"] == 2 and "2 thread(s)" in err
     code, _, err = run_main(["train", "--data", str(small_data), "--out", str(out), "--iterations", "1"], capsys)
     assert code == 0 and gphdm.load(out).fit_info["threads"] == 1  # fit()'s own choice below 500 samples
+
+
+def test_generate_says_in_one_line_where_a_mean_rollout_came_to_rest(tiny_model, tmp_path, capsys):
+    """A start far from the data (Poincare radius 0.9993, hyperbolic distance 8 from the origin): the mean
+    rollout stops after one step and generate warns once, naming the nearest class."""
+    out = tmp_path / "rest.csv"
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "mean", "--start", "0.9993,0",
+                             "--steps", "10", "--out", str(out)], capsys)
+    assert code == 0
+    lines = [ln for ln in err.splitlines() if "came to rest" in ln]
+    assert len(lines) == 1 and "warning: mean prediction came to rest after 2 points" in lines[0]
+    assert "from class " in lines[0]

@@ -630,3 +630,20 @@ def test_motion_library_is_resumable(tmp_path):
     assert all(float(r["var_mean"]) >= 0 for r in table)
     with pytest.raises(gphdm.GPHDMError, match="not\\s+pullback"):
         generate_library(model, "pullback", tmp_path, steps=8)
+
+
+def test_a_mean_rollout_that_comes_to_rest_says_where():
+    """Far from every training latent the dynamics GP's mean step is ~0 (its prior mean): the rollout stops
+    after one step, and the motion's info says it came to rest, where, and the nearest class; a rollout from
+    inside a training trajectory does not report a rest it did not reach."""
+    model = tiny_model("hyperbolic", 2)
+    M = model.manifold
+    o = M.origin(1, dtype=torch.float64)[0]
+    far = M.exp(o, M.from_local(o[None], torch.tensor([[8.0, 0.0]], dtype=torch.float64))[0])
+    motion = model.generate("mean", far, steps=20)
+    info = motion.info
+    assert info["came_to_rest"] is True and info["points"] == len(motion) == 2
+    assert np.allclose(info["rest_point"], motion.latent[-1].tolist())
+    assert info["rest_nearest_class"] in model.dataset.taxonomy.nodes and info["rest_distance_to_class"] > 3.0
+    moving = model.generate("mean", model.latents[0][5], steps=6).info
+    assert moving["came_to_rest"] is (moving["points"] < 6 and "rest" in moving["stop_reason"])

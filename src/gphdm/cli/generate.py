@@ -101,6 +101,10 @@ def cmd_generate(args, signals) -> int:
     s = motion_summary(model, motion)
     if motion.stopped_early:
         log(f"warning: {args.method} stopped early: {motion.info_line()}")
+    elif args.method == "mean" and motion.info.get("came_to_rest"):
+        i = motion.info
+        log(f"warning: mean prediction came to rest after {i['points']} points, "
+            f"{i.get('rest_distance_to_class', float('nan')):.3g} from class {i.get('rest_nearest_class')}: {i['stop_reason']}")
     elif args.method == "mean":
         log(f"note: {motion.info.get('stop_reason')}")
     if model.prediction_jitter:

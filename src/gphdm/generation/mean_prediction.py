@@ -107,7 +107,9 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e
 
     Each point is the exact maximizer of the step's wrapped density (Newton, see the module).
     Generation stops after ``steps`` points, or after the first step shorter than ``REST_FRACTION`` x the median training step (or ``tol``, if larger): the dynamics came to rest, and
-    ``info["stop_reason"]`` says so. An optional ``goal`` is not enforced (mean prediction cannot
+    ``info["stop_reason"]`` says so; ``info["came_to_rest"]`` is then True, ``info["rest_point"]`` is where
+    (the last point's coordinates) and ``info["rest_nearest_class"]`` / ``["rest_distance_to_class"]`` the
+    nearest class with data and how far. An optional ``goal`` is not enforced (mean prediction cannot
     aim): the path only stops early once it comes within ``goal_tol`` of it (default: the median
     training step length).
     """
@@ -121,7 +123,7 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e
     rest = max(float(tol), REST_FRACTION * median_step)
     path = [start.detach().clone()]
     stop = f"{int(steps)} points"
-    newton, unsolved = 0, 0
+    newton, unsolved, at_rest = 0, 0, False
     for _ in range(int(steps) - 1):
         x = path[-1]
         nxt, k, ok = _next_point(model, x)
@@ -133,6 +135,7 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e
             stop = (f"the dynamics came to rest after {len(path)} points (step {step:.2g} < {REST_FRACTION:g} x the "
                     f"median training step {median_step:.2g}); start where the training motions move, e.g. "
                     "inside a trajectory rather than at its anchored end")
+            at_rest = True
             break
         if goal is not None and float(M.pointwise_dist(nxt, goal)) <= goal_tol:
             stop = f"reached the goal's neighbourhood after {len(path)} points"
@@ -140,7 +143,18 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e
     out = torch.stack(path)
     if return_info:
         # each point is the exact maximizer (Newton to a 1e-12 gradient): converged unless one was not reached
-        info = {"iterations": newton, "converged": unsolved == 0, "stop_reason": stop, "points": len(path)}
+        info = {"iterations": newton, "converged": unsolved == 0, "stop_reason": stop, "points": len(path),
+                "came_to_rest": at_rest}
+        if at_rest:  # where: the last point, and the nearest class with data (its Frechet-mean point)
+            from gphdm.generation.endpoints import class_point, classes_with_data
+
+            names = classes_with_data(model)
+            d = [float(M.pointwise_dist(path[-1], class_point(model, c))) for c in names]
+            near = min(range(len(names)), key=d.__getitem__) if names else None
+            info["rest_point"] = [float(v) for v in path[-1]]
+            if near is not None:
+                info["rest_nearest_class"] = names[near]
+                info["rest_distance_to_class"] = d[near]
         if unsolved:
             info["stop_reason"] += f"; {unsolved} step(s) did not reach Newton's tolerance in {NEWTON_STEPS} steps"
         return out, info
