@@ -2,7 +2,8 @@
 
 This is the package's top layer: :class:`gphdm.models.gphdm.GPHDM` holds the model (configuration,
 parameters, objective, posterior) and imports neither training nor generation; this subclass adds
-``fit`` (:mod:`gphdm.training`), ``generate`` and ``class_point`` (:mod:`gphdm.generation`), and
+``fit`` (:mod:`gphdm.training`), ``generate`` and ``class_point`` (:mod:`gphdm.generation`), ``embed``,
+``recognize`` and ``complete`` (:mod:`gphdm.recognition`), and
 :func:`load` builds it from a file (:mod:`gphdm.models.serialization`). ``gphdm.GPHDM`` is this class.
 """
 
@@ -14,6 +15,7 @@ from gphdm.generation import generate as _generate
 from gphdm.generation.endpoints import class_point as _class_point
 from gphdm.models import gphdm as _core
 from gphdm.models import serialization
+from gphdm import recognition
 from gphdm.training import fit as _fit
 
 
@@ -34,6 +36,18 @@ class GPHDM(_core.GPHDM):
     def generate(self, method: str, start, goal=None, steps: int = 50, **kwargs):
         """A new motion: method in {"mean", "conditional", "pullback", "geodesic"} (paper Sec. IV)."""
         return _generate(self, method, start, goal=goal, steps=steps, **kwargs)
+
+    def embed(self, motion, observed=None, **kwargs):
+        """The latent trajectory of a new motion [T, Dy], with its uncertainty (:func:`gphdm.recognition.embed`)."""
+        return recognition.embed(self, motion, observed=observed, **kwargs)
+
+    def recognize(self, motion, observed=None, **kwargs):
+        """Class probabilities of a motion or its first frames (:func:`gphdm.recognition.recognize`)."""
+        return recognition.recognize(self, motion, observed=observed, **kwargs)
+
+    def complete(self, prefix, method: str = "mean", observed=None, steps: int | None = None, **kwargs):
+        """The rest of a motion from its first frames, to its recognized class (:func:`gphdm.recognition.complete`)."""
+        return recognition.complete(self, prefix, method=method, observed=observed, steps=steps, **kwargs)
 
 
 def load(path) -> GPHDM:

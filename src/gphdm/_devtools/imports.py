@@ -5,7 +5,7 @@
 Every ``import`` / ``from ... import`` of a ``gphdm`` module counts, also those inside functions
 (a lazy import is still a dependency). Layers, low to high: the leaves (manifolds, distributions,
 kernels, taxonomy, datasets and the package's helper modules) < models < training, generation,
-metrics < plotting < explorer < cli and the top-level estimator and experiments. A low module may not import a higher one.
+metrics < recognition (it uses generation) < plotting < explorer < cli and the top-level estimator and experiments. A low module may not import a higher one.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 #: Subpackages that must import none of HIGH.
 LOW = ("manifolds", "kernels", "distributions", "taxonomy", "datasets", "optim")
-HIGH = ("models", "training", "generation", "plotting", "explorer", "cli", "estimator", "experiments")
+HIGH = ("models", "training", "generation", "recognition", "plotting", "explorer", "cli", "estimator", "experiments")
 
 
 def module_name(path: Path) -> str:

@@ -1,0 +1,279 @@
+"""The latent trajectory of a new motion: MAP under the model, with a Laplace uncertainty.
+
+For a new motion Y* [T, Dy] (its observed joints O), the latent points X* [T, A] maximize the model's own
+MAP objective (Eq. (22), Sec. III-C) extended to the new samples with everything trained held fixed:
+
+    beta1 log p(Y*_O | X*, X, Y) + beta2 log p(X* | X),
+
+- log p(Y*_O | X*, X, Y) = sum_{j in O} log N(Y*_j; mu_j(X*), Sigma_Y(X*)): the mapping GP's joint
+  predictive density of the observed columns (Sigma_Y the [T, T] predictive covariance, noise included;
+  the GP posterior of Sec. II);
+- log p(X* | X): with dynamics, the new trajectory's first point under N_H(x_1; mu0, I) and its T - 1
+  local steps under the dynamics prior conditioned on the training latents (the second term of the
+  conditional objective, Eq. (25), Sec. IV-A); without, the i.i.d. prior N_H(x_t; mu0, I).
+
+No stress term: a new motion has no anchored class. beta1, beta2 are the model's (``likelihood_weight``,
+``resolved_dynamics_weight``). GPy's ``infer_newX`` is the static analogue (no dynamics, no geometry).
+
+Initialization: the best, by the objective, of several starts (:func:`initial_candidates`): the
+back-constraint map at the new frames when the model has a data-kernel map and every joint is observed (at
+a training motion it gives the fitted latents exactly); each frame's nearest training frame (Euclidean, on
+the observed joints) and its fitted latent; and each training trajectory's latents at the frames that
+dynamic time warping pairs with the new ones. The dynamics prior of a fitted model is sharp (its noise near
+its floor), so the objective has many local maxima, one near each training motion's flow; a start that
+follows one flow measured better than the frame-wise nearest start on held-out motions. The optimizer is L-BFGS in each
+point's local chart (:func:`gphdm.generation._path_optimizer.minimize_path`, the path optimizers' rule:
+relative change below ``ftol`` over 10 iterations), preconditioned by a Gauss-Newton curvature
+(:func:`embedding_curvature`, rebuilt every 10 iterations; ``precondition=False``: the scalar scaling).
+
+Uncertainty: the Laplace approximation of the objective above at the MAP, in each point's local chart
+(u_t, with x_t = Exp_{x*_t}(V u_t)): covariance H^-1, H the Hessian by central differences of the exact
+gradient (2 T D gradients). Eigenvalues of H that are not positive are raised to a floor, and
+``info["hessian_clamped"]`` counts them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from dataclasses import dataclass, field
+
+import torch
+
+from gphdm._validate import integer, number
+from gphdm.distributions import standard_wrapped_log_prob
+from gphdm.errors import GPHDMError, NumericalError
+from gphdm.generation._path_optimizer import FTOL, minimize_path
+from gphdm.generation.conditional import conditional_dynamics_log_prob
+from gphdm.generation.pullback import jacobian_moments
+from gphdm.models.dynamics import local_steps
+from gphdm.models.gp import cholesky_with_jitter, record_jitter
+from gphdm.models.latents import from_chart
+from gphdm.recognition.alignment import dtw
+from gphdm.recognition.motion_input import motion_matrix
+
+__all__ = ["Embedding", "embed", "embedding_objective", "DEFAULT_ITERATIONS"]
+
+#: The cap on L-BFGS iterations of an embedding.
+DEFAULT_ITERATIONS = 500
+#: Central-difference step of the Laplace Hessian, in chart units (latent distances are O(1)).
+HESSIAN_STEP = 1e-5
+
+
+@dataclass
+class Embedding:
+    """A new motion's latent trajectory.
+
+    latent : [T, A] the MAP latent points
+    std : [T, D] or None, the Laplace standard deviations in each point's local chart
+    covariance : [T D, T D] or None, the joint Laplace covariance (point-major local charts)
+    loglik : [T] log N(y*_t,O; mu_O(x_t), (s^2(x_t) + sigma_y^2) I), each frame's predictive log-density
+    mean, var : [T, Dy], [T] the model's prediction at the latents (every joint, the unobserved predicted)
+    observed : the observed joints' names
+    info : iterations, converged, stop_reason, init, objective, seconds, ...
+    """
+
+    latent: torch.Tensor
+    std: torch.Tensor | None
+    covariance: torch.Tensor | None
+    loglik: torch.Tensor
+    mean: torch.Tensor
+    var: torch.Tensor
+    observed: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.latent.shape[0])
+
+    def __repr__(self) -> str:
+        state = "converged" if self.info.get("converged") else f"not converged ({self.info.get('stop_reason')})"
+        return f"<Embedding: {len(self)} frames, {len(self.observed)} joints observed, {state}>"
+
+
+def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]) -> torch.Tensor:
+    """beta1 log p(Y*_O | X*, X, Y) + beta2 log p(X* | X) (the module's docstring) at latents X [T, A] for
+    centered observed columns Yc [T, |O|]. Differentiable in X."""
+    M = model.manifold
+    post = model.posterior()
+    T, n_obs = X.shape[0], len(obs)
+    ks = post.cross(X)
+    mean = post.mean(X, ks)[:, obs]
+    S = post.covariance(X, model.kernel_y(X), ks)[0] + post.noise * torch.eye(T, dtype=X.dtype, device=X.device)
+    L, _ = cholesky_with_jitter(0.5 * (S + S.T), "predictive covariance of the new motion")
+    Z = torch.linalg.solve_triangular(L, Yc - mean, upper=False)
+    loglik = (-0.5 * (Z * Z).sum() - n_obs * torch.log(torch.diagonal(L)).sum()
+              - 0.5 * T * n_obs * math.log(2 * math.pi))
+    if model.dynamics:
+        prior = standard_wrapped_log_prob(M, X[0])
+        if T > 1:
+            dyn, vol = conditional_dynamics_log_prob(model, X)
+            prior = prior + dyn + vol
+    else:
+        prior = standard_wrapped_log_prob(M, X).sum()
+    return model.config["likelihood_weight"] * loglik + model.resolved_dynamics_weight * prior
+
+
+def frame_loglik(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]) -> torch.Tensor:
+    """[T] each frame's marginal predictive log-density of its observed joints."""
+    post = model.posterior()
+    ks = post.cross(X)
+    mean = post.mean(X, ks)[:, obs]
+    var = post.variance(X, ks)[:, 0] + post.noise
+    r2 = ((Yc - mean) ** 2).sum(1)
+    return -0.5 * r2 / var - 0.5 * len(obs) * torch.log(2 * math.pi * var)
+
+
+def initial_candidates(model, Y: torch.Tensor, obs: list[int]) -> list[tuple[torch.Tensor, str]]:
+    """Starting latents [T, A] with their names: the back-constraint map's values (a data-kernel map with
+    every joint observed); each frame's nearest training frame's latent; and, per training trajectory,
+    its latents at the frames that dynamic time warping (open end, on the observed joints) pairs with the
+    new frames (a start that follows one training motion's flow)."""
+    latent_map = getattr(model, "latent_map", None)
+    Yc = Y - model.y_mean
+    X = model.latent
+    out = []
+    if (model.config["back_constraints"] and model.config["back_constraint_kernel"] == "data"
+            and len(obs) == Y.shape[1]):
+        d2 = torch.cdist(Yc, model.Y) ** 2
+        K = torch.exp(-d2 / (2 * latent_map.lengthscale ** 2))
+        out.append((from_chart(model.manifold, K @ latent_map.weights), "back-constraint map"))
+    nearest = torch.cdist(Yc[:, obs], model.Y[:, obs]).argmin(1)
+    out.append((X[nearest].clone(), "nearest training frames"))
+    offsets = [0]
+    for T in model.lengths:
+        offsets.append(offsets[-1] + T)
+    new = Yc[:, obs].cpu().numpy()
+    train = model.Y[:, obs].cpu().numpy()
+    for i, (a, b) in enumerate(zip(offsets[:-1], offsets[1:])):
+        _, match = dtw(new, train[a:b])
+        out.append((X[a + torch.as_tensor(match, device=X.device)].clone(), f"training trajectory {i}, time-warped"))
+    return out
+
+
+def embedding_curvature(model, X: torch.Tensor, obs: list[int]) -> torch.Tensor:
+    """A Gauss-Newton approximation [T D, T D] of the negated objective's Hessian in the points' local charts
+    (point-major), L-BFGS's initial inverse Hessian: the likelihood's Fisher information of the mean,
+    beta1 blockdiag(mu_J,O^T mu_J,O / v_t) (mu_J the mean's Jacobian, :func:`jacobian_moments`; v_t the
+    frame's predictive variance), plus, with dynamics, beta2 J_r' diag(1 / var) J_r for the step residuals
+    r_t = x~_{t+1} - m~(x_t) (J_r by autograd: r_t depends on points t and t + 1 only, so 2 D backward
+    passes give it; var the steps' predictive variances) and beta2 I for the first point's N_H(mu0, I);
+    without dynamics, beta2 I per point."""
+    M = model.manifold
+    T, D = X.shape[0], model.latent_dim
+    beta1, beta2 = model.config["likelihood_weight"], model.resolved_dynamics_weight
+    mu, _ = jacobian_moments(model, X)
+    v = model.predict(X, include_noise=True)[1]
+    J = mu[:, obs, :]
+    H = torch.block_diag(*(beta1 * torch.einsum("tjd,tje->tde", J, J) / v[:, None, None]))
+    eye = torch.eye(D, dtype=X.dtype, device=X.device)
+    if not model.dynamics:
+        return H + beta2 * torch.eye(T * D, dtype=X.dtype, device=X.device)
+    H[:D, :D] += beta2 * eye
+    if T == 1:
+        return H
+    V = M.basis(X)
+    u = torch.zeros(T, D, dtype=X.dtype, device=X.device, requires_grad=True)
+    with torch.enable_grad():
+        P = M.exp(X, torch.einsum("tad,td->ta", V, u))
+        mean, var = model.dynamics_step(P[:-1], differentiable=True)
+        r = local_steps(M, P[:-1], P[1:]) - mean  # [T - 1, D]
+        Jr = torch.zeros(T - 1, D, T, D, dtype=X.dtype, device=X.device)
+        rows = torch.arange(T - 1, device=X.device)
+        for d in range(D):
+            for parity in (0, 1):
+                sel = rows[rows % 2 == parity]
+                if sel.numel() == 0:
+                    continue
+                (g,) = torch.autograd.grad(r[sel, d].sum(), [u], retain_graph=True)
+                for t in sel.tolist():
+                    Jr[t, d, t:t + 2] = g[t:t + 2]
+    Jr = Jr.reshape((T - 1) * D, T * D)
+    w = (1.0 / var.detach()).reshape(-1, 1)
+    return H + beta2 * Jr.T @ (w * Jr)
+
+
+def _laplace(model, X: torch.Tensor, objective) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """(covariance [T D, T D], std [T, D], eigenvalues raised) of the Laplace approximation at X."""
+    M = model.manifold
+    V = M.basis(X)  # [T, A, D]
+    T, D = X.shape[0], V.shape[-1]
+
+    def grad(u):
+        u = u.clone().requires_grad_(True)
+        with torch.enable_grad():
+            f = objective(M.exp(X, torch.einsum("tad,td->ta", V, u.reshape(T, D))))
+            (g,) = torch.autograd.grad(f, [u])
+        return g
+
+    n = T * D
+    H = torch.empty(n, n, dtype=X.dtype, device=X.device)
+    zero = torch.zeros(n, dtype=X.dtype, device=X.device)
+    for k in range(n):
+        e = zero.clone()
+        e[k] = HESSIAN_STEP
+        H[:, k] = (grad(e) - grad(-e)) / (2 * HESSIAN_STEP)
+    H = 0.5 * (H + H.T)
+    lam, U = torch.linalg.eigh(H)
+    floor = 1e-10 * max(float(lam.abs().max()), 1e-300)
+    raised = int((lam <= floor).sum())
+    cov = (U / lam.clamp_min(floor)) @ U.T
+    return cov, torch.sqrt(torch.diagonal(cov).clamp_min(0.0)).reshape(T, D), raised
+
+
+def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL,
+          uncertainty: bool = True, init=None, precondition: bool = True) -> Embedding:
+    """The latent trajectory of a new motion [T, Dy] (raw joint angles, as the training data), see the module.
+
+    ``motion``: a [T, Dy] array or tensor in the model's joint order, a [T, len(observed)] one in the
+    observed joints' order, or a mapping joint name -> [T] values. ``observed``: the joints to condition
+    on (names; default all); the others are predicted (``.mean``). ``uncertainty=False`` skips the
+    Laplace covariance (2 T D gradient evaluations). ``init``: starting latents [T, A] instead of the
+    automatic ones (``info["init"]`` says which were used). Jitter added to a covariance while embedding is
+    counted in ``info`` (``jitter_count``, ``max_jitter``).
+    """
+    iterations = integer(iterations, "iterations")
+    ftol = number(ftol, "ftol")
+    Y, obs = motion_matrix(model, motion, observed)
+    names = list(model.dataset.joint_names)
+    Yc = (Y - model.y_mean)[:, obs]
+    t0 = time.perf_counter()
+
+    def objective(X):
+        try:
+            return -embedding_objective(model, X, Yc, obs)
+        except NumericalError:  # a trial point so far off that a covariance is not finite: too long a step
+            return X.new_tensor(float("nan"))
+
+    with record_jitter() as jitter, contextlib.ExitStack() as fixed:
+        for kernel in (model.kernel_y, getattr(model, "kernel_x", None)):
+            if kernel is not None:
+                fixed.enter_context(kernel.fixed_hyperparameters())
+        if init is None:
+            with torch.no_grad():
+                starts = [(float(objective(X)), X, how) for X, how in initial_candidates(model, Y, obs)]
+            finite = [s for s in starts if math.isfinite(s[0])]
+            _, X0, how = min(finite or starts, key=lambda s: s[0])
+            how = f"{how} (the best of {len(starts)} starts)"
+        else:
+            X0, how = model.check_latent_points(init, "init"), "given"
+            if X0.dim() != 2 or X0.shape[0] != Y.shape[0]:
+                raise GPHDMError(f"init must be [{Y.shape[0]}, {model.manifold.ambient_dim}] latent points (one per frame), "
+                                 f"got shape {tuple(X0.shape)}")
+        T = X0.shape[0]
+        X, info = minimize_path(model.manifold, X0, torch.arange(T, device=X0.device), objective, iterations, ftol=ftol,
+                                curvature=(lambda P: embedding_curvature(model, P, obs)) if precondition else None)
+        info.pop("history", None)
+        cov = std = None
+        if uncertainty:
+            cov, std, raised = _laplace(model, X, objective)
+            info["hessian_clamped"] = raised
+        with torch.no_grad():
+            value = float(embedding_objective(model, X, Yc, obs))
+            loglik = frame_loglik(model, X, Yc, obs)
+            mean, var = model.predict(X)
+    info.update(init=how, objective=value, seconds=time.perf_counter() - t0, frames=T)
+    if jitter.count:
+        info.update(jitter_count=jitter.count, max_jitter=jitter.max)
+    return Embedding(latent=X.detach(), std=std, covariance=cov, loglik=loglik, mean=mean, var=var,
+                     observed=[names[j] for j in obs], info=info)

@@ -1,0 +1,332 @@
+"""New motions in a trained model (gphdm.recognition): embedding, recognition from the first frames, completion,
+and their command-line forms.
+
+The models: a 2-D GPHDM trained to convergence (fit()'s own rule) and a 2-D GPHLVM (fit()'s default cap,
+where it ends unconverged; it serves the code paths without dynamics) on the first motion of six grasps of
+the built-in data; the second motion of each grasp is never seen in training.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import gphdm
+from gphdm.cli.main import main
+from gphdm.datasets import hand_grasps, save
+from gphdm.errors import GPHDMError
+from gphdm.recognition.embedding import embedding_objective
+
+CLASSES = ["La", "ET", "PE", "St", "MW", "Ri"]
+
+
+@pytest.fixture(scope="module")
+def data():
+    ds = hand_grasps()
+    first = [ds.end_nodes.index(c) for c in CLASSES]
+    second = [len(ds.end_nodes) - 1 - ds.end_nodes[::-1].index(c) for c in CLASSES]
+    return ds, ds.subset(first), second
+
+
+@pytest.fixture(scope="module")
+def models(data):
+    _, train, _ = data
+    out = {}
+    for name, dynamics in (("GPHDM", True), ("GPHLVM", False)):
+        m = gphdm.GPHDM(2, dynamics=dynamics)
+        m.fit(train, seed=0, progress=False, threads=1)  # one thread: the same fit on every machine
+        # the GPHDM converges (372 iterations); the GPHLVM, used only for the no-dynamics paths, ends at the cap
+        assert m.fit_info["converged"] or not dynamics, m.fit_info["stop_reason"]
+        out[name] = m
+    return out
+
+
+def _moved(model, X, scale, seed=0, smooth=False):
+    """X moved along random local directions: the same shift for every point (smooth) or one per point."""
+    g = torch.Generator().manual_seed(seed)
+    n = 1 if smooth else X.shape[0]
+    u = torch.randn(n, model.latent_dim, generator=g, dtype=torch.float64).expand(X.shape[0], -1)
+    u = scale * u / u.norm(dim=1, keepdim=True)
+    return model.manifold.exp(X, torch.einsum("tad,td->ta", model.manifold.basis(X), u))
+
+
+# ---------------------------------------------------------------------------------------- the objective
+@pytest.mark.parametrize("name", ["GPHDM", "GPHLVM"])
+def test_embedding_objective_matches_an_independent_computation_for_two_frames(models, data, name):
+    """beta1 log p(Y*|X*) + beta2 log p(X*|X) at two frames, from the model's public predictions: the joint
+    predictive density by hand (mean and covariance from the GP formulas on the training data), the dynamics
+    step density from model.dynamics_step, the first point's N_H(mu0, I) from the wrapped normal."""
+    from gphdm.distributions import standard_wrapped_log_prob
+    from gphdm.models.dynamics import local_steps
+
+    m = models[name]
+    ds, _, second = data
+    Y = ds.trajectories[second[2]][:2]
+    X = m.latents[2][[5, 9]]
+    Yc = Y - m.y_mean
+    # likelihood by hand: K, k*, k** from the kernel, solved densely
+    Xt = m.latent
+    K = m.kernel_y(Xt).detach() + m.noise_y.detach() * torch.eye(Xt.shape[0], dtype=torch.float64)
+    ks = m.kernel_y(X, Xt).detach()
+    mean = ks @ torch.linalg.solve(K, m.Y)
+    cov = m.kernel_y(X).detach() - ks @ torch.linalg.solve(K, ks.T) + m.noise_y.detach() * torch.eye(2, dtype=torch.float64)
+    mvn = torch.distributions.MultivariateNormal(torch.zeros(2, dtype=torch.float64), covariance_matrix=cov)
+    loglik = sum(float(mvn.log_prob(Yc[:, j] - mean[:, j])) for j in range(Y.shape[1]))
+    if m.dynamics:
+        step = local_steps(m.manifold, X[:1], X[1:])[0]
+        smean, svar = m.dynamics_step(X[:1])
+        lp = float(torch.distributions.Normal(smean[0], svar[0].sqrt()).log_prob(step).sum())
+        r = float(step.norm())
+        prior = float(standard_wrapped_log_prob(m.manifold, X[0])) + lp + (m.latent_dim - 1) * math.log(r / math.sinh(r))
+    else:
+        prior = float(standard_wrapped_log_prob(m.manifold, X).sum())
+    expected = m.config["likelihood_weight"] * loglik + m.resolved_dynamics_weight * prior
+    with torch.no_grad():
+        got = float(embedding_objective(m, X, Yc, list(range(Y.shape[1]))))
+    assert got == pytest.approx(expected, rel=1e-9, abs=1e-8)
+
+
+# ---------------------------------------------------------------------------------------- embedding
+@pytest.mark.parametrize("how", ["automatic", "moved"])
+def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, how):
+    """The MAP of a training motion, from the automatic start (its nearest training frames: the fitted
+    latents themselves) and from a start moved away (every point shifted 0.2 the same way, then each by
+    0.05 at random), comes back to the fitted latents to within 2e-3 (measured 1.7e-4)."""
+    m = models["GPHDM"]
+    _, train, _ = data
+    X = m.latents[0]
+    init = None if how == "automatic" else _moved(m, _moved(m, X, 0.2, smooth=True), 0.05, seed=1)
+    if init is not None:
+        assert float(m.manifold.pointwise_dist(init, X).min()) > 0.1
+    emb = m.embed(train.trajectories[0], init=init, uncertainty=False)
+    assert emb.info["converged"], emb.info["stop_reason"]
+    assert float(m.manifold.pointwise_dist(emb.latent, X).max()) < 2e-3
+    assert m.recognize(train.trajectories[0]).predicted == train.end_nodes[0]
+
+
+def test_embedding_with_half_the_joints_observed_lands_near_the_fitted_latents_and_predicts_the_rest(models, data):
+    m = models["GPHDM"]
+    _, train, _ = data
+    names = list(m.dataset.joint_names)
+    observed = names[::2]
+    X = m.latents[3]
+    init = _moved(m, X, 0.2, smooth=True)
+    emb = m.embed(train.trajectories[3], observed=observed, init=init, uncertainty=False)
+    assert emb.observed == observed
+    assert float(m.manifold.pointwise_dist(emb.latent, X).max()) < 5e-3
+    # the unobserved joints are predicted: close to the recorded ones (RMS under 1 degree)
+    hidden = [j for j in range(len(names)) if names[j] not in observed]
+    err = (emb.mean[:, hidden] - train.trajectories[3][:, hidden]).pow(2).mean().sqrt()
+    assert math.degrees(float(err)) < 1.0
+
+
+def test_embedding_columns_by_name_and_missing_joints_name_them(models, data):
+    m = models["GPHDM"]
+    _, train, _ = data
+    names = list(m.dataset.joint_names)
+    Y = train.trajectories[1][:6].numpy()
+    shuffled = {names[j]: Y[:, j] for j in reversed(range(len(names)))}
+    a = m.embed(Y, uncertainty=False)
+    b = m.embed(shuffled, uncertainty=False)
+    assert torch.allclose(a.latent, b.latent, atol=1e-12)
+    other = {f"elbow{j}": Y[:, j] for j in range(3)} | {n: Y[:, j] for j, n in enumerate(names[3:], start=3)}
+    with pytest.raises(GPHDMError) as exc:
+        m.embed(other)
+    msg = str(exc.value)
+    assert "\n" not in msg and all(n in msg for n in names[:3]) and names[3] not in msg.split("(it has")[0]
+    with pytest.raises(GPHDMError, match="columns"):
+        m.embed(Y[:, :5])
+    with pytest.raises(GPHDMError, match="unknown joint"):
+        m.embed(Y, observed=["nope"])
+    bad = Y.copy()
+    bad[2, 4] = np.nan
+    with pytest.raises(GPHDMError, match=f"frame 2 joint {names[4]}"):
+        m.embed(bad)
+
+
+def test_laplace_std_matches_second_differences_of_the_objective(models, data):
+    """The Laplace covariance (central differences of the exact gradient) against the inverse of a Hessian
+    from second differences of the objective's values alone, on a 3-frame embedding."""
+    m = models["GPHDM"]
+    ds, _, second = data
+    Y = ds.trajectories[second[0]][:3]
+    emb = m.embed(Y)
+    X = emb.latent
+    Yc = (Y - m.y_mean)
+    V = m.manifold.basis(X)
+    n = 3 * m.latent_dim
+
+    def f(u):
+        with torch.no_grad():
+            P = m.manifold.exp(X, torch.einsum("tad,td->ta", V, u.reshape(3, -1)))
+            return -float(embedding_objective(m, P, Yc, list(range(Y.shape[1]))))
+
+    h = 1e-4
+    H = np.zeros((n, n))
+    E = torch.eye(n, dtype=torch.float64) * h
+    for i in range(n):
+        for j in range(n):
+            H[i, j] = (f(E[i] + E[j]) - f(E[i] - E[j]) - f(-E[i] + E[j]) + f(-E[i] - E[j])) / (4 * h * h)
+    cov = np.linalg.inv(0.5 * (H + H.T))
+    assert emb.info["hessian_clamped"] == 0
+    np.testing.assert_allclose(emb.std.reshape(-1).numpy(), np.sqrt(np.diag(cov)), rtol=1e-3)
+
+
+# ---------------------------------------------------------------------------------------- recognition
+@pytest.mark.parametrize("name", ["GPHDM", "GPHLVM"])
+def test_recognition_probabilities_sum_to_one_and_change_with_the_prefix(models, data, name):
+    m = models[name]
+    ds, _, second = data
+    Y = ds.trajectories[second[0]]
+    few, whole = m.recognize(Y[:4]), m.recognize(Y)
+    for rec in (few, whole):
+        assert set(rec.probabilities) == set(CLASSES)
+        assert sum(rec.probabilities.values()) == pytest.approx(1.0, abs=1e-12)
+        assert all(p >= 0 for p in rec.probabilities.values())
+        assert rec.predicted == max(rec.probabilities, key=rec.probabilities.get)
+    assert max(abs(few.probabilities[c] - whole.probabilities[c]) for c in CLASSES) > 0.05
+
+
+def test_a_held_out_motion_is_recognized_from_all_its_frames_on_most_grasps(models, data):
+    """The second motion of each grasp (never trained on), whole: its class on at least 4 of the 6 grasps
+    (measured 5 of 6 for the GPHDM; chance is 1 of 6)."""
+    m = models["GPHDM"]
+    ds, _, second = data
+    right = sum(m.recognize(ds.trajectories[i]).predicted == ds.end_nodes[i] for i in second)
+    assert right >= 4
+
+
+def test_complete_continues_from_the_prefix_to_its_recognized_class(models, data):
+    m = models["GPHDM"]
+    ds, _, second = data
+    Y = ds.trajectories[second[3]]
+    rec = m.recognize(Y[:20])
+    motion = m.complete(Y[:20], recognition=rec)
+    assert motion.info["recognized"] == rec.predicted and motion.info["prefix_frames"] == 20
+    assert torch.allclose(motion.latent[0], rec.embedding.latent[-1])
+    assert len(motion) <= rec.horizons[rec.predicted] + 1
+    geo = m.complete(Y[:20], method="geodesic", recognition=rec, steps=7)
+    assert len(geo) == 7 and torch.allclose(geo.latent[-1], m.class_point(rec.predicted), atol=1e-10)
+    with pytest.raises(GPHDMError, match="dynamics"):
+        models["GPHLVM"].complete(Y[:20])
+
+
+# ---------------------------------------------------------------------------------------- alignment
+def _all_warping_costs(a, b, open_end):
+    """Every monotone warping path's cost by exhaustive recursion (an independent DTW), as (cost, match)."""
+    import functools
+
+    cost = np.sqrt(((a[:, None] - b[None]) ** 2).sum(-1))
+    n, m = cost.shape
+
+    @functools.lru_cache(maxsize=None)
+    def best(i, j):  # the cheapest path from (0, 0) to (i, j) and its pairs
+        if i == 0 and j == 0:
+            return cost[0, 0], ((0, 0),)
+        options = [best(i2, j2) for i2, j2 in ((i - 1, j), (i, j - 1), (i - 1, j - 1)) if i2 >= 0 and j2 >= 0]
+        c, pairs = min(options, key=lambda o: o[0])
+        return c + cost[i, j], pairs + ((i, j),)
+
+    ends = range(m) if open_end else [m - 1]
+    c, pairs = min((best(n - 1, j) for j in ends), key=lambda o: o[0])
+    match = np.zeros(n, dtype=int)
+    for i, j in pairs:
+        match[i] = max(match[i], j)
+    return c, match
+
+
+@pytest.mark.parametrize("open_end", [True, False])
+def test_dtw_matches_an_exhaustive_search_of_warping_paths(open_end):
+    from gphdm.recognition.alignment import dtw
+
+    rng = np.random.default_rng(3)
+    for n, m in ((1, 1), (1, 4), (4, 1), (5, 7), (7, 5), (6, 6)):
+        a, b = rng.normal(size=(n, 3)), rng.normal(size=(m, 3))
+        cost, match = dtw(a, b, open_end=open_end)
+        ref_cost, ref_match = _all_warping_costs(a, b, open_end)
+        assert cost == pytest.approx(ref_cost, rel=1e-12)
+        np.testing.assert_array_equal(match, ref_match)
+
+
+# ---------------------------------------------------------------------------------------- kernels
+def test_fixed_hyperparameters_gives_the_same_gram_matrices_and_notices_a_change(models):
+    m = models["GPHDM"]
+    k = m.kernel_y
+    X = m.latent[:40]
+    Z = _moved(m, m.latent[40:90], 0.5)
+    with torch.no_grad():
+        plain = k(X, Z).clone()
+        with k.fixed_hyperparameters():
+            first, again = k(X, Z).clone(), k(X, Z).clone()
+            old = float(k.lengthscale)
+            k.lengthscale = 1.3 * old
+            changed = k(X, Z).clone()
+            k.lengthscale = old
+        fresh_changed = None
+        k.lengthscale = 1.3 * old
+        fresh_changed = k(X, Z).clone()
+        k.lengthscale = old
+    torch.testing.assert_close(first, plain, rtol=1e-10, atol=1e-14)
+    assert torch.equal(first, again)
+    torch.testing.assert_close(changed, fresh_changed, rtol=1e-10, atol=1e-14)
+
+
+# ---------------------------------------------------------------------------------------- command line
+@pytest.fixture(scope="module")
+def files(models, data, tmp_path_factory):
+    ds, _, second = data
+    folder = tmp_path_factory.mktemp("recognition")
+    model = folder / "model.pt"
+    models["GPHDM"].save(model)
+    save(ds.subset([second[1]]), folder / "held")
+    other = folder / "other.csv"
+    Y = ds.trajectories[second[1]].numpy()
+    header = ["shoulder", "elbow"] + list(ds.joint_names[2:])
+    other.write_text(",".join(header) + "\n" + "\n".join(",".join(repr(float(v)) for v in row) for row in Y) + "\n")
+    return model, folder / "held" / "trajectory_0000.csv", other
+
+
+def _one_error(err):
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("gphdm: error: ") and "Traceback" not in err, lines
+    return lines[0]
+
+
+def test_cli_recognize_prints_the_top_classes_and_json(files, capsys):
+    model, motion, _ = files
+    assert main(["recognize", str(model), str(motion), "--fraction", "0.5", "--top", "3"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert "first" in out[0] and len([ln for ln in out if ln.startswith("  ") and "forecast" not in ln]) == 3
+    assert main(["recognize", str(model), str(motion), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["frames"] == res["of_frames"] and sum(res["probabilities"].values()) == pytest.approx(1.0)
+
+
+def test_cli_embed_writes_one_row_per_frame(files, tmp_path, capsys):
+    model, motion, _ = files
+    out = tmp_path / "latent.csv"
+    assert main(["embed", str(model), str(motion), "--out", str(out)]) == 0
+    rows = out.read_text().splitlines()
+    T = len(motion.read_text().splitlines()) - 1
+    assert rows[0].split(",") == ["frame", "x0", "x1", "x2", "std0", "std1", "loglik"] and len(rows) == T + 1
+    assert "wrote" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["recognize", "{model}", "{other}"], "lacks 2 of the model's joints: RWx_joint, RWy_joint"),
+    (["recognize", "{model}", "{motion}", "--fraction", "0"], "(0, 1]"),
+    (["recognize", "{model}", "{motion}", "--fraction", "1.5"], "(0, 1]"),
+    (["embed", "{model}", "{motion}", "--out", "{tmp}/x.txt"], ".csv"),
+    (["embed", "{model}", "{tmp}/missing.csv", "--out", "{tmp}/x.csv"], "no such file"),
+    (["recognize", "{model}", "{motion}", "--observed", "nope"], "unknown joint"),
+])
+def test_cli_errors_are_one_line_exit_2(files, tmp_path, capsys, argv, needle):
+    model, motion, other = files
+    argv = [a.format(model=model, motion=motion, other=other, tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    line = _one_error(capsys.readouterr().err)
+    assert needle in line
