@@ -20,10 +20,10 @@ from gphdm.errors import GPHDMError
 
 def _dispatch(command: str):
     """The function that runs a subcommand (one table; each module holds its command)."""
-    from gphdm.cli import compare, demo, evaluate, explore, generate, plot, train
+    from gphdm.cli import compare, demo, evaluate, explore, generate, plot, recognize, train
 
     module = {"demo": demo, "train": train, "evaluate": evaluate, "generate": generate, "plot": plot,
-              "compare": compare, "explore": explore}[command]
+              "compare": compare, "explore": explore, "embed": recognize, "recognize": recognize}[command]
     return getattr(module, f"cmd_{command}")  # looked up now, so that a patched cmd_<name> is the one run
 
 

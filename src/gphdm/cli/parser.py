@@ -94,6 +94,16 @@ def positive_float(text: str) -> float:
     return _float(text, "positive", allow_zero=False)
 
 
+def fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number in (0, 1], got {text!r}") from None
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in (0, 1], got {text!r}")
+    return value
+
+
 def nonnegative_float(text: str) -> float:
     return _float(text, "non-negative", allow_zero=True)
 
@@ -167,7 +177,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog=PROG, formatter_class=_Formatter, epilog=_EPILOG,
         description="Gaussian Process Hyperbolic Dynamical Models: taxonomy-aware motion embedding and "
-                    "generation (train, evaluate, generate, plot, explore, compare, or run the whole demo).")
+                    "generation (train, evaluate, generate, plot, explore, compare, embed and recognize new motions, or run "
+                    "the whole demo).")
     parser.add_argument("--version", action="version", version=f"gphdm {__version__}")
     _debug_option(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -296,6 +307,38 @@ def build_parser() -> argparse.ArgumentParser:
                         "grid (its error printed), or auto: exact up to 2,000 training points (default)")
     p.add_argument("--save-motions", default=None, metavar="DIR",
                    help="also write each motion as DIR/<start>-<goal>-<method>.csv")
+    _debug_option(p, top=False)
+
+    # embed, recognize -------------------------------------------------------------------------------
+    motion_help = ("a recorded motion: a CSV with a header of joint names (the model's, in any order; extra "
+                   "columns are ignored) and one row per frame, as a dataset's trajectory files")
+    p = sub.add_parser(
+        "embed", formatter_class=fmt, help="the latent trajectory of a new motion, with its uncertainty",
+        description="Embed a recorded motion in a trained model: the MAP latent trajectory under the model's "
+                    "likelihood and dynamics prior (the training latents held fixed), its Laplace standard "
+                    "deviations, and each frame's predictive log-likelihood. The CSV written has one row per "
+                    "frame: frame, the latent coordinates x0.. (Lorentz for hyperbolic models), the standard "
+                    "deviations std0.. in the point's local chart, and loglik.")
+    p.add_argument("model", metavar="MODEL", help="a trained model file")
+    p.add_argument("motion", metavar="FILE", help=motion_help)
+    p.add_argument("--out", required=True, metavar="FILE", help="output CSV")
+    p.add_argument("--observed", default=None, metavar="J1,J2",
+                   help="condition on these joints only (comma-separated names; default all); the rest are predicted")
+    _debug_option(p, top=False)
+
+    p = sub.add_parser(
+        "recognize", formatter_class=fmt, help="which class a motion (or its first frames) is heading for",
+        description="Embed the first frames of a recorded motion, forecast where they go under the dynamics "
+                    "prior, and print the classes that end a training motion, most probable first, with their "
+                    "probabilities (the rule: gphdm.recognition.recognize).")
+    p.add_argument("model", metavar="MODEL", help="a trained model file")
+    p.add_argument("motion", metavar="FILE", help=motion_help)
+    p.add_argument("--fraction", type=fraction, default=1.0, metavar="F",
+                   help="use the first F of the frames (0 < F <= 1; at least one frame; default 1, the whole motion)")
+    p.add_argument("--observed", default=None, metavar="J1,J2",
+                   help="condition on these joints only (comma-separated names; default all)")
+    p.add_argument("--top", type=positive_int, default=5, metavar="K", help="classes printed (default 5)")
+    p.add_argument("--json", action="store_true", help="print JSON (every class's probability) instead")
     _debug_option(p, top=False)
 
     # plot ----------------------------------------------------------------------------------------

@@ -90,7 +90,7 @@ def _load_folder(folder: Path) -> Dataset:
         path = folder / file
         if not path.is_file():
             raise GPHDMError(f"{path}: no such trajectory file (listed in {folder / LABELS_FILE} row {row_no})")
-        names, values = _read_trajectory(path)
+        names, values = read_trajectory(path)
         if joints is None:
             joints, first = names, path
         trajectories.append(_align_columns(names, values, joints, path, first))
@@ -132,8 +132,10 @@ def _read_labels(path: Path, taxonomy: Taxonomy) -> list[tuple[int, str, str, st
     return labels
 
 
-def _read_trajectory(path: Path) -> tuple[list[str], np.ndarray]:
-    """Joint names and ``[T, Dy]`` float64 values of one trajectory CSV; errors name row and column."""
+def read_trajectory(path: str | Path) -> tuple[list[str], np.ndarray]:
+    """Joint names and ``[T, Dy]`` float64 values of one trajectory CSV (a header of joint names, one row per
+    sample); errors name row and column."""
+    path = Path(path)
     rows = read_csv_rows(path)
     if not rows:
         raise GPHDMError(f"{path}: empty file (expected a header of joint names and one row per sample)")
