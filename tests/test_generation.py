@@ -247,7 +247,7 @@ def test_all_methods_on_all_models(geometry, dynamics):
 def test_conditional_keeps_via_points():
     model = tiny_model("hyperbolic", 2)
     via_point = model.class_point("IE")
-    X = model.generate("conditional", "La", "St", steps=12, via={5: "IE"}, iterations=5).latent
+    X = model.generate("conditional", "La", "St", steps=12, via={5: "IE"}, iterations=5, timing="raw").latent
     assert torch.equal(X[5], via_point)
     assert torch.equal(X[0], model.class_point("La")) and torch.equal(X[-1], model.class_point("St"))
 
@@ -260,10 +260,10 @@ def test_mean_prediction_stops_at_a_fixed_point():
 
 def test_mean_prediction_goal_is_optional_and_only_stops_it():
     model = tiny_model("hyperbolic", 2)
-    free = model.generate("mean", "La", steps=6)
-    aimed = model.generate("mean", "La", "St", steps=6)  # far away: not reached, same path
+    free = model.generate("mean", "La", steps=6, timing="raw")  # the method's own points
+    aimed = model.generate("mean", "La", "St", steps=6, timing="raw")  # far away: not reached, same path
     assert torch.equal(free.latent, aimed.latent) and aimed.goal == "St" and free.goal == ""
-    near = model.generate("mean", "La", "St", steps=6, goal_tol=1e3)  # "reached" after one step
+    near = model.generate("mean", "La", "St", steps=6, goal_tol=1e3, timing="raw")  # "reached" after one step
     assert near.latent.shape[0] == 2 and torch.equal(near.latent, free.latent[:2])
 
 
@@ -647,3 +647,76 @@ def test_a_mean_rollout_that_comes_to_rest_says_where():
     assert info["rest_nearest_class"] in model.dataset.taxonomy.nodes and info["rest_distance_to_class"] > 3.0
     moving = model.generate("mean", model.latents[0][5], steps=6).info
     assert moving["came_to_rest"] is (moving["points"] < 6 and "rest" in moving["stop_reason"])
+
+
+# ------------------------------------------------------------------------------------------- time axis
+def _arc_fraction_on_raw_path(model, motion, refine=256):
+    """Each retimed point's decoded arc-length fraction along the raw path, measured independently: the raw
+    path refined much finer than retime() does, decoded, its chords summed, and each point located on it by
+    its nearest refinement point."""
+    M = model.manifold
+    raw = motion.latent_raw
+    fine = torch.cat([M.geodesic(raw[i], raw[i + 1], refine + 1)[:-1] for i in range(raw.shape[0] - 1)] + [raw[-1:]])
+    Y, _ = model.predict(fine)
+    s = torch.cat([torch.zeros(1, dtype=torch.float64), (Y[1:] - Y[:-1]).norm(dim=1).cumsum(0)])
+    where = M.dist(motion.latent, fine).argmin(1)
+    return (s[where] / s[-1]).numpy()
+
+
+@pytest.mark.parametrize("timing", ["uniform", "data"])
+def test_a_retimed_motion_follows_its_speed_profile(timing):
+    from gphdm.generation.timing import PROFILE_GRID, speed_profile
+
+    model = tiny_model("hyperbolic", 2)
+    motion = model.generate("pullback", "La", goal="St", steps=25, timing=timing, iterations=20)
+    tau = np.linspace(0.0, 1.0, len(motion))
+    sigma = tau if timing == "uniform" else np.interp(tau, np.linspace(0, 1, PROFILE_GRID), speed_profile(model).numpy())
+    assert np.abs(_arc_fraction_on_raw_path(model, motion) - sigma).max() < 1e-2
+    assert motion.info["timing"] == timing and motion.time[-1] == pytest.approx(motion.info["duration_frames"])
+    assert bool((motion.time[1:] > motion.time[:-1]).all())
+
+
+def test_the_data_speed_profile_is_the_training_motions_mean_arc_length_fraction():
+    """speed_profile against numpy: each training motion's decoded chord length, normalized, interpolated at
+    the grid, averaged; it starts at 0, ends at 1 and never decreases."""
+    from gphdm.generation.timing import PROFILE_GRID, speed_profile
+
+    model = tiny_model("hyperbolic", 2)
+    Y = model.predict(model.latent)[0].numpy()
+    grid, rows, o = np.linspace(0, 1, PROFILE_GRID), [], 0
+    for T in model.lengths:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Y[o:o + T], axis=0), axis=1))])
+        rows.append(np.interp(grid, np.linspace(0, 1, T), s / s[-1]))
+        o += T
+    sigma = speed_profile(model).numpy()
+    np.testing.assert_allclose(sigma, np.mean(rows, 0), atol=1e-12)
+    assert sigma[0] == 0.0 and sigma[-1] == pytest.approx(1.0) and bool((np.diff(sigma) >= -1e-15).all())
+
+
+@pytest.mark.parametrize("method", ["pullback", "geodesic"])
+def test_retiming_keeps_the_path_and_its_ends(method):
+    """Every retimed point lies on the raw path (on one of its geodesic segments: the distances through it add
+    up), the ends are the raw ends, and 'raw' keeps the method's points."""
+    model = tiny_model("hyperbolic", 2)
+    kw = {"iterations": 20} if method == "pullback" else {}
+    motion = model.generate(method, "Ri", goal="PS", steps=20, **kw)
+    raw, M = motion.latent_raw, model.manifold
+    for x in motion.latent:
+        excess = [float(M.pointwise_dist(raw[i], x) + M.pointwise_dist(x, raw[i + 1]) - M.pointwise_dist(raw[i], raw[i + 1]))
+                  for i in range(raw.shape[0] - 1)]
+        assert min(excess) < 1e-9
+    assert torch.equal(motion.latent[0], raw[0]) and torch.equal(motion.latent[-1], raw[-1])
+    plain = model.generate(method, "Ri", goal="PS", steps=20, timing="raw", **kw)
+    assert plain.latent_raw is None and torch.allclose(plain.latent, raw, atol=1e-12)
+    with pytest.raises(GPHDMError, match="unknown timing"):
+        model.generate(method, "Ri", goal="PS", steps=20, timing="slow")
+
+
+def test_a_timed_motion_file_keeps_its_time(tmp_path):
+    model = tiny_model("hyperbolic", 2)
+    motion = model.generate("geodesic", "Ri", goal="PS", steps=9)
+    for suffix in (".csv", ".npz"):
+        back = Motion.load(motion.save(tmp_path / f"m{suffix}"))
+        torch.testing.assert_close(back.time, motion.time)
+        torch.testing.assert_close(back.mean, motion.mean)
+        assert back.info["timing"] == "data"

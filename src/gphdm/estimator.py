@@ -33,9 +33,10 @@ class GPHDM(_core.GPHDM):
         """The mean latent point (Frechet mean) of the anchored points of a taxonomy class."""
         return _class_point(self, node)
 
-    def generate(self, method: str, start, goal=None, steps: int = 50, **kwargs):
-        """A new motion: method in {"mean", "conditional", "pullback", "geodesic"} (paper Sec. IV)."""
-        return _generate(self, method, start, goal=goal, steps=steps, **kwargs)
+    def generate(self, method: str, start, goal=None, steps: int = 50, timing: str = "data", **kwargs):
+        """A new motion: method in {"mean", "conditional", "pullback", "geodesic"} (paper Sec. IV), timed by
+        ``timing`` ("data", "uniform" or "raw": :mod:`gphdm.generation.timing`)."""
+        return _generate(self, method, start, goal=goal, steps=steps, timing=timing, **kwargs)
 
     def embed(self, motion, observed=None, **kwargs):
         """The latent trajectory of a new motion [T, Dy], with its uncertainty (:func:`gphdm.recognition.embed`)."""

@@ -96,7 +96,7 @@ def cmd_generate(args, signals) -> int:
         log("note: mean prediction cannot aim; --goal only stops the path once it gets close")
     log(f"{METHOD_TITLES[args.method]} from {args.start}" + (f" to {args.goal}" if goal is not None else "")
         + f", {args.steps} points, with {model_label(model)}")
-    motion = model.generate(args.method, start, goal=goal, steps=args.steps)
+    motion = model.generate(args.method, start, goal=goal, steps=args.steps, timing=args.timing)
     motion.save(out)
     s = motion_summary(model, motion)
     if motion.stopped_early:

@@ -278,6 +278,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a motion library: every ordered pair of classes (the root left out) into the folder --out, "
                         "one CSV per pair and summary.csv with the quality figures; resumable (pairs already there "
                         "are kept)")
+    p.add_argument("--timing", choices=("data", "uniform", "raw"), default="data",
+                   help="the motion's time axis: its points along the decoded joint-space arc length with the training "
+                        "motions' speed profile (data, the default), at constant decoded speed (uniform), or the "
+                        "method's own spacing (raw); times in frames of the training data (the file's time column)")
     p.add_argument("--animate", default=None, metavar="FILE",
                    help="also write the decoded motion as an animated hand beside its latent path (.gif; .mp4 "
                         "where ffmpeg is installed)")

@@ -64,20 +64,30 @@ def _check_kwargs(func, method: str, kwargs: dict, reserved=("model", "start", "
 
 
 def decode(model, latent: torch.Tensor, method: str, start_label: str, goal_label: str, energy=None,
-           info: dict | None = None) -> Motion:
-    """A :class:`Motion` for a latent path, decoded through ``model.predict``."""
-    mean, var = model.predict(latent)
-    return Motion(latent=latent.detach().cpu(), mean=mean.cpu(), var=var.cpu(),
+           info: dict | None = None, timing: str = "raw") -> Motion:
+    """A :class:`Motion` for a latent path, retimed by ``timing`` (:func:`gphdm.generation.timing.retime`)
+    and decoded through ``model.predict``."""
+    from gphdm.generation.timing import retime
+
+    timed, time, how = retime(model, latent.detach(), timing, start_label, goal_label)
+    mean, var = model.predict(timed)
+    raw = None if timing == "raw" else latent.detach().cpu()
+    return Motion(latent=timed.detach().cpu(), mean=mean.cpu(), var=var.cpu(),
                   joint_names=list(model.dataset.joint_names), method=method, start=start_label,
-                  goal=goal_label, energy=energy, info=info or {})
+                  goal=goal_label, energy=energy, info={**(info or {}), **how}, time=time, latent_raw=raw)
 
 
 #: What every motion's ``info`` holds (more keys per method).
 INFO_KEYS = ("method", "iterations", "converged", "stop_reason", "returned_start")
 
 
-def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) -> Motion:
+def generate(model, method: str, start, goal=None, steps: int = 50, timing: str = "data", **kwargs) -> Motion:
     """Generate a motion with ``method`` from ``start`` (to ``goal``) with ``steps`` latent points.
+
+    ``timing``: how the points are placed in time (:mod:`gphdm.generation.timing`): ``"data"`` (the
+    default: along the decoded arc length with the training motions' speed profile), ``"uniform"``
+    (constant decoded speed) or ``"raw"`` (the method's own spacing); the method's path is kept as
+    ``motion.latent_raw`` and ``motion.time`` is in frames of the training data.
 
     Raises :class:`GPHDMError` for an unknown method (listing the valid ones), ``steps`` < 2, a missing
     goal where the method needs one, "mean" / "conditional" on a model without dynamics, an unknown
@@ -86,6 +96,10 @@ def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) ->
     """
     if not isinstance(method, str) or method not in METHODS:
         raise GPHDMError(f"unknown generation method {method!r}; valid methods: {', '.join(METHODS)}")
+    from gphdm.generation.timing import TIMINGS
+
+    if timing not in TIMINGS:
+        raise GPHDMError(f"unknown timing {timing!r}; valid timings: {', '.join(TIMINGS)}")
     steps = _check_steps(steps)
     if method in _NEEDS_DYNAMICS and not model.dynamics:
         raise GPHDMError(f"method {method!r} needs a model with a dynamics prior; {model.name} has none "
@@ -96,13 +110,13 @@ def generate(model, method: str, start, goal=None, steps: int = 50, **kwargs) ->
     from gphdm.models.gp import record_jitter
 
     with record_jitter() as jitter:
-        motion = _generate(model, method, start, goal, steps, kwargs)
+        motion = _generate(model, method, start, goal, steps, kwargs, timing)
     if jitter.count:
         motion.info.update(jitter_count=jitter.count, max_jitter=jitter.max)
     return motion
 
 
-def _generate(model, method, start, goal, steps, kwargs) -> Motion:
+def _generate(model, method, start, goal, steps, kwargs, timing) -> Motion:
     from gphdm.generation.endpoints import point_label, resolve_point
 
     x0 = resolve_point(model, start, "start")
@@ -139,4 +153,4 @@ def _generate(model, method, start, goal, steps, kwargs) -> Motion:
             energy = float(curve_energy(model, latent))
     info = {"method": method, "returned_start": False, **info}
     info = {k: (float(v) if isinstance(v, torch.Tensor) else v) for k, v in info.items()}
-    return decode(model, latent, method, *labels, energy=energy, info=info)
+    return decode(model, latent, method, *labels, energy=energy, info=info, timing=timing)

@@ -2,11 +2,12 @@
 
 Files (written atomically: a temporary file in the target's folder, then :func:`os.replace`):
 
-- ``.csv``: a header ``step, <joint names...>, variance, x0, x1, ...`` then one row per path point;
+- ``.csv``: a header ``step, time, <joint names...>, variance, x0, x1, ...`` then one row per path point
+  (``time`` where the motion has a time axis; files written before it have none);
   the labels (method, start, goal, energy) are kept in ``#`` comment lines before the header.
 - ``.npz``: plain arrays only (no pickles): ``latent`` [M, A], ``mean`` [M, Dy], ``var`` [M],
   ``joint_names`` [Dy] (unicode), ``method``, ``start``, ``goal`` (0-d unicode), ``energy``
-  (0-d float64, NaN when unknown).
+  (0-d float64, NaN when unknown), ``info`` (JSON), and ``time`` [M] and ``latent_raw`` [M, A] where present.
 """
 
 from __future__ import annotations
@@ -58,7 +59,11 @@ class Motion:
     joint_names : the Dy column names
     method : the generation method ("mean", "conditional", "pullback", "geodesic")
     start, goal : labels of the end points (a class name, "point", or "" for none)
-    energy : the curve energy under the expected pullback metric, when computed (else None)
+    energy : the curve energy under the expected pullback metric of the method's own path (``latent_raw``),
+        when computed (else None)
+    time : [M] or None, each point's time in frames of the training data (:mod:`gphdm.generation.timing`;
+        ``info["timing"]`` says how it was assigned)
+    latent_raw : [M, A] or None, the method's path before retiming (None when it was not retimed)
     """
 
     latent: torch.Tensor
@@ -70,6 +75,8 @@ class Motion:
     goal: str = ""
     energy: float | None = None
     info: dict = field(default_factory=dict)
+    time: torch.Tensor | None = None
+    latent_raw: torch.Tensor | None = None
 
     def __post_init__(self):
         self.latent = _as_tensor(self.latent, "latent", 2)
@@ -89,6 +96,12 @@ class Motion:
         if self.energy is not None:
             self.energy = float(self.energy)
         self.info = dict(self.info or {})
+        if self.time is not None:
+            self.time = _as_tensor(self.time, "time", 1)
+            if self.time.shape[0] != M:
+                raise GPHDMError(f"Motion: time has {self.time.shape[0]} entries for {M} points")
+        if self.latent_raw is not None:
+            self.latent_raw = _as_tensor(self.latent_raw, "latent_raw", 2)
 
     @property
     def stopped_early(self) -> bool:
@@ -133,10 +146,12 @@ class Motion:
             buf.write(f"# info: {json.dumps(self.info, sort_keys=True)}\n")
         w = csv.writer(buf, lineterminator="\n")
         A = self.latent.shape[1]
-        w.writerow(["step", *self.joint_names, "variance", *[f"x{i}" for i in range(A)]])
+        timed = self.time is not None
+        w.writerow(["step", *(["time"] if timed else []), *self.joint_names, "variance", *[f"x{i}" for i in range(A)]])
         lat, mean, var = self.latent.numpy(), self.mean.numpy(), self.var.numpy()
         for i in range(len(self)):
-            w.writerow([i, *map(repr, mean[i].tolist()), repr(float(var[i])), *map(repr, lat[i].tolist())])
+            t = [repr(float(self.time[i]))] if timed else []
+            w.writerow([i, *t, *map(repr, mean[i].tolist()), repr(float(var[i])), *map(repr, lat[i].tolist())])
         atomic_write_bytes(path, buf.getvalue().encode("utf-8"))
         return path
 
@@ -147,7 +162,9 @@ class Motion:
                  joint_names=np.asarray(self.joint_names, dtype=np.str_), method=np.asarray(self.method, dtype=np.str_),
                  start=np.asarray(self.start, dtype=np.str_), goal=np.asarray(self.goal, dtype=np.str_),
                  energy=np.asarray(math.nan if self.energy is None else self.energy, dtype=np.float64),
-                 info=np.asarray(json.dumps(self.info, sort_keys=True), dtype=np.str_))
+                 info=np.asarray(json.dumps(self.info, sort_keys=True), dtype=np.str_),
+                 **({} if self.time is None else {"time": self.time.numpy()}),
+                 **({} if self.latent_raw is None else {"latent_raw": self.latent_raw.numpy()}))
         atomic_write_bytes(path, buf.getvalue())
         return path
 
@@ -177,7 +194,8 @@ class Motion:
             info = json.loads(text("info")) if text("info") else {}
             return cls(latent=data["latent"], mean=data["mean"], var=data["var"], joint_names=names,
                        method=text("method"), start=text("start"), goal=text("goal"),
-                       energy=None if math.isnan(energy) else energy, info=info)
+                       energy=None if math.isnan(energy) else energy, info=info, time=data.get("time"),
+                       latent_raw=data.get("latent_raw"))
         except (TypeError, ValueError) as exc:  # JSONDecodeError is a ValueError
             raise GPHDMError(f"{path}: {exc}") from None
 
@@ -211,7 +229,8 @@ class Motion:
         if not header or header[0] != "step" or "variance" not in header:
             raise GPHDMError(f"{path}: row 1 must be the header 'step, <joints...>, variance, x0, ...', got {header[:3]}")
         iv = header.index("variance")
-        joints, latent_cols = header[1:iv], header[iv + 1:]
+        first = 2 if len(header) > 1 and header[1] == "time" else 1  # files before the time axis have none
+        joints, latent_cols = header[first:iv], header[iv + 1:]
         if not latent_cols:
             raise GPHDMError(f"{path}: no latent columns (x0, x1, ...) after 'variance'")
         values = []
@@ -226,6 +245,6 @@ class Motion:
             raise GPHDMError(f"{path}: no data rows")
         arr = np.asarray(values, dtype=np.float64)
         energy = labels.get("energy", "")
-        return cls(latent=arr[:, iv + 1:], mean=arr[:, 1:iv], var=arr[:, iv], joint_names=joints,
+        return cls(latent=arr[:, iv + 1:], mean=arr[:, first:iv], var=arr[:, iv], joint_names=joints,
                    method=labels.get("method", ""), start=labels.get("start", ""), goal=labels.get("goal", ""),
-                   energy=float(energy) if energy else None, info=info)
+                   energy=float(energy) if energy else None, info=info, time=arr[:, 1] if first == 2 else None)
