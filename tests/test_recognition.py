@@ -21,6 +21,8 @@ from gphdm.datasets import hand_grasps, save
 from gphdm.errors import GPHDMError
 from gphdm.recognition.embedding import embedding_objective
 
+pytestmark = pytest.mark.slow  # the module trains its models to convergence (about a minute)
+
 CLASSES = ["La", "ET", "PE", "St", "MW", "Ri"]
 
 

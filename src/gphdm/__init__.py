@@ -10,6 +10,7 @@ Subpackages, one job each:
 - :mod:`gphdm.training`: MAP fitting to convergence (L-BFGS), checkpoints.
 - :mod:`gphdm.generation`: mean prediction, conditional optimization, pullback geodesics.
 - :mod:`gphdm.metrics`: stress, mean squared jerk, reconstruction error.
+- :mod:`gphdm.recognition`: new motions: embed a recording, recognize its class from its first frames, complete it.
 - :mod:`gphdm.experiments`: the paper's Table I by its protocol (:func:`gphdm.experiments.table_one`).
 - :mod:`gphdm.plotting`, :mod:`gphdm.cli`: figures and the ``gphdm`` command.
 """
@@ -33,7 +34,7 @@ __all__ = ["GPHDM", "Motion", "load", "GPHDMError", "ModelFileError", "Numerical
 
 
 _SUBPACKAGES = ("manifolds", "distributions", "kernels", "taxonomy", "datasets", "models", "training", "generation",
-                "metrics", "plotting", "cli")
+                "metrics", "recognition", "plotting", "cli")
 
 
 def __getattr__(name):  # lazy, so that `import gphdm` stays light (no matplotlib)
