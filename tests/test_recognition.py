@@ -86,27 +86,31 @@ def test_embedding_objective_matches_an_independent_computation_for_two_frames(m
         prior = float(standard_wrapped_log_prob(m.manifold, X[0])) + lp + (m.latent_dim - 1) * math.log(r / math.sinh(r))
     else:
         prior = float(standard_wrapped_log_prob(m.manifold, X).sum())
-    expected = m.config["likelihood_weight"] * loglik + m.resolved_dynamics_weight * prior
+    beta2 = 0.37 if m.dynamics else m.resolved_dynamics_weight  # with dynamics the embedding's own weight
+    expected = m.config["likelihood_weight"] * loglik + beta2 * prior
     with torch.no_grad():
-        got = float(embedding_objective(m, X, Yc, list(range(Y.shape[1]))))
+        got = float(embedding_objective(m, X, Yc, list(range(Y.shape[1])), dynamics_weight=0.37))
     assert got == pytest.approx(expected, rel=1e-9, abs=1e-8)
 
 
 # ---------------------------------------------------------------------------------------- embedding
 @pytest.mark.parametrize("how", ["automatic", "moved"])
-def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, how):
-    """The MAP of a training motion, from the automatic start (its nearest training frames: the fitted
-    latents themselves) and from a start moved away (every point shifted 0.2 the same way, then each by
-    0.05 at random), comes back to the fitted latents to within 2e-3 (measured 1.7e-4)."""
+@pytest.mark.parametrize("weight", ["model", "default"])
+def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, how, weight):
+    """The MAP of a training motion, from the automatic start and from a start moved away (every point
+    shifted 0.2 the same way, then each by 0.05 at random), comes back to the fitted latents: to within 2e-3
+    with the model's own dynamics weight, under which they were fitted (measured 1.7e-4), and to within 2e-2
+    with the embedding's default, weaker one (EMBED_DYNAMICS_WEIGHT; measured 5.6e-3)."""
     m = models["GPHDM"]
     _, train, _ = data
     X = m.latents[0]
     init = None if how == "automatic" else _moved(m, _moved(m, X, 0.2, smooth=True), 0.05, seed=1)
     if init is not None:
         assert float(m.manifold.pointwise_dist(init, X).min()) > 0.1
-    emb = m.embed(train.trajectories[0], init=init, uncertainty=False)
+    beta2, tol = (m.resolved_dynamics_weight, 2e-3) if weight == "model" else (None, 2e-2)
+    emb = m.embed(train.trajectories[0], init=init, uncertainty=False, dynamics_weight=beta2)
     assert emb.info["converged"], emb.info["stop_reason"]
-    assert float(m.manifold.pointwise_dist(emb.latent, X).max()) < 2e-3
+    assert float(m.manifold.pointwise_dist(emb.latent, X).max()) < tol
     assert m.recognize(train.trajectories[0]).predicted == train.end_nodes[0]
 
 
@@ -117,7 +121,8 @@ def test_embedding_with_half_the_joints_observed_lands_near_the_fitted_latents_a
     observed = names[::2]
     X = m.latents[3]
     init = _moved(m, X, 0.2, smooth=True)
-    emb = m.embed(train.trajectories[3], observed=observed, init=init, uncertainty=False)
+    emb = m.embed(train.trajectories[3], observed=observed, init=init, uncertainty=False,
+                  dynamics_weight=m.resolved_dynamics_weight)
     assert emb.observed == observed
     assert float(m.manifold.pointwise_dist(emb.latent, X).max()) < 5e-3
     # the unobserved joints are predicted: close to the recorded ones (RMS under 1 degree)

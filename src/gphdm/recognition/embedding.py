@@ -12,8 +12,9 @@ MAP objective (Eq. (22), Sec. III-C) extended to the new samples with everything
   local steps under the dynamics prior conditioned on the training latents (the second term of the
   conditional objective, Eq. (25), Sec. IV-A); without, the i.i.d. prior N_H(x_t; mu0, I).
 
-No stress term: a new motion has no anchored class. beta1, beta2 are the model's (``likelihood_weight``,
-``resolved_dynamics_weight``). GPy's ``infer_newX`` is the static analogue (no dynamics, no geometry).
+No stress term: a new motion has no anchored class. beta1 is the model's ``likelihood_weight``; beta2 is
+the model's latent-prior weight without dynamics and ``EMBED_DYNAMICS_WEIGHT`` (0.1) with: a fitted
+model's dynamics prior is too sharp for motions it has not seen (see the constant). GPy's ``infer_newX`` is the static analogue (no dynamics, no geometry).
 
 Initialization: the best, by the objective, of several starts (:func:`initial_candidates`): the
 back-constraint map at the new frames when the model has a data-kernel map and every joint is observed (at
@@ -55,6 +56,13 @@ from gphdm.recognition.motion_input import motion_matrix
 
 __all__ = ["Embedding", "embed", "embedding_objective", "DEFAULT_ITERATIONS"]
 
+#: beta2 of a new motion's dynamics prior (models with dynamics). The model's own, Dy/D = 12 on the hand data,
+#: with its dynamics noise at its floor (1e-4 of the step variance: the fit interpolates the training flows),
+#: makes the MAP follow whichever training flow it can and not the joints: held-out motions of the built-in
+#: data, fold 0 of benchmarks/recognition.py, recognized from half / all of their frames (19 motions): 0.32 /
+#: 0.63 with 12, 0.42 / 0.79 with 1, 0.79 / 0.89 with 0.1, 0.74 / 0.84 with 0.01, 0.74 / 0.68 with 0. Chosen
+#: there, and reported on the other fold and on the recorded-pose motions, which did not choose it.
+EMBED_DYNAMICS_WEIGHT = 0.1
 #: The cap on L-BFGS iterations of an embedding.
 DEFAULT_ITERATIONS = 500
 #: Central-difference step of the Laplace Hessian, in chart units (latent distances are O(1)).
@@ -91,9 +99,19 @@ class Embedding:
         return f"<Embedding: {len(self)} frames, {len(self.observed)} joints observed, {state}>"
 
 
-def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]) -> torch.Tensor:
+def _weights(model, dynamics_weight):
+    """(beta1, beta2) of an embedding: the model's likelihood weight; with dynamics, ``dynamics_weight``
+    (None: EMBED_DYNAMICS_WEIGHT), without, the model's latent-prior weight."""
+    if not model.dynamics:
+        return model.config["likelihood_weight"], model.resolved_dynamics_weight
+    beta2 = EMBED_DYNAMICS_WEIGHT if dynamics_weight is None else number(dynamics_weight, "dynamics_weight", allow_zero=True)
+    return model.config["likelihood_weight"], beta2
+
+
+def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int], dynamics_weight=None) -> torch.Tensor:
     """beta1 log p(Y*_O | X*, X, Y) + beta2 log p(X* | X) (the module's docstring) at latents X [T, A] for
-    centered observed columns Yc [T, |O|]. Differentiable in X."""
+    centered observed columns Yc [T, |O|]; beta2 = ``dynamics_weight`` (None: EMBED_DYNAMICS_WEIGHT) with
+    dynamics. Differentiable in X."""
     M = model.manifold
     post = model.posterior()
     T, n_obs = X.shape[0], len(obs)
@@ -111,7 +129,8 @@ def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]
             prior = prior + dyn + vol
     else:
         prior = standard_wrapped_log_prob(M, X).sum()
-    return model.config["likelihood_weight"] * loglik + model.resolved_dynamics_weight * prior
+    beta1, beta2 = _weights(model, dynamics_weight)
+    return beta1 * loglik + beta2 * prior
 
 
 def frame_loglik(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]) -> torch.Tensor:
@@ -151,7 +170,7 @@ def initial_candidates(model, Y: torch.Tensor, obs: list[int]) -> list[tuple[tor
     return out
 
 
-def embedding_curvature(model, X: torch.Tensor, obs: list[int]) -> torch.Tensor:
+def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=None) -> torch.Tensor:
     """A Gauss-Newton approximation [T D, T D] of the negated objective's Hessian in the points' local charts
     (point-major), L-BFGS's initial inverse Hessian: the likelihood's Fisher information of the mean,
     beta1 blockdiag(mu_J,O^T mu_J,O / v_t) (mu_J the mean's Jacobian, :func:`jacobian_moments`; v_t the
@@ -161,7 +180,7 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int]) -> torch.Tensor:
     without dynamics, beta2 I per point."""
     M = model.manifold
     T, D = X.shape[0], model.latent_dim
-    beta1, beta2 = model.config["likelihood_weight"], model.resolved_dynamics_weight
+    beta1, beta2 = _weights(model, dynamics_weight)
     mu, _ = jacobian_moments(model, X)
     v = model.predict(X, include_noise=True)[1]
     J = mu[:, obs, :]
@@ -222,14 +241,16 @@ def _laplace(model, X: torch.Tensor, objective) -> tuple[torch.Tensor, torch.Ten
 
 
 def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL,
-          uncertainty: bool = True, init=None, precondition: bool = True) -> Embedding:
+          uncertainty: bool = True, init=None, precondition: bool = True, dynamics_weight=None) -> Embedding:
     """The latent trajectory of a new motion [T, Dy] (raw joint angles, as the training data), see the module.
 
     ``motion``: a [T, Dy] array or tensor in the model's joint order, a [T, len(observed)] one in the
     observed joints' order, or a mapping joint name -> [T] values. ``observed``: the joints to condition
     on (names; default all); the others are predicted (``.mean``). ``uncertainty=False`` skips the
     Laplace covariance (2 T D gradient evaluations). ``init``: starting latents [T, A] instead of the
-    automatic ones (``info["init"]`` says which were used). Jitter added to a covariance while embedding is
+    automatic ones (``info["init"]`` says which were used). ``dynamics_weight``: beta2 of the new motion's
+    dynamics prior (default EMBED_DYNAMICS_WEIGHT; ``model.resolved_dynamics_weight`` is the model's own).
+    Jitter added to a covariance while embedding is
     counted in ``info`` (``jitter_count``, ``max_jitter``).
     """
     iterations = integer(iterations, "iterations")
@@ -241,7 +262,7 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
 
     def objective(X):
         try:
-            return -embedding_objective(model, X, Yc, obs)
+            return -embedding_objective(model, X, Yc, obs, dynamics_weight)
         except NumericalError:  # a trial point so far off that a covariance is not finite: too long a step
             return X.new_tensor(float("nan"))
 
@@ -262,17 +283,18 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
                                  f"got shape {tuple(X0.shape)}")
         T = X0.shape[0]
         X, info = minimize_path(model.manifold, X0, torch.arange(T, device=X0.device), objective, iterations, ftol=ftol,
-                                curvature=(lambda P: embedding_curvature(model, P, obs)) if precondition else None)
+                                curvature=(lambda P: embedding_curvature(model, P, obs, dynamics_weight)) if precondition else None)
         info.pop("history", None)
         cov = std = None
         if uncertainty:
             cov, std, raised = _laplace(model, X, objective)
             info["hessian_clamped"] = raised
         with torch.no_grad():
-            value = float(embedding_objective(model, X, Yc, obs))
+            value = float(embedding_objective(model, X, Yc, obs, dynamics_weight))
             loglik = frame_loglik(model, X, Yc, obs)
             mean, var = model.predict(X)
-    info.update(init=how, objective=value, seconds=time.perf_counter() - t0, frames=T)
+    info.update(init=how, objective=value, seconds=time.perf_counter() - t0, frames=T,
+                dynamics_weight=_weights(model, dynamics_weight)[1])
     if jitter.count:
         info.update(jitter_count=jitter.count, max_jitter=jitter.max)
     return Embedding(latent=X.detach(), std=std, covariance=cov, loglik=loglik, mean=mean, var=var,

@@ -137,17 +137,18 @@ def _forecast(model, x: torch.Tensor, horizon: int):
     return points, torch.stack(spread), info["stop_reason"]
 
 
-def recognize(model, motion, observed=None, iterations: int = RECOGNITION_ITERATIONS) -> Recognition:
+def recognize(model, motion, observed=None, iterations: int = RECOGNITION_ITERATIONS, dynamics_weight=None) -> Recognition:
     """Class probabilities of a motion or its first frames (see the module for the rule).
 
-    ``motion`` and ``observed`` as :func:`gphdm.recognition.embedding.embed`; classes are those that end a
-    training motion.
+    ``motion``, ``observed`` and ``dynamics_weight`` as :func:`gphdm.recognition.embedding.embed`; classes
+    are those that end a training motion.
     """
     model._require_fitted()
     classes = goal_classes(model)
     if not classes:
         raise GPHDMError("the model's training motions end at no class: nothing to recognize")
-    emb = embed(model, motion, observed=observed, iterations=iterations, uncertainty=False)
+    emb = embed(model, motion, observed=observed, iterations=iterations, uncertainty=False,
+                dynamics_weight=dynamics_weight)
     T = len(emb)
     horizons = {c: max(int(round(v["length"])) - T, 0) for c, v in classes.items()}
     points, spread, how = _forecast(model, emb.latent[-1], max(horizons.values()))
