@@ -123,6 +123,16 @@ def _generate(model, method, a, b, steps):
     return motion, time.perf_counter() - t
 
 
+def _msj_with(model, motion, timing: str) -> float:
+    """The motion's decoded MSJ with another time axis (its raw path retimed; no new optimization)."""
+    from gphdm.generation import decode
+    from gphdm.metrics import motion_quality
+
+    raw = motion.latent_raw if motion.latent_raw is not None else motion.latent
+    again = decode(model, raw, motion.method, motion.start, motion.goal, info=dict(motion.info), timing=timing)
+    return motion_quality(model, again)["decoded_msj"]
+
+
 def _root_point(model):
     return model.dataset.taxonomy.root
 
@@ -159,6 +169,7 @@ def run(args):
                     label = f"{a}->{b}" if method != "mean" else (f"from {a}" if kind == "mean" else f"{a}->{goal}")
                     rows.append([name, label, kind + (" (vs mean)" if kind == "geodesic" and method == "mean" else ""),
                                  str(mo.latent.shape[0]),
+                                 common.fmt_g(_msj_with(model, mo, "raw")), common.fmt_g(_msj_with(model, mo, "uniform")),
                                  common.fmt_g(qq["decoded_msj"]), common.fmt_g(qq["var_mean"]),
                                  common.fmt_g(qq["data_distance"]), f"{100 * qq['outside_range']:.1f}",
                                  common.fmt_g(qq["start_pose_ratio"]), common.fmt_g(qq["goal_pose_ratio"]),
@@ -182,10 +193,13 @@ def run(args):
         for (method, what), (hit, total, where) in tally.items():
             if total:
                 claims.append([name, method, what, f"{hit} / {total}", ", ".join(where) or "-"])
-    rep.table(["model", "pair", "method", "points", "decoded MSJ", "mean var", "dist. to data", "outside %", "start/spread",
+    rep.table(["model", "pair", "method", "points", "MSJ raw", "MSJ uniform", "MSJ data", "mean var", "dist. to data", "outside %", "start/spread",
                "goal/spread", "dyn. logpdf/step", "DTW to class", "seconds", "converged"], rows,
               caption="Each method beside the plain geodesic between the same end points (for mean prediction: from "
-                      "the start class to the rest class). DTW: to the training motions that start at the class.")
+                      "the start class to the rest class). Decoded MSJ with each time axis (gphdm.generation.timing: "
+                      "the method's own spacing, constant decoded speed, the training motions' speed profile); every "
+                      "other figure and the claims with the default, data. DTW: to the training motions that start at "
+                      "the class.")
     rep.table(["model", "method", "claim (paper Sec. V-B)", "holds on", "fails on"], claims)
 
     # timings: medians after a warm-up, end to end: pullback and conditional on the first (built-in) model;
