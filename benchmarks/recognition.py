@@ -196,13 +196,13 @@ def run(args):
                      caption=f"{data_name}: completion error, joint RMS (degrees) of the predicted rest")
         report.add("; ".join(f"{m}: median {np.median(seconds[m]):.2f} s per recognition" for m in args.models))
         report.add("\n".join(f"- {n}" for n in fit_notes))
-    return report
+    return [report]
 
 
 def main(argv=None):
     args = parser().parse_args(argv)
     common.setup_run(args)
-    print(run(args).markdown())
+    common.emit(run(args), args.device)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ SMOKE_ARGS = {
     "generation": ["--quick", "--models-dir", str(Path(tempfile.gettempdir()) / "gphdm-bench-smoke")],
     "long_run": ["--quick"],
     "slow_directions": ["--quick"],
+    "recognition": ["--quick", "--data", "builtin", "--models-dir", str(Path(tempfile.gettempdir()) / "gphdm-bench-smoke")],
 }
 
 
