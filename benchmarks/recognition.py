@@ -194,6 +194,13 @@ def run(args):
         report.table(["model", *[f"{int(100 * f)} %" for f in complete_at]],
                      [[m, *[f"{np.mean(comp[m][f]):.2f}" for f in complete_at]] for m in names],
                      caption=f"{data_name}: completion error, joint RMS (degrees) of the predicted rest")
+        if "GPHDM" in args.models:
+            f_half, f_quarter = (0.25, 0.25) if args.quick else (0.5, 0.25)
+            acc = {m: {f: float(np.mean(hits[m][f])) for f in fractions} for m in names}
+            report.target(f"{data_name}: GPHDM accuracy from {int(100 * f_half)} % above the DTW baseline's",
+                          f"{acc['GPHDM'][f_half]:.2f} vs {acc['DTW'][f_half]:.2f}", acc["GPHDM"][f_half] > acc["DTW"][f_half])
+            report.target(f"{data_name}: GPHDM accuracy from {int(100 * f_quarter)} % at least 3x chance ({3 / n_classes:.2f})",
+                          f"{acc['GPHDM'][f_quarter]:.2f}", acc["GPHDM"][f_quarter] >= 3.0 / n_classes)
         report.add("; ".join(f"{m}: median {np.median(seconds[m]):.2f} s per recognition" for m in args.models))
         report.add("\n".join(f"- {n}" for n in fit_notes))
     return [report]

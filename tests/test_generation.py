@@ -446,7 +446,7 @@ def test_pullback_lowers_the_energy_from_its_starting_geodesic(gphdms, generated
     for (a, b), (geo, pull) in generated[dim]["pullback"].items():
         report.append((a, b, geo.energy, pull.energy))
         assert pull.energy < geo.energy, report[-1]
-        assert math.isclose(pull.energy, float(curve_energy(model, pull.latent)), rel_tol=1e-9)
+        assert math.isclose(pull.energy, float(curve_energy(model, pull.latent_raw)), rel_tol=1e-9)
         _assert_ends_at_class_points(model, pull, geo, a, b)
     print(f"\n{dim}-D curve energy (pair, geodesic, pullback):", report)
 

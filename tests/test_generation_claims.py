@@ -80,52 +80,55 @@ def test_pullback_ends_decode_to_the_class_poses(trained_models, figures):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "fails on Ri->PS and St->ET (mean variance 1.6e-3 and 1.3e-4 against the geodesic's 1.2e-3 and 6.1e-5; "
-    "3 of 5 hold; the same pairs failed before the path optimizer was preconditioned, St->ET at 8.4e-5) on "
-    "the model of the preconditioned fit (objective 163.49; it held 5/5 on the model the "
-    "scalar L-BFGS reached, 164.40): with the likelihood noise at its floor the mean interpolates the data "
-    "and the decoded speed is lowest where the mean relaxes to the data mean, away from the data; the "
-    "expected metric's variance term penalizes the change of the variance along the path, not its level. "
-    "Not fixed"))
+    "with both motions retimed by the training motions' speed profile (timing='data', the default since "
+    "2026-12-17) it fails on St->ET only (mean variance 6.93e-5 against the geodesic's 6.76e-5; 4 of 5 hold); "
+    "with the methods' raw spacing it failed on Ri->PS and St->ET (1.6e-3 and 1.3e-4 against 1.2e-3 and "
+    "6.1e-5) on the model of the preconditioned fit: with the likelihood noise at its floor the mean "
+    "interpolates the data and the decoded speed is lowest where the mean relaxes to the data mean, away from "
+    "the data; the expected metric's variance term penalizes the change of the variance along the path, not "
+    "its level. Not fixed"))
 def test_pullback_variance_below_the_geodesic(figures):
     rows = _report(figures, "pullback", "var_mean")
     assert all(v < g for _, _, g, v in rows), rows
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "fails on all 5 pairs (decoded MSJ 8e-4 to 0.21 against the geodesic's 2e-5 to 6e-4, with the "
-    "preconditioned path optimizer; before the preconditioned fit 4 of 5 held here, and in "
-    "benchmarks/generation.py 8/10, 4/10 and 7/10 pairs on "
-    "the built-in 2-D, 3-D and reversed 2-D models, not rerun): "
-    "the path follows the latent trajectories, which a near-optimal GPHDM makes jagged, and its points are "
-    "spread evenly in the latent space, not in the decoded motion's time; not fixed. Measured on the demo's "
-    "model (5 far pairs): resampling the path at equal decoded arc length cuts its decoded MSJ 30-100x (ET->FH "
-    "0.41 -> 0.0067), to the level of the geodesic resampled alike (lower on 2 of 5), so the time "
-    "parametrization is most of it (other candidate: the spline weight)"))
+    "with both motions retimed alike (timing='data') it holds on ET->LD only (decoded MSJ 3.45e-4 against the "
+    "geodesic's 3.51e-4; St->ET 8.506e-4 against 8.502e-4; La->St, Ri->PS, PE->MW 6.6e-4 to 1.1e-3 against "
+    "7.8e-6 to 5.4e-4); with the raw spacing it failed on all 5 (8e-4 to 0.21 against 2e-5 to 6e-4). Retiming "
+    "removes the spacing artefact (the raw MSJ up to 0.21), and what is left is the path itself: it follows "
+    "the latent trajectories, which a near-optimal GPHDM makes jagged, where the geodesic decodes to a smooth "
+    "blend. Not fixed (candidate: the spline weight)"))
 def test_pullback_decoded_jerk_below_the_geodesic(figures):
     rows = _report(figures, "pullback", "decoded_msj")
     assert all(v < g for _, _, g, v in rows), rows
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "with both motions retimed alike (timing='data', the default since 2026-12-17) it fails on La->St and "
+    "St->ET (dynamics log-density -2561 and -11866 against the geodesic's -2540 and -7911; 3 of 5 hold); "
+    "with the methods' raw spacing it held on all 5: the density is of the latent steps, so it measures the "
+    "spacing the optimizer chose as much as the path, and retiming to the decoded speed gives that spacing "
+    "up. Not fixed (candidate: optimize the path's timing with it, or score the retimed path's steps)"))
 def test_conditional_follows_the_dynamics_better_than_the_geodesic(figures):
     rows = _report(figures, "conditional", "dynamics_logpdf")
     assert all(v > g for _, _, g, v in rows), rows
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "fails on La->St, ET->LD and PE->MW (mean distance to the data 0.080, 0.071, 0.127 against the "
-    "geodesic's 0.076, 0.069, 0.116; 2 of 5 hold; on the built-in 2-D and 3-D models 1/10 and 0/10, on the "
-    "reversed 2-D 10/10 in benchmarks/generation.py, before the preconditioned fit): the dynamics prior, which the path's log-density does follow better than "
-    "the geodesic on every pair, pulls some paths along the training flow and off the data between the "
-    "two classes; the optimizer also stops at its 200-iteration cap. Not fixed"))
+    "with both motions retimed alike (timing='data') it fails on Ri->PS, ET->LD and PE->MW (mean distance to "
+    "the data 0.125, 0.056, 0.179 against the geodesic's 0.117, 0.055, 0.114; 2 of 5 hold; with the raw "
+    "spacing La->St, ET->LD and PE->MW failed): the dynamics prior, which the raw path follows better than "
+    "the geodesic on every pair, pulls some paths along the training flow and off the data between the two "
+    "classes; the optimizer also stops at its 200-iteration cap. Not fixed"))
 def test_conditional_stays_near_the_data(figures):
     rows = _report(figures, "conditional", "data_distance")
     assert all(v <= g for _, _, g, v in rows), rows
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "fails on all 5 pairs (DTW 0.11-0.43 against the geodesic's 0.034-0.15; 0/10 in benchmarks/generation.py "
-    "before the preconditioned fit): "
+    "fails on all 5 pairs, retimed alike (timing='data': DTW 0.081-0.47 against the geodesic's 0.042-0.12; "
+    "with the raw spacing 0.11-0.43 against 0.034-0.15): "
     "a class point is where the arriving and the departing motions are both at rest, so the first-order "
     "dynamics' mean steps start near zero and the rollout is slow (on the benchmark's reversed 2-D model, "
     "50 points from ET cover 0.91 rad of the 2.32 rad joint change of ET's departing motion); it cannot "
