@@ -39,7 +39,7 @@ def speed_profile(model) -> torch.Tensor:
     linspace(0, 1), averaged over the motions (each motion's fraction by linear interpolation; a motion that
     does not move in joint space is left out)."""
     grid = torch.linspace(0.0, 1.0, PROFILE_GRID, dtype=torch.float64)
-    mean, _ = model.predict(model.latent)
+    mean = _decoded_mean(model, model.latent)
     rows, offset = [], 0
     for T in model.lengths:
         Y = mean[offset:offset + T].cpu()
@@ -64,6 +64,13 @@ def duration(model, start: str, goal: str) -> tuple[float, str]:
     how = (f"the median of the {len(pairs)} training motion(s) {start} -> {goal}" if pairs else
            f"the median of all {len(pool)} training motions (none from {start or '?'} to {goal or '?'})")
     return frames, how
+
+
+def _decoded_mean(model, X: torch.Tensor) -> torch.Tensor:
+    """The posterior mean [M, Dy] at X (centered: arc lengths need no data mean), without the variance
+    that ``model.predict`` also computes (an N x N triangular solve per point)."""
+    with torch.no_grad():
+        return model.posterior().mean(X)
 
 
 def _interp(x: torch.Tensor, xp: torch.Tensor, fp: torch.Tensor) -> torch.Tensor:
@@ -95,7 +102,7 @@ def retime(model, latent: torch.Tensor, timing: str, start: str = "", goal: str 
     manifold = model.manifold
     with torch.no_grad():
         fine = _refine(manifold, latent, REFINE)
-        Y, _ = model.predict(fine)
+        Y = _decoded_mean(model, fine)
         s = torch.cat([torch.zeros(1, dtype=Y.dtype, device=Y.device), (Y[1:] - Y[:-1]).norm(dim=1).cumsum(0)]).cpu()
         total = float(s[-1])
         if total <= 0.0:
