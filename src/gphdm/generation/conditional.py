@@ -131,7 +131,9 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     """The conditionally optimized path [steps, A] from ``start`` to ``goal`` (both kept exactly).
 
     ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
-    kept fixed. The free points start on the geodesics through the fixed ones and are optimized with
+    kept fixed. The indices are of this path; ``model.generate`` then retimes it (its default timing), after
+    which a via point lies on the motion's path but not necessarily at its index (``motion.latent_raw`` keeps
+    this path; ``timing="raw"`` keeps the indices). The free points start on the geodesics through the fixed ones and are optimized with
     L-BFGS in their local charts (:mod:`gphdm.generation._path_optimizer`): at most ``iterations``
     iterations, converged once the objective changes by less than ``ftol`` (relative) over 10
     iterations. With ``return_info``, also a dict of the objective's terms, the iterations run,
