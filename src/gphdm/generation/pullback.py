@@ -28,7 +28,7 @@ from gphdm.generation._path_optimizer import REFRESH, difference_operators, mini
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 
-__all__ = ["expected_metric", "jacobian_moments", "curve_energy", "spline_energy", "path_curvature", "pullback_geodesic",
+__all__ = ["expected_metric", "jacobian_mean", "jacobian_moments", "curve_energy", "spline_energy", "path_curvature", "pullback_geodesic",
            "DEFAULT_LAM", "DEFAULT_ITERATIONS"]
 
 #: Default spline weight, relative to the metric scale: lam = DEFAULT_LAM * s with s the mean of
@@ -88,12 +88,20 @@ def _kernel_jacobian(model, X: torch.Tensor, coeffs=None):
     return k, dk.unsqueeze(-1) * B
 
 
+def jacobian_mean(model, X: torch.Tensor, coeffs=None, J: torch.Tensor | None = None) -> torch.Tensor:
+    """mu_J [M, Dy, D], the posterior mean's Jacobian at points X [M, A] in local coordinates (``J``: the
+    kernel's Jacobian from :func:`_kernel_jacobian`, when the caller has it)."""
+    if J is None:
+        _, J = _kernel_jacobian(model, X, coeffs)
+    return torch.einsum("mnd,nj->mjd", J, model.posterior().weights)
+
+
 def jacobian_moments(model, X: torch.Tensor, coeffs=None):
     """(mu_J [M, Dy, D], Sigma_J [M, D, D]) of the GP's Jacobian at points X [M, A], local coordinates."""
     post = model.posterior()
     _, J = _kernel_jacobian(model, X, coeffs)  # [M, N, D]
     Mn, N, D = J.shape
-    mu = torch.einsum("mnd,nj->mjd", J, post.weights)
+    mu = jacobian_mean(model, X, J=J)
     W = post.reduce(J.permute(0, 2, 1).reshape(Mn * D, N))  # [R, M D]: the reduction of the Jacobian's covariance
     W = W.reshape(-1, Mn, D)
     k2 = model.kernel_y.k2_at_zero()  # dk/dq at q = 0 (negative)

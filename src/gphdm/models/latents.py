@@ -74,7 +74,7 @@ class BackConstrainedLatents(nn.Module):
             if lengthscale is None:
                 lengthscale = float(torch.sqrt(0.5 * d2[d2 > 0].median())) if (d2 > 0).any() else 1.0
             self.lengthscale = float(lengthscale)
-            K = torch.exp(-d2 / (2 * self.lengthscale ** 2))
+            K = self.rbf(Y, Y)
             if class_kernel is not None:
                 K = K * class_kernel.to(K)
             lam, U = torch.linalg.eigh(K)
@@ -121,6 +121,15 @@ class BackConstrainedLatents(nn.Module):
 
     def forward(self) -> torch.Tensor:
         return from_chart(self.manifold, self.basis @ self.coefficients)
+
+    def rbf(self, Y: torch.Tensor, Y_train: torch.Tensor) -> torch.Tensor:
+        """The map's RBF k(y, y_m) [M, N] between (centered) samples Y and the training data."""
+        return torch.exp(-torch.cdist(Y, Y_train) ** 2 / (2 * self.lengthscale ** 2))
+
+    def at(self, Y: torch.Tensor, Y_train: torch.Tensor) -> torch.Tensor:
+        """The map's latent points [M, A] at new (centered) samples Y, x = Exp_mu0(V sum_m w_m k(y, y_m)),
+        without a class kernel (a new sample has no class): for the data-kernel map only."""
+        return from_chart(self.manifold, self.rbf(Y, Y_train) @ self.weights)
 
 
 def sample_classes(lengths: list[int], start_nodes: list[str], end_nodes: list[str], root: str) -> list[str]:

@@ -47,10 +47,9 @@ from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.generation._path_optimizer import FTOL, minimize_path
 from gphdm.generation.conditional import conditional_dynamics_log_prob
-from gphdm.generation.pullback import jacobian_moments
+from gphdm.generation.pullback import jacobian_mean
 from gphdm.models.dynamics import local_steps
 from gphdm.models.gp import cholesky_with_jitter, record_jitter
-from gphdm.models.latents import from_chart
 from gphdm.recognition.alignment import dtw
 from gphdm.recognition.motion_input import motion_matrix
 
@@ -148,32 +147,25 @@ def initial_candidates(model, Y: torch.Tensor, obs: list[int]) -> list[tuple[tor
     every joint observed); each frame's nearest training frame's latent; and, per training trajectory,
     its latents at the frames that dynamic time warping (open end, on the observed joints) pairs with the
     new frames (a start that follows one training motion's flow)."""
-    latent_map = getattr(model, "latent_map", None)
     Yc = Y - model.y_mean
     X = model.latent
     out = []
     if (model.config["back_constraints"] and model.config["back_constraint_kernel"] == "data"
             and len(obs) == Y.shape[1]):
-        d2 = torch.cdist(Yc, model.Y) ** 2
-        K = torch.exp(-d2 / (2 * latent_map.lengthscale ** 2))
-        out.append((from_chart(model.manifold, K @ latent_map.weights), "back-constraint map"))
+        out.append((model.latent_map.at(Yc, model.Y), "back-constraint map"))
     nearest = torch.cdist(Yc[:, obs], model.Y[:, obs]).argmin(1)
     out.append((X[nearest].clone(), "nearest training frames"))
-    offsets = [0]
-    for T in model.lengths:
-        offsets.append(offsets[-1] + T)
     new = Yc[:, obs].cpu().numpy()
-    train = model.Y[:, obs].cpu().numpy()
-    for i, (a, b) in enumerate(zip(offsets[:-1], offsets[1:])):
-        _, match = dtw(new, train[a:b])
-        out.append((X[a + torch.as_tensor(match, device=X.device)].clone(), f"training trajectory {i}, time-warped"))
+    for i, (Xi, Yi) in enumerate(zip(torch.split(X, model.lengths), torch.split(model.Y[:, obs], model.lengths))):
+        _, match = dtw(new, Yi.cpu().numpy())
+        out.append((Xi[torch.as_tensor(match, device=X.device)].clone(), f"training trajectory {i}, time-warped"))
     return out
 
 
 def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=None) -> torch.Tensor:
     """A Gauss-Newton approximation [T D, T D] of the negated objective's Hessian in the points' local charts
     (point-major), L-BFGS's initial inverse Hessian: the likelihood's Fisher information of the mean,
-    beta1 blockdiag(mu_J,O^T mu_J,O / v_t) (mu_J the mean's Jacobian, :func:`jacobian_moments`; v_t the
+    beta1 blockdiag(mu_J,O^T mu_J,O / v_t) (mu_J the mean's Jacobian, :func:`jacobian_mean`; v_t the
     frame's predictive variance), plus, with dynamics, beta2 J_r' diag(1 / var) J_r for the step residuals
     r_t = x~_{t+1} - m~(x_t) (J_r by autograd: r_t depends on points t and t + 1 only, so 2 D backward
     passes give it; var the steps' predictive variances) and beta2 I for the first point's N_H(mu0, I);
@@ -181,7 +173,7 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=
     M = model.manifold
     T, D = X.shape[0], model.latent_dim
     beta1, beta2 = _weights(model, dynamics_weight)
-    mu, _ = jacobian_moments(model, X)
+    mu = jacobian_mean(model, X)
     v = model.predict(X, include_noise=True)[1]
     J = mu[:, obs, :]
     H = torch.block_diag(*(beta1 * torch.einsum("tjd,tje->tde", J, J) / v[:, None, None]))
