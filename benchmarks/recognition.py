@@ -146,6 +146,7 @@ def run(args):
         tree = {m: {f: [] for f in fractions} for m in [*args.models, "DTW"]}
         comp = {m: {f: [] for f in complete_at} for m in [*args.models, "DTW"]}
         seconds = {m: [] for m in args.models}
+        capped = {m: 0 for m in args.models}  # prefix embeddings that ended at their iteration cap
         fit_notes = []
         for k, (train_idx, held_idx) in enumerate(folds(data)):
             train = data.subset(train_idx)
@@ -175,6 +176,7 @@ def run(args):
                         t0 = time.perf_counter()
                         rec = model.recognize(Y[:T])
                         seconds[name].append(time.perf_counter() - t0)
+                        capped[name] += not rec.info["embedding_converged"]
                         hits[name][f].append(rec.predicted == truth)
                         by_fold.setdefault((name, k), {}).setdefault(f, []).append(rec.predicted == truth)
                         tree[name][f].append(tax.distance(rec.predicted, truth))
@@ -201,7 +203,9 @@ def run(args):
                           f"{acc['GPHDM'][f_half]:.2f} vs {acc['DTW'][f_half]:.2f}", acc["GPHDM"][f_half] > acc["DTW"][f_half])
             report.target(f"{data_name}: GPHDM accuracy from {int(100 * f_quarter)} % at least 3x chance ({3 / n_classes:.2f})",
                           f"{acc['GPHDM'][f_quarter]:.2f}", acc["GPHDM"][f_quarter] >= 3.0 / n_classes)
-        report.add("; ".join(f"{m}: median {np.median(seconds[m]):.2f} s per recognition" for m in args.models))
+        report.add("; ".join(f"{m}: median {np.median(seconds[m]):.2f} s per recognition, {capped[m]} of "
+                             f"{len(seconds[m])} prefix embeddings ended at their cap (RECOGNITION_ITERATIONS)"
+                             for m in args.models))
         report.add("\n".join(f"- {n}" for n in fit_notes))
     return [report]
 
