@@ -18,6 +18,13 @@ the ratio target (<= 4 from N = 1300 up), and at the smallest N the share of an 
 not kernel or Cholesky work (torch.profiler: the fixed per-iteration overhead).
 
     python benchmarks/scaling.py [--sizes 325 650 1300 2600 5200] [--dims 2 3] [--device cpu] [--quick]
+
+``--gp sparse`` (or ``both``) adds the sparse GP (``GPHDM(2, gp="sparse", inducing=M)``, M = 128, 256, 512)
+against the exact one for N = 1,346 to 40,000 (``--sparse-sizes``; the exact GP up to ``--exact-max``):
+seconds per evaluation (objective + gradient), peak memory, the exponent in N; targets: M = 256 at
+N = 20,000 <= 0.5 s and <= 4 GB, exponent <= 1.2.
+
+    python benchmarks/scaling.py --gp sparse --threads 2
 """
 
 from __future__ import annotations
@@ -34,6 +41,9 @@ from training import evaluation_fn, make_model  # noqa: E402
 
 FULL_SIZES = (325, 650, 1300, 2600, 5200)
 QUICK_SIZES = (120, 240)
+#: The sparse part's sizes: from the paper's scale to 30x it.
+SPARSE_SIZES = (1346, 5000, 10000, 20000, 40000)
+SPARSE_QUICK_SIZES = (120, 240)
 BIG_N = 3000  # above: one timed call of each (they take minutes)
 
 
@@ -149,8 +159,57 @@ def run(args) -> list[common.Report]:
     return [rep]
 
 
+def run_sparse(args) -> common.Report:
+    """The sparse GP (gp="sparse", M inducing points) against the exact one, N from 1,346 to 40,000."""
+    device = common.setup_run(args)
+    sizes = tuple(args.sparse_sizes) if args.sparse_sizes else (SPARSE_QUICK_SIZES if args.quick else SPARSE_SIZES)
+    inducing = tuple(args.inducing)
+    rep = common.Report("Scaling: the sparse GP (Titsias' bound) against the exact GP, one GPHDM(2) evaluation")
+    rows, series = [], {M: [] for M in inducing}
+    for n_target in sizes:
+        dataset = common.hand_grasps_n(n_target)
+        N = common.n_points(dataset)
+        kinds = [("exact", None)] if N <= args.exact_max else []
+        kinds += [("sparse", M) for M in inducing]
+        for gp, M in kinds:
+            model, setup_s = make_model(dataset, 2, device, gp=gp, inducing=M)
+            ev = evaluation_fn(model)
+            r = reps_for(N, args) if gp == "exact" else (args.repeats or (1 if args.quick else 3))
+            mem = common.peak_memory(ev, device)  # also the warm-up call
+            t = common.interleaved({"ev": ev}, repeats=r, warmup=0, device=device)["ev"]
+            res = {"N": N, "s": t["median"], "cpu": t["cpu_median"], "peak": mem["peak_bytes"], "setup": setup_s}
+            if gp == "sparse":
+                series[M].append(res)
+            rows.append([gp if M is None else f"sparse M={M}", N, common.fmt_s(res["s"]), common.fmt_s(res["cpu"]),
+                         common.fmt_bytes(res["peak"]), f"{setup_s:.1f} s", r])
+            print(f"[scaling sparse] N={N} {gp} M={M}: {common.fmt_s(res['s'])} per evaluation, "
+                  f"peak {common.fmt_bytes(res['peak'])}", file=sys.stderr, flush=True)
+            del model, ev
+    rep.table(["GP", "N", "evaluation (wall)", "evaluation (CPU)", f"peak memory ({mem['kind']})", "set-up", "repeats"],
+              rows, caption="One evaluation: the MAP objective and its gradient in every parameter (one L-BFGS "
+                            "evaluation), medians. Peak memory of the process during the first call. Built-in "
+                            "motions (hand_grasps with per_grasp ~ N / 673); the exact GP up to --exact-max points.")
+    for M in inducing:
+        sel = [r for r in series[M] if r["N"] >= 1300]
+        e = fit_exponent([r["N"] for r in sel], [r["cpu"] for r in sel])
+        rep.target(f"sparse M={M}: exponent of evaluation time vs N <= 1.2 (CPU time)", f"{e:.3g}",
+                   e <= 1.2 if math.isfinite(e) else None)
+    at = [r for r in series.get(256, []) if abs(r["N"] - 20000) <= 1000]
+    if at:
+        rep.target("sparse M=256 at N ~ 20,000: <= 0.5 s per evaluation (wall)", common.fmt_s(at[0]["s"]), at[0]["s"] <= 0.5)
+        rep.target("sparse M=256 at N ~ 20,000: peak memory <= 4 GB", common.fmt_bytes(at[0]["peak"]),
+                   at[0]["peak"] <= 4 * 2 ** 30)
+    return rep
+
+
 def parser():
     p = common.base_parser(__doc__.splitlines()[0])
+    p.add_argument("--gp", choices=("exact", "sparse", "both"), default="exact",
+                   help="exact: the iteration's scaling against its Cholesky floor; sparse: the sparse GP against the "
+                        "exact one from 1,346 to 40,000 points; both")
+    p.add_argument("--sparse-sizes", type=int, nargs="+", default=None, help="target numbers of points (sparse part)")
+    p.add_argument("--inducing", type=int, nargs="+", default=[128, 256, 512], help="inducing points (sparse part)")
+    p.add_argument("--exact-max", type=int, default=5400, help="largest N of the exact GP in the sparse part")
     p.add_argument("--sizes", type=int, nargs="+", default=None, help="target numbers of points")
     p.add_argument("--dims", type=int, nargs="+", default=[2, 3], help="latent dimensions (default 2 3)")
     p.add_argument("--fit-from", type=int, default=None, help="smallest N of the exponent fit (default 1300)")
@@ -159,7 +218,10 @@ def parser():
 
 def main(argv=None):
     args = parser().parse_args(argv)
-    common.emit(run(args), args.device)
+    reports = run(args) if args.gp in ("exact", "both") else []
+    if args.gp in ("sparse", "both"):
+        reports.append(run_sparse(args))
+    common.emit(reports, args.device)
 
 
 if __name__ == "__main__":

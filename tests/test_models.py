@@ -98,7 +98,7 @@ def test_dynamics_prior_matches_loop(small, geometry):
         ref += (M.dim - 1) * np.log(r / np.sinh(r)).sum()
     from gphdm.models.dynamics import dynamics_log_prior
 
-    terms = dynamics_log_prior(M, m.gp, k, m.noise_x, X, m.step_src, m.step_dst, m.step_first)
+    terms = dynamics_log_prior(M, m.gp_x, k, m.noise_x, X, m.step_src, m.step_dst, m.step_first)
     ours = float((terms["first"] + terms["gp"] + terms["volume"]).detach())
     assert abs(ours - ref) < 1e-8 * abs(ref)
 
@@ -118,7 +118,7 @@ def test_euclidean_gpdm_prior_is_the_classical_one(small):
     ref += multivariate_normal(np.zeros(2), np.eye(2)).logpdf(firsts).sum()
     from gphdm.models.dynamics import dynamics_log_prior
 
-    t = dynamics_log_prior(m.manifold, m.gp, m.kernel_x, m.noise_x, m.latent_matrix().detach(), m.step_src, m.step_dst, m.step_first)
+    t = dynamics_log_prior(m.manifold, m.gp_x, m.kernel_x, m.noise_x, m.latent_matrix().detach(), m.step_src, m.step_dst, m.step_first)
     assert abs(float((t["first"] + t["gp"] + t["volume"]).detach()) - ref) < 1e-8 * abs(ref)
     assert float(t["volume"]) == 0.0
 

@@ -183,7 +183,9 @@ class TableOne:
         cap = "cap not known" if s["max_iterations"] is None else f"cap {s['max_iterations']} iterations"
         return (f"{latents}, stress initialization of the start and end points with inner points on the geodesics, "
                 f"each model trained until fit()'s stopping rule ({cap}), "
-                f"seed{'s' if len(s['seeds']) > 1 else ''} {seeds}, dynamics weight {s['dynamics_weight']}")
+                f"seed{'s' if len(s['seeds']) > 1 else ''} {seeds}, dynamics weight {s['dynamics_weight']}"
+                + ("" if s.get("gp", "exact") == "exact"
+                   else f", sparse GP ({s.get('inducing') or 'default'} inducing points; not the paper's exact GP)"))
 
     def markdown(self) -> str:
         """Table I as markdown: mean ± spread of stress, MSJ x100 and MSE x100, the seeds converged, seconds."""
@@ -231,7 +233,7 @@ def protocol_kernel(back_constraints: bool, back_constraint_kernel: str | None =
 
 def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=(0,), max_iterations=None,
               dynamics_weight="balanced", models_dir=None, log=None, on_fit=None, fit_kwargs=None,
-              back_constraint_kernel: str | None = None) -> TableOne:
+              back_constraint_kernel: str | None = None, gp: str = "exact", inducing: int | None = None) -> TableOne:
     """Train the four models of the paper for each latent dimension and seed, and evaluate them.
 
     Parameters
@@ -246,6 +248,7 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
     seeds : the seeds of the initialization (the dataset is the same for all)
     max_iterations : fit()'s cap (None: its default); each model stops earlier when converged
     dynamics_weight : beta2 of every model ("balanced": Dy/D with dynamics, 1 without)
+    gp, inducing : every model's GP ("exact", the paper's; or "sparse" with ``inducing`` points, :class:`gphdm.GPHDM`)
     models_dir : a folder to save each trained model in, as ``<model>_d<D>_s<seed>.pt`` (None: not saved)
     log : called with a line of text before and after each model's training (None: silent)
     on_fit : called as on_fit(model, result) after each model (e.g. to report its training record)
@@ -257,21 +260,22 @@ def table_one(dataset, latent_dims=(2, 3), back_constraints: bool = True, seeds=
         raise GPHDMError("table_one needs at least one latent dimension and one seed")
     back_constraint_kernel = protocol_kernel(back_constraints, back_constraint_kernel)
     # the model class validates the protocol's options (before any training)
-    bc_kernel = GPHDM(dims[0], back_constraints=back_constraints,
-                      back_constraint_kernel=back_constraint_kernel).config["back_constraint_kernel"]
+    bc_kernel = GPHDM(dims[0], back_constraints=back_constraints, back_constraint_kernel=back_constraint_kernel,
+                      gp=gp, inducing=inducing).config["back_constraint_kernel"]
     from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
     cap = DEFAULT_MAX_ITERATIONS if max_iterations is None else integer(max_iterations, "max_iterations", 1)
     settings = {"dataset": dataset.name, "n_points": int(dataset.n_points), "n_trajectories": len(dataset),
                 "latent_dims": dims, "seeds": seeds, "back_constraints": bool(back_constraints),
                 "back_constraint_kernel": bc_kernel,
-                "max_iterations": cap, "dynamics_weight": dynamics_weight}
+                "max_iterations": cap, "dynamics_weight": dynamics_weight, "gp": gp, "inducing": inducing}
     runs, models = [], {}
     for D in dims:
         for seed in seeds:
             for name, geometry, dynamics in MODELS:
                 model = GPHDM(D, geometry=geometry, dynamics=dynamics, back_constraints=back_constraints,
-                              dynamics_weight=dynamics_weight, back_constraint_kernel=bc_kernel)
+                              dynamics_weight=dynamics_weight, back_constraint_kernel=bc_kernel, gp=gp,
+                              inducing=inducing)
                 if log is not None:
                     log(f"training {name} {space_label(geometry, D, ascii=True)}, seed {seed}")
                 t = time.perf_counter()

@@ -62,7 +62,7 @@ def cmd_compare(args, signals) -> int:
             log("  " + line)
 
     table = table_one(dataset, latent_dims=dims, back_constraints=back_constraints, seeds=seeds,
-                      back_constraint_kernel=kernel,
+                      back_constraint_kernel=kernel, gp=args.gp, inducing=args.inducing,
                       max_iterations=args.iterations, dynamics_weight=args.dynamics_weight, models_dir=out, log=log,
                       on_fit=report, fit_kwargs={"threads": context.THREADS_GIVEN, "callback": poll})
     unconverged = [f"{r['name']} D={r['latent_dim']} seed {r['seed']}" for r in table.runs if not r["converged"]]

@@ -130,6 +130,15 @@ folder (taxonomy.csv, labels.csv, one CSV per trajectory) or .npz bundle. Wrong 
 """
 
 
+def _gp_options(g, d=lambda v: v):
+    """--gp and --inducing (train and compare)."""
+    g.add_argument("--gp", choices=("exact", "sparse"), default=d("exact"),
+                   help="exact GP (the default, the reference at the paper's scale) or sparse: Titsias' "
+                        "inducing-point bound, O(N M^2) per evaluation, for tens of thousands of samples")
+    g.add_argument("--inducing", type=positive_int, default=None, metavar="M",
+                   help="inducing points per GP with --gp sparse (default 256)")
+
+
 def _model_options(p, fresh_defaults: bool):
     """Options that define a model (train: defaults None so that --resume can tell what was given)."""
     g = p.add_argument_group("model")
@@ -157,6 +166,7 @@ def _model_options(p, fresh_defaults: bool):
                         "them (default 5, the latent radius of the GPHLVM authors' experiments)")
     g.add_argument("--likelihood-weight", type=nonnegative_float, default=d(1.0), metavar="B1",
                    help="beta1, weight of the GP likelihood (default 1)")
+    _gp_options(g, d)
     g.add_argument("--dynamics-weight", type=weight_or_balanced, default=d("balanced"), metavar="B2",
                    help="beta2, weight of the latent prior / dynamics prior: 'balanced' (the default) is Dy/D "
                         "(joint columns over latent dimensions) with dynamics and 1 without; 1 is the paper's "
@@ -377,6 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", "--seed", dest="seeds", type=nonnegative_int, nargs="+", default=[0], metavar="S",
                    help="seeds of the initialization; with several, the table gives the mean and the standard "
                         "deviation over them (default 0)")
+    _gp_options(p)
     latents = p.add_mutually_exclusive_group()
     latents.add_argument("--free-latents", action="store_true",
                          help="free latent points instead of the paper's back-constraints (then only the stress "

@@ -39,12 +39,13 @@ def cmd_train(args, signals) -> int:
              "back_constraints": (True if args.back_constraints else None),
              "back_constraint_kernel": args.back_constraint_kernel,
              "stress_weight": args.stress_weight, "graph_radius": None if radius_given is None else graph_radius,
-             "likelihood_weight": args.likelihood_weight, "dynamics_weight": args.dynamics_weight}
+             "likelihood_weight": args.likelihood_weight, "dynamics_weight": args.dynamics_weight,
+             "gp": args.gp, "inducing": args.inducing}
     option = {"geometry": "--geometry", "latent_dim": "--latent-dim", "dynamics": "--no-dynamics",
               "back_constraints": "--back-constraints", "back_constraint_kernel": "--back-constraint-kernel",
               "stress_weight": "--stress-weight",
               "graph_radius": "--graph-radius", "likelihood_weight": "--likelihood-weight",
-              "dynamics_weight": "--dynamics-weight"}
+              "dynamics_weight": "--dynamics-weight", "gp": "--gp", "inducing": "--inducing"}
     if args.resume:
         if not ckpt.exists():
             raise GPHDMError(f"--resume: no checkpoint {ckpt} (train writes it next to MODEL; run without "
@@ -77,7 +78,7 @@ def cmd_train(args, signals) -> int:
             back_constraint_kernel=args.back_constraint_kernel or "data",
             likelihood_weight=1.0 if args.likelihood_weight is None else args.likelihood_weight,
             dynamics_weight="balanced" if args.dynamics_weight is None else args.dynamics_weight,
-            stress_weight=args.stress_weight, graph_radius=graph_radius)
+            stress_weight=args.stress_weight, graph_radius=graph_radius, gp=args.gp or "exact", inducing=args.inducing)
         log(f"data {dataset.name}: {len(dataset)} trajectories, {dataset.n_points} samples of {dataset.dim} joints")
         log(f"training {model.name} ({model.geometry}, D={model.latent_dim}) to convergence (at most "
             f"{args.iterations} iterations), seed {args.seed}; checkpoint {ckpt}")

@@ -166,14 +166,14 @@ def explorer_data(model, pairs=(), methods=("pullback",), steps: int = 40, grid:
     if std == "exact" or (std == "auto" and post.inputs.shape[0] <= EXACT_STD_MAX):
         factor = _packed_factor(post)
         if factor is None and std == "exact":
-            raise GPHDMError(f"std='exact' needs the exact GP's Cholesky factor; this model's GP is {model.gp.name!r}")
-    X = post.inputs
+            raise GPHDMError(f"std='exact' needs the exact GP's Cholesky factor; this model's GP is {model.gp_y.describe()}")
+    X = model.latent  # the training latents (the decoder's points are the posterior's inputs, below)
     P = _display(model, X)
     radius = _view_radius(model, P)
     M = model.manifold
     with torch.no_grad():
         o = M.origin(1, dtype=X.dtype, device=X.device)
-        far = float(M.pointwise_dist(X, o.expand_as(X)).max())
+        far = max(float(M.pointwise_dist(P_, o.expand_as(P_)).max()) for P_ in (X, post.inputs))
         edge = _from_display(model, np.array([[radius] + [0.0] * (model.latent_dim - 1)]))
         view = float(M.pointwise_dist(edge, o))
     keys, reversed_flags = class_keys(model.end_nodes, model.start_nodes)
@@ -198,7 +198,8 @@ def explorer_data(model, pairs=(), methods=("pullback",), steps: int = 40, grid:
         "joint_roles": joint_roles(model.dataset.joint_names),
         "hand": HAND_GEOMETRY, "view": list(DEFAULT_VIEW),
         "radius": radius, "classes": colors, "trajectories": trajectories,
-        "decoder": {"latent": _b64(X.cpu().numpy()), "ambient": int(X.shape[1]), "weights": _b64(post.weights.cpu().numpy()),
+        "decoder": {"latent": _b64(post.inputs.cpu().numpy()), "ambient": int(X.shape[1]),
+                    "weights": _b64(post.weights.cpu().numpy()),
                     "y_mean": _b64(model.y_mean.cpu().numpy()), "kernel": kernel_table(model, far + view + 1.0),
                     "cholesky": factor},
         "std": "exact" if factor is not None else "grid",

@@ -102,11 +102,13 @@ def jacobian_moments(model, X: torch.Tensor, coeffs=None):
     _, J = _kernel_jacobian(model, X, coeffs)  # [M, N, D]
     Mn, N, D = J.shape
     mu = jacobian_mean(model, X, J=J)
-    W = post.reduce(J.permute(0, 2, 1).reshape(Mn * D, N))  # [R, M D]: the reduction of the Jacobian's covariance
-    W = W.reshape(-1, Mn, D)
     k2 = model.kernel_y.k2_at_zero()  # dk/dq at q = 0 (negative)
     eye = torch.eye(D, dtype=X.dtype, device=X.device)
-    Sigma = -k2 * eye - torch.einsum("nmd,nme->mde", W, W)
+    Sigma = -k2 * eye
+    # the reduction of the Jacobian's covariance, a signed sum of squares (one term for the exact GP)
+    for sign, W in post.reduce(J.permute(0, 2, 1).reshape(Mn * D, N)):  # W [R, M D]
+        W = W.reshape(-1, Mn, D)
+        Sigma = Sigma - sign * torch.einsum("nmd,nme->mde", W, W)
     return mu, Sigma
 
 

@@ -41,7 +41,7 @@ def reconstruction_errors(model) -> torch.Tensor:
     """The MSE of each training trajectory's decoded posterior mean against its data."""
     post = model.posterior()
     with torch.no_grad():
-        mean = post.mean(post.inputs)
+        mean = post.mean(model.latent)
         err = ((mean - model.Y) ** 2).mean(-1)
     return torch.stack([e.mean() for e in torch.split(err, model.lengths)])
 

@@ -104,7 +104,7 @@ def motion_quality(model, motion, reference: str | None = None) -> dict:
     pad = RANGE_MARGIN * (hi - lo)
     outside = ((Yd < lo - pad) | (Yd > hi + pad)).to(torch.float64).mean()
     with torch.no_grad():
-        near = model.manifold.dist(X, model.posterior().inputs).min(1).values
+        near = model.manifold.dist(X, model.latent).min(1).values
     out = {
         "decoded_msj": mean_squared_jerk(Euclidean(Yd.shape[1]), Yd) if Yd.shape[0] >= 5 else float("nan"),
         "var_mean": float(var.mean()),

@@ -65,6 +65,119 @@ def dynamics_curvature(model) -> list[torch.Tensor] | None:
     return factors
 
 
+class CholeskyCurvature:
+    """A curvature matrix P = L L' held by its lower Cholesky factor: ``solve(Q)`` = P^-1 Q, ``multiply(Q)`` = P Q."""
+
+    def __init__(self, L: torch.Tensor):
+        self.L = L
+
+    def solve(self, Q: torch.Tensor) -> torch.Tensor:
+        return torch.cholesky_solve(Q, self.L)
+
+    def multiply(self, Q: torch.Tensor) -> torch.Tensor:
+        return self.L @ (self.L.mT @ Q)
+
+
+class BandedLowRankCurvature:
+    """P = T - c V C^-1 V' with T tridiagonal SPD (held banded), V [N, M], C [M, M] SPD: the sparse GP's
+    dynamics curvature (:func:`sparse_dynamics_curvature`). Solves by Woodbury,
+    P^-1 = T^-1 + T^-1 V G^-1 V' T^-1 with G = C / c - V' T^-1 V, in O(N M^2)."""
+
+    def __init__(self, T_banded, V: torch.Tensor, chol_C: torch.Tensor, c: float, what: str):
+        from scipy.linalg import cholesky_banded
+
+        self.T_banded = T_banded  # lower form: row 0 the diagonal, row 1 the sub-diagonal
+        self.T_chol = cholesky_banded(T_banded, lower=True)
+        self.V, self.chol_C, self.c = V, chol_C, float(c)
+        TiV = self._solve_T(V)
+        G = (chol_C @ chol_C.T) / self.c - V.T @ TiV
+        self.chol_G, _ = cholesky_with_jitter(0.5 * (G + G.T), what)
+        self.TiV = TiV
+
+    def _solve_T(self, Q: torch.Tensor) -> torch.Tensor:
+        from scipy.linalg import cho_solve_banded
+
+        out = cho_solve_banded((self.T_chol, True), Q.detach().cpu().numpy())
+        return torch.from_numpy(out).to(dtype=Q.dtype, device=Q.device)
+
+    def _multiply_T(self, Q: torch.Tensor) -> torch.Tensor:
+        d = torch.as_tensor(self.T_banded[0], dtype=Q.dtype, device=Q.device)
+        e = torch.as_tensor(self.T_banded[1, :-1], dtype=Q.dtype, device=Q.device)
+        out = d[:, None] * Q
+        out[1:] += e[:, None] * Q[:-1]
+        out[:-1] += e[:, None] * Q[1:]
+        return out
+
+    def solve(self, Q: torch.Tensor) -> torch.Tensor:
+        TiQ = self._solve_T(Q)
+        return TiQ + self.TiV @ torch.cholesky_solve(self.V.T @ TiQ, self.chol_G)
+
+    def multiply(self, Q: torch.Tensor) -> torch.Tensor:
+        return self._multiply_T(Q) - self.c * self.V @ torch.cholesky_solve(self.V.T @ Q, self.chol_C)
+
+
+def curvature_operators(model) -> list | None:
+    """The dynamics curvature of :func:`dynamics_curvature`, one operator (``solve``, ``multiply``) per latent
+    dimension, for either GP: the exact GP's by Cholesky factors (O(N^3)), a sparse GP's by
+    :func:`sparse_dynamics_curvature` (O(N M^2)). None for a model without dynamics."""
+    if not model.dynamics:
+        return None
+    if getattr(model.gp_x, "name", "exact") == "sparse":
+        return sparse_dynamics_curvature(model)
+    return [CholeskyCurvature(L) for L in dynamics_curvature(model)]
+
+
+def sparse_dynamics_curvature(model) -> list:
+    """The dynamics curvature of a model whose dynamics prior is the sparse GP (:mod:`gphdm.models.sparse`).
+
+    The bound's Gaussian term has the covariance Q + s_d I, Q = A'A with A = L_uu^-1 K_uf, whose inverse is
+    (I - A' C^-1 A) / s_d, C = s_d I + A A' (Woodbury). With the steps as chart differences B v, the Hessian
+    (scaled as the loss: weight / N) is w/(N s_d) (B'B - V C^-1 V'), V = B' A' [N, M]; B'B is tridiagonal
+    (each trajectory a path). Plus ``SHIFT`` times its mean diagonal, as the exact one. Free latents: a
+    :class:`BandedLowRankCurvature` (O(N M^2)); back-constrained latents (v = U c): the dense R x R matrix
+    U' P U by its Cholesky factor (the back-constraint map is dense already)."""
+    import numpy as np
+
+    N = model.n_points
+    src, dst = model.step_src, model.step_dst
+    basis = getattr(model.latent_map, "basis", None)
+    gp = model.gp_x
+    out = []
+    with torch.no_grad():
+        X = model.latent_matrix().detach()
+        Z = gp.inducing_points().detach()
+        _, A, AAt = gp._factors(model.kernel_x, Z, X[src], "dynamics kernel matrix (preconditioner)")
+        V = torch.zeros(N, A.shape[0], dtype=A.dtype, device=A.device).index_add_(0, dst, A.T).index_add_(0, src, -A.T)
+        deg = torch.zeros(N, dtype=A.dtype).index_add_(0, dst.cpu(), torch.ones(dst.shape[0], dtype=A.dtype))
+        deg.index_add_(0, src.cpu(), torch.ones(src.shape[0], dtype=A.dtype))
+        off = torch.zeros(N, dtype=A.dtype)
+        off[src.cpu()] = -1.0  # B'B[t, t + 1] = -1 for each step t -> t + 1 (src = t, dst = t + 1)
+        if not bool((dst.cpu() == src.cpu() + 1).all()):
+            raise ValueError("steps must join consecutive samples")
+        eye = torch.eye(A.shape[0], dtype=A.dtype, device=A.device)
+        for s in model.noise_x.detach():
+            c = model.resolved_dynamics_weight / (N * float(s))
+            chol_C, _ = cholesky_with_jitter(float(s) * eye + AAt, "dynamics curvature (preconditioner)")
+            W = torch.linalg.solve_triangular(chol_C, V.T, upper=False)  # [M, N]: V C^-1 V' = W'W
+            if basis is not None:
+                UV = basis.T @ W.T  # [R, M]
+                TU = deg[:, None].to(basis) * basis
+                TU[1:] += off[:-1, None].to(basis) * basis[:-1]
+                TU[:-1] += off[:-1, None].to(basis) * basis[1:]
+                P = c * (basis.T @ TU - UV @ UV.T)
+                P = 0.5 * (P + P.T)
+                P.diagonal().add_(SHIFT * float(P.diagonal().mean()))
+                out.append(CholeskyCurvature(cholesky_with_jitter(P, "dynamics curvature (preconditioner)")[0]))
+                continue
+            diag_h = c * (deg.to(A) - (W * W).sum(0))
+            shift = SHIFT * float(diag_h.mean())
+            T = np.zeros((2, N))
+            T[0] = (c * deg + shift).numpy()
+            T[1] = (c * off).numpy()
+            out.append(BandedLowRankCurvature(T, V, chol_C, c, "dynamics curvature (preconditioner)"))
+    return out
+
+
 def trajectory_modes(model, profiles: int = MODE_PROFILES) -> torch.Tensor:
     """[R, k] coarse moves of the latents in the model's latent parameters (R rows: samples for free
     latents, basis directions for back-constrained ones): per trajectory, its chart coordinates moved by

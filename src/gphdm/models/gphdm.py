@@ -76,9 +76,13 @@ class GPHDM(nn.Module):
     graph_radius : float or None
         Rescale the taxonomy distances so that the largest equals this (None keeps them). The default 5
         is the value of the GPHLVM authors' grasp experiments.
-    gp : "exact"
-        How the likelihood and the dynamics prior are computed (:mod:`gphdm.models.posterior`); the
-        exact GP is the one implementation today.
+    gp : "exact" or "sparse"
+        How the likelihood and the dynamics prior are computed (:mod:`gphdm.models.posterior`): the exact
+        GP (the default, and the reference at the paper's scale), or Titsias' inducing-point bound
+        (:mod:`gphdm.models.sparse`) for tens of thousands of samples, O(N M^2) per evaluation.
+    inducing : int or None
+        The sparse GP's number of inducing points per GP (default 256; at most the number of inputs).
+        Only with ``gp="sparse"``.
     device : torch device for every tensor of the model (default cpu).
     """
 
@@ -86,7 +90,7 @@ class GPHDM(nn.Module):
                  back_constraints: bool = False, likelihood_weight: float = 1.0, dynamics_weight="balanced",
                  stress_weight: float | None = None, graph_radius: float | None = 5.0,
                  back_constraint_lengthscale: float | None = None, back_constraint_kernel: str = "data",
-                 gp: str = "exact", device="cpu"):
+                 gp: str = "exact", inducing: int | None = None, device="cpu"):
         super().__init__()
         latent_dim = integer(latent_dim, "latent_dim", 1)
         self.config = {
@@ -101,11 +105,11 @@ class GPHDM(nn.Module):
             else number(back_constraint_lengthscale, "back_constraint_lengthscale", allow_zero=False),
             "back_constraint_kernel": choice(back_constraint_kernel, "back_constraint_kernel", BACK_CONSTRAINT_KERNELS),
             "gp": str(gp).strip().lower(),
+            "inducing": None if inducing is None else integer(inducing, "inducing", 1),
         }
         if self.config["back_constraint_kernel"] != "data" and not self.config["back_constraints"]:
             raise GPHDMError(f"back_constraint_kernel={self.config['back_constraint_kernel']!r} needs "
                              "back_constraints=True (free latents have no kernel map)")
-        self.gp = make_gaussian_process(self.config["gp"])
         self.manifold = make_manifold(geometry, int(latent_dim))
         self.device = torch.device(device)
         self.kernel_y = make_kernel(self.manifold)
@@ -113,6 +117,10 @@ class GPHDM(nn.Module):
         if dynamics:
             self.kernel_x = make_kernel(self.manifold)
             self.raw_noise_x = nn.Parameter(torch.full((int(latent_dim),), math.log(1e-2), dtype=torch.float64))
+        # the likelihood's GP and the dynamics prior's: modules of the model (a sparse GP's inducing points)
+        self.gp_y = make_gaussian_process(self.config["gp"], self.config["inducing"])
+        if dynamics:
+            self.gp_x = make_gaussian_process(self.config["gp"], self.config["inducing"])
         self.dataset = None
         self.fitted_iterations = 0
         self.history: list[dict] = []
@@ -129,6 +137,11 @@ class GPHDM(nn.Module):
         c = self.config
         kind = " (taxonomy back-constrained)" if c["back_constraint_kernel"] == "taxonomy" else " (back-constrained)"
         return MODEL_NAMES[(c["geometry"], c["dynamics"])] + (kind if c["back_constraints"] else "")
+
+    @property
+    def gp(self):
+        """The likelihood's GP (:class:`gphdm.models.posterior.GaussianProcess`; ``gp_x`` is the dynamics prior's)."""
+        return self.gp_y
 
     @property
     def geometry(self) -> str:
@@ -168,6 +181,9 @@ class GPHDM(nn.Module):
         X0 = initial_latents(self.manifold, {n: pos[i] for i, n in enumerate(unique)}, lengths,
                              self.start_nodes, self.end_nodes, generator=gen).to(self.device)
         self._init_latent_parameters(X0)
+        self.gp_y.initialize(X0)
+        if self.dynamics:
+            self.gp_x.initialize(X0[src])
         # hyperparameters from the data scale
         var_y = float(self.Y.var(0).mean()) if N > 1 else 1.0
         self.kernel_y.outputscale = var_y
@@ -222,6 +238,9 @@ class GPHDM(nn.Module):
         self.register_buffer("step_src", src.to(dev))
         self.register_buffer("step_dst", dst.to(dev))
         self.register_buffer("step_first", first.to(dev))
+        self.gp_y.prepare(self.manifold, Yraw.shape[0], dev)
+        if self.dynamics:
+            self.gp_x.prepare(self.manifold, int(src.shape[0]), dev)
         self._cache = None
 
     @property
@@ -324,12 +343,12 @@ class GPHDM(nn.Module):
         if self._cache is None:
             with torch.no_grad(), record_jitter() as jitter:
                 X = self.latent_matrix().detach().clone()
-                post_y = self.gp.posterior(self.kernel_y, X, self.Y, self.noise_y, "likelihood kernel matrix")
+                post_y = self.gp_y.posterior(self.kernel_y, X, self.Y, self.noise_y, "likelihood kernel matrix")
                 post_x = None
                 if self.dynamics:
                     X_in = X[self.step_src]
                     steps = local_steps(self.manifold, X_in, X[self.step_dst])
-                    post_x = self.gp.posterior(self.kernel_x, X_in, steps, self.noise_x, "dynamics kernel matrix")
+                    post_x = self.gp_x.posterior(self.kernel_x, X_in, steps, self.noise_x, "dynamics kernel matrix")
             # jitter the prediction's factorizations needed (0 when none): the CLI reports it
             self.prediction_jitter = jitter.max
             self._cache = (post_y, post_x)

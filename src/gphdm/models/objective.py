@@ -17,9 +17,9 @@ from gphdm.models.stress import stress
 def map_objective_terms(model, X: torch.Tensor) -> dict:
     """Every term of the objective at latent points X [N, A] (unweighted) and 'objective', the total / N."""
     N = X.shape[0]
-    terms = {"loglik": model.gp.log_marginal(model.kernel_y, X, model.Y, model.noise_y, "likelihood kernel matrix")}
+    terms = {"loglik": model.gp_y.log_marginal(model.kernel_y, X, model.Y, model.noise_y, "likelihood kernel matrix")}
     if model.dynamics:
-        dyn = dynamics_log_prior(model.manifold, model.gp, model.kernel_x, model.noise_x, X, model.step_src, model.step_dst,
+        dyn = dynamics_log_prior(model.manifold, model.gp_x, model.kernel_x, model.noise_x, X, model.step_src, model.step_dst,
                                  model.step_first)
         terms["log_prior_x"] = dyn["first"] + dyn["gp"] + dyn["volume"]
     else:

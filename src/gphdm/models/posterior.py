@@ -10,10 +10,15 @@ Sec. II) and, with dynamics, the dynamics prior's (x_t -> local step x~_{t+1}, E
   (the GP posterior of Sec. II; the dynamics' next step as in Eq. (24), Sec. IV-A),
   which every prediction, metric and generation method reads.
 
-:class:`ExactGP` is the exact implementation (one Cholesky factor per noise variance). A sparse
-(inducing-point) GP for tens of thousands of frames would be a second implementation of the same
-two methods; nothing outside this module depends on the factorization, except the explorer's exact
-predictive std, which inlines the exact factor when there is one (and uses a grid otherwise).
+:class:`ExactGP` is the exact implementation (one Cholesky factor per noise variance);
+:class:`gphdm.models.sparse.SparseGP` the inducing-point one for tens of thousands of frames. Each is an
+``nn.Module`` the model owns (one for the likelihood, one for the dynamics prior), so whatever it learns
+(a sparse GP's inducing points) is trained and saved with the model. Callers see only the
+:class:`Posterior` contract: means, variances, joint covariances of a few points, and the variance
+reduction as a signed sum of squares (the pullback metric's ingredients). ``Posterior.inputs`` are the
+points k(X, .) is taken against (the training inputs of the exact GP, the inducing points of a sparse
+one): training latents come from the model (``model.latent``), never from a posterior. The explorer's
+exact predictive std inlines the exact factor when there is one (and uses a grid otherwise).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from __future__ import annotations
 import abc
 
 import torch
+from torch import nn
 
 from gphdm.errors import GPHDMError
 from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood, with_noise
@@ -32,40 +38,63 @@ class Posterior(abc.ABC):
     ``groups`` are the target columns that share one noise variance (the likelihood: one group of all
     Dy columns; the dynamics prior: one group per latent dimension); variances and covariances are
     per group. All methods are differentiable in the new inputs (call them under ``torch.no_grad()``
-    when no gradient is needed). Means are of the centered targets.
+    when no gradient is needed). Means are of the centered targets. The mean is linear in
+    k(X, inputs) and the variance reduction a signed sum of squares of linear maps of it
+    (:meth:`reduce`): an implementation gives ``inputs``, ``weights`` and :meth:`reduce`.
     """
 
-    inputs: torch.Tensor  # the training inputs [N, A]
+    kernel: object  # the GP's kernel
+    inputs: torch.Tensor  # [R, A]: the points cross() is taken against (training inputs or inducing points)
     targets: torch.Tensor  # the training targets [N, C]
     noise: torch.Tensor  # 0-d (one noise for all columns) or [C]
-    weights: torch.Tensor  # [N, C]: the mean is cross(X) @ weights (the pullback metric's mu_J uses them)
+    weights: torch.Tensor  # [R, C]: the mean is cross(X) @ weights (the pullback metric's mu_J uses them)
 
     @property
     def n_groups(self) -> int:
         return 1 if self.noise.dim() == 0 else int(self.noise.shape[0])
 
-    @abc.abstractmethod
     def cross(self, X: torch.Tensor) -> torch.Tensor:
-        """k(X, inputs) [M, N]."""
+        """k(X, inputs) [M, R]."""
+        return self.kernel(X, self.inputs)
 
-    @abc.abstractmethod
     def mean(self, X: torch.Tensor, cross: torch.Tensor | None = None) -> torch.Tensor:
         """Posterior mean [M, C] at X [M, A]; ``cross`` = k(X, inputs) when the caller has it."""
+        ks = self.cross(X) if cross is None else cross
+        return ks @ self.weights
 
     @abc.abstractmethod
+    def reduce(self, cross: torch.Tensor, group: int = 0) -> list[tuple[float, torch.Tensor]]:
+        """The variance reduction of group ``group`` for the rows of ``cross`` [M, R] as a signed sum of
+        squares [(sign_i, W_i)]: Sigma_post = k(X, X) - sum_i sign_i W_i^T W_i, W_i [., M] (an exact GP:
+        one term, L^-1 k(inputs, X); a sparse GP: two)."""
+
+    def reduction(self, cross: torch.Tensor, group: int = 0) -> torch.Tensor:
+        """sum_i sign_i W_i^T W_i [M, M] of :meth:`reduce` (the joint covariance is k(X, X) minus it)."""
+        out = None
+        for sign, W in self.reduce(cross, group):
+            part = sign * (W.T @ W)
+            out = part if out is None else out + part
+        return out
+
+    def reduction_diagonal(self, cross: torch.Tensor, group: int = 0) -> torch.Tensor:
+        """The diagonal [M] of :meth:`reduction`."""
+        out = None
+        for sign, W in self.reduce(cross, group):
+            part = sign * (W * W).sum(0)
+            out = part if out is None else out + part
+        return out
+
     def variance(self, X: torch.Tensor, cross: torch.Tensor | None = None) -> torch.Tensor:
-        """Posterior variance of the latent function (no noise) [M, groups] at X [M, A]."""
+        """Posterior variance of the latent function (no noise) [M, groups] at X [M, A] (rounding below 0
+        clamped to 0)."""
+        ks = self.cross(X) if cross is None else cross
+        prior = self.kernel.diag(X)
+        return torch.stack([(prior - self.reduction_diagonal(ks, g)).clamp_min(0.0) for g in range(self.n_groups)], -1)
 
-    @abc.abstractmethod
     def covariance(self, X: torch.Tensor, prior: torch.Tensor, cross: torch.Tensor) -> list[torch.Tensor]:
         """Joint posterior covariance [M, M] of the function at X, one per group, from the prior
-        covariance ``prior`` = k(X, X) and ``cross`` = k(X, inputs) (an implementation that needs more of
-        X than these, a sparse one, has X)."""
-
-    @abc.abstractmethod
-    def reduce(self, cross: torch.Tensor, group: int = 0) -> torch.Tensor:
-        """W with W^T W the variance reduction of group ``group`` for the rows of ``cross``
-        [M, N]: Sigma_post = k(X, X) - W^T W, W [R, M] (for an exact GP, L^-1 k(inputs, X))."""
+        covariance ``prior`` = k(X, X) and ``cross`` = k(X, inputs)."""
+        return [prior - self.reduction(cross, g) for g in range(self.n_groups)]
 
 
 class ExactPosterior(Posterior):
@@ -76,38 +105,28 @@ class ExactPosterior(Posterior):
         self.factors = factors  # one [N, N] lower factor per group
         self.weights = weights  # [N, C]
 
-    def cross(self, X: torch.Tensor) -> torch.Tensor:
-        """k(X, inputs) [M, N]."""
-        return self.kernel(X, self.inputs)
-
-    def mean(self, X, cross=None):
-        ks = self.cross(X) if cross is None else cross
-        return ks @ self.weights
-
     def reduce(self, cross, group=0):
-        return torch.linalg.solve_triangular(self.factors[group], cross.T, upper=False)
-
-    def variance(self, X, cross=None):
-        ks = self.cross(X) if cross is None else cross
-        prior = self.kernel.diag(X)
-        out = []
-        for g in range(self.n_groups):
-            v = self.reduce(ks, g)
-            out.append((prior - (v * v).sum(0)).clamp_min(0.0))
-        return torch.stack(out, -1)
-
-    def covariance(self, X, prior, cross):
-        out = []
-        for g in range(self.n_groups):
-            w = self.reduce(cross, g)
-            out.append(prior - w.T @ w)
-        return out
+        return [(1.0, torch.linalg.solve_triangular(self.factors[group], cross.T, upper=False))]
 
 
-class GaussianProcess(abc.ABC):
-    """How a model's GPs are computed: the objective's term and the posterior (see the module)."""
+class GaussianProcess(nn.Module, abc.ABC):
+    """How one of a model's GPs is computed: the objective's term and the posterior (see the module).
+
+    A module of the model: its parameters (if any) are trained and saved with it. ``prepare(manifold, n)`` is
+    called when data are attached (n training inputs: parameters get their shapes, so that a saved
+    state loads), ``initialize(X0)`` at a fresh fit's initialization.
+    """
 
     name: str
+
+    def prepare(self, manifold, n_inputs: int, device=None) -> None:
+        """Shape the parameters for ``n_inputs`` training inputs on ``manifold`` (none for the exact GP)."""
+
+    def initialize(self, X0: torch.Tensor) -> None:
+        """Initialize the parameters from the initial training inputs X0 (none for the exact GP)."""
+
+    def describe(self) -> str:
+        return self.name
 
     @abc.abstractmethod
     def log_marginal(self, kernel, X: torch.Tensor, Y: torch.Tensor, noise: torch.Tensor, what: str) -> torch.Tensor:
@@ -142,11 +161,18 @@ class ExactGP(GaussianProcess):
 
 
 #: The GP implementations by name (the model's ``gp`` argument).
-GAUSSIAN_PROCESSES = {"exact": ExactGP}
+GP_NAMES = ("exact", "sparse")
 
 
-def make_gaussian_process(name: str) -> GaussianProcess:
-    try:
-        return GAUSSIAN_PROCESSES[str(name).strip().lower()]()
-    except KeyError:
-        raise GPHDMError(f"GPHDM(gp=...): unknown gp {name!r}; expected one of {sorted(GAUSSIAN_PROCESSES)}") from None
+def make_gaussian_process(name: str, inducing: int | None = None) -> GaussianProcess:
+    """The GP called ``name`` ("exact" or "sparse"; ``inducing``: a sparse GP's number of inducing points)."""
+    key = str(name).strip().lower()
+    if key == "exact":
+        if inducing is not None:
+            raise GPHDMError(f"GPHDM(inducing={inducing}) needs gp='sparse' (the exact GP has no inducing points)")
+        return ExactGP()
+    if key == "sparse":
+        from gphdm.models.sparse import SparseGP
+
+        return SparseGP(inducing)
+    raise GPHDMError(f"GPHDM(gp=...): unknown gp {name!r}; expected one of {list(GP_NAMES)}")

@@ -35,7 +35,7 @@ from tqdm.auto import tqdm
 
 from gphdm._validate import choice, integer, number
 from gphdm.errors import GPHDMError, NumericalError
-from gphdm.models.curvature import dynamics_curvature, trajectory_modes
+from gphdm.models.curvature import curvature_operators, trajectory_modes
 from gphdm.models.gp import record_jitter, separate_jitter
 from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner, CoarseSplit
 
@@ -91,21 +91,21 @@ def make_preconditioner(model, split: bool = False):
     :class:`gphdm.optim.CoarseSplit`); the hyperparameters together one scaled identity (one scale for all
     of them: a scale per single log-hyperparameter, from its own secant, took wild trial steps where its
     gradient vanishes). None for a model without dynamics."""
-    factors = dynamics_curvature(model)
-    if factors is None:
+    operators = curvature_operators(model)
+    if operators is None:
         return None
-    blocks = []
+    blocks, last_hyper = [], False
     for name, p in trainable(model):
         if name.startswith("latent_map."):
             rows, dims = p.shape
 
             def solve(Q, rows=rows, dims=dims):  # P^-1 on the columns of Q [rows * dims, k]
                 Q = Q.reshape(rows, dims, -1)
-                return torch.stack([torch.cholesky_solve(Q[:, d], factors[d]) for d in range(dims)], 1).reshape(rows * dims, -1)
+                return torch.stack([operators[d].solve(Q[:, d]) for d in range(dims)], 1).reshape(rows * dims, -1)
 
             def multiply(Q, rows=rows, dims=dims):  # P = L L' on the columns of Q
                 Q = Q.reshape(rows, dims, -1)
-                return torch.stack([factors[d] @ (factors[d].mT @ Q[:, d]) for d in range(dims)], 1).reshape(rows * dims, -1)
+                return torch.stack([operators[d].multiply(Q[:, d]) for d in range(dims)], 1).reshape(rows * dims, -1)
 
             if split:
                 modes = trajectory_modes(model)
@@ -115,10 +115,13 @@ def make_preconditioner(model, split: bool = False):
                 blocks.append((p.numel(), CoarseSplit(solve, multiply, basis.reshape(rows * dims, -1))))
             else:
                 blocks.append((p.numel(), lambda q, solve=solve: solve(q[:, None])[:, 0]))
-        elif blocks and blocks[-1][1] is None:  # consecutive hyperparameters share one block
+        elif name.startswith("gp_"):  # a sparse GP's inducing points: a block (and a secant scale) of their own
+            blocks.append((p.numel(), None))
+        elif blocks and blocks[-1][1] is None and last_hyper:  # consecutive hyperparameters share one block
             blocks[-1] = (blocks[-1][0] + p.numel(), None)
         else:
             blocks.append((p.numel(), None))
+        last_hyper = not name.startswith(("latent_map.", "gp_"))
     return BlockPreconditioner(blocks)
 
 
@@ -267,7 +270,7 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
         record["preconditioner"] = {
             "two-level": f"two-level: dynamics prior curvature, each trajectory's translation and linear stretch "
                          f"scaled apart, rebuilt every {PRECONDITIONER_REFRESH} iterations",
-            "dynamics": f"dynamics prior curvature, rebuilt every {PRECONDITIONER_REFRESH} iterations",
+            "dynamics": f"dynamics prior curvature{_curvature_kind(model)}, rebuilt every {PRECONDITIONER_REFRESH} iterations",
             "none": "none (scalar L-BFGS scaling)"}[precondition]
         saved_kind = st.get("aux", {}).get("preconditioner_kind")
         if saved_kind is not None and saved_kind != precondition:
@@ -350,13 +353,18 @@ def _gram_path(model) -> str:
     return "fused CPU loops (numba)" if fused else "torch reference (the fused loops need numba and CPU float64)"
 
 
+def _curvature_kind(model) -> str:
+    """How the dynamics curvature is held: '' for the exact GP (Cholesky factors), the sparse GP's form otherwise."""
+    return " (sparse GP: banded plus low rank, O(N M^2))" if model.dynamics and model.gp_x.name == "sparse" else ""
+
+
 def _update_record(record, model, optimizer, jitter, seconds_before, started, converged, stop) -> None:
     st = optimizer.state
     record.update(converged=bool(converged), iterations=int(model.fitted_iterations), stop_reason=stop,
                   seconds=seconds_before + (time.perf_counter() - started), evaluations=int(st["evaluations"]),
                   rollbacks=int(st["restarts"]), lr_cuts=int(st["nonfinite_trials"]),
                   pairs_skipped=int(st.get("pairs_skipped", 0)), nondescent_restarts=int(st.get("nondescent_restarts", 0)),
-                  gram=_gram_path(model),
+                  gram=_gram_path(model), gp=model.gp_y.describe(),
                   final_objective=-float(st["f"]), gradient_max=float(st["g"].abs().max()) if st["g"].numel() else 0.0,
                   optimizer=f"L-BFGS (history {optimizer.history}, strong Wolfe line search)")
     record["max_jitter"] = max(float(record.get("max_jitter", 0.0)), jitter.max)

@@ -1,0 +1,159 @@
+"""A sparse (inducing-point) GP beside the exact one: Titsias' collapsed variational bound.
+
+For training inputs X [N, A], targets Y [N, C] and M inducing points Z on the latent manifold, with
+Q = K_fu K_uu^-1 K_uf, each column y with noise variance s contributes (Titsias 2009, the variational free
+energy, "VFE")
+
+    F(y) = log N(y; 0, Q + s I) - 1/(2 s) tr(K_ff - Q)  <=  log N(y; 0, K_ff + s I),
+
+a lower bound on the exact log marginal of Eq. (8) (Sec. II) and of each latent dimension's term of the
+dynamics prior (Eq. (17), Sec. III-B); equal to it when Z are the training inputs. It replaces the exact
+term of the MAP objective (Eq. (22), Sec. III-C) when the model is built with ``gp="sparse"``. Computed
+from L = chol(K_uu + eps I), A = L^-1 K_uf [M, N] and, per noise group, L_B = chol(I + A A' / s):
+
+    log N(y; 0, Q + s I) = -1/2 [log|B| + N log s + y'y / s - |L_B^-1 A y|^2 / s^2 + N log 2 pi],
+
+O(N M^2) time and O(N M) memory (autograd through these few products and triangular solves). The
+trace term is what makes it a bound (DTC drops it and is not one; FITC replaces it by a heteroscedastic
+diagonal and is known to under-estimate the noise and to overfit the inducing points, Bauer et al.
+2016): VFE's identities (equality at Z = X, monotone under adding points) are testable against the
+exact GP, which is why it is the choice here.
+
+The posterior is the optimal q(u) of the bound: with Sigma = (K_uu + K_uf K_fu / s)^-1,
+mean(x) = k_xu Sigma K_uf y / s and var(x) = k_xx - k_xu K_uu^-1 k_ux + k_xu Sigma k_ux.
+
+The inducing points are parameters of the GP, in the exponential chart at the origin like the free
+latents (:mod:`gphdm.models.latents`), initialized by farthest-point sampling of the initial training
+inputs and trained with the model. ``eps`` = ``INDUCING_JITTER`` times the outputscale is part of the
+approximation (fixed, so the objective stays smooth); a larger jitter, when K_uu + eps I still fails to
+factor, is recorded like every other (:func:`gphdm.models.gp.record_jitter`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from gphdm._validate import integer
+from gphdm.models.gp import cholesky_with_jitter
+from gphdm.models.latents import chart_coords, from_chart
+from gphdm.models.posterior import GaussianProcess, Posterior
+
+#: The number of inducing points when ``inducing`` is not given (per GP; at most the number of inputs).
+DEFAULT_INDUCING = 256
+#: K_uu's fixed diagonal jitter, relative to the kernel's outputscale.
+INDUCING_JITTER = 1e-8
+
+
+def farthest_points(manifold, X: torch.Tensor, m: int) -> torch.Tensor:
+    """Indices of ``m`` rows of X [N, A] by greedy farthest-point sampling (the first: the row nearest the
+    inputs' first point's farthest row, i.e. an extreme point; deterministic)."""
+    with torch.no_grad():
+        n = X.shape[0]
+        d = manifold.pointwise_dist(X, X[:1].expand_as(X))
+        chosen = [int(torch.argmax(d))]
+        d = manifold.pointwise_dist(X, X[chosen[0]].expand_as(X))
+        for _ in range(min(m, n) - 1):
+            i = int(torch.argmax(d))
+            chosen.append(i)
+            d = torch.minimum(d, manifold.pointwise_dist(X, X[i].expand_as(X)))
+    return torch.as_tensor(chosen, dtype=torch.long)
+
+
+class SparsePosterior(Posterior):
+    """The VFE posterior (the module's docstring): factors L of K_uu + eps I and L_B,g of I + A A' / s_g."""
+
+    def __init__(self, kernel, inducing, targets, noise, chol_uu, chol_b, weights):
+        self.kernel, self.inputs, self.targets, self.noise = kernel, inducing, targets, noise
+        self.chol_uu, self.chol_b = chol_uu, chol_b
+        self.weights = weights  # [M, C]
+
+    def reduce(self, cross, group=0):
+        W1 = torch.linalg.solve_triangular(self.chol_uu, cross.T, upper=False)
+        W2 = torch.linalg.solve_triangular(self.chol_b[group], W1, upper=False)
+        return [(1.0, W1), (-1.0, W2)]
+
+
+class SparseGP(GaussianProcess):
+    """Titsias' collapsed bound with ``inducing`` inducing points (default ``DEFAULT_INDUCING``)."""
+
+    name = "sparse"
+
+    def __init__(self, inducing: int | None = None):
+        super().__init__()
+        self.n_inducing = DEFAULT_INDUCING if inducing is None else integer(inducing, "inducing", 1)
+        self.manifold = None
+        self.coords = None
+
+    def describe(self) -> str:
+        m = self.n_inducing if self.coords is None else self.coords.shape[0]
+        return f"sparse (Titsias VFE bound, {m} inducing points)"
+
+    def prepare(self, manifold, n_inputs: int, device=None) -> None:
+        m = min(self.n_inducing, int(n_inputs))
+        self.manifold = manifold
+        if self.coords is None or self.coords.shape[0] != m:
+            self.coords = nn.Parameter(torch.zeros(m, manifold.dim, dtype=torch.float64, device=device))
+
+    def initialize(self, X0: torch.Tensor) -> None:
+        idx = farthest_points(self.manifold, X0, self.coords.shape[0])
+        with torch.no_grad():
+            self.coords.copy_(chart_coords(self.manifold, X0[idx.to(X0.device)]))
+
+    def inducing_points(self) -> torch.Tensor:
+        """Z [M, A] on the manifold (differentiable in the parameter)."""
+        if self.coords is None:
+            raise RuntimeError("SparseGP.prepare() was not called (no data attached)")
+        return from_chart(self.manifold, self.coords)
+
+    def _factors(self, kernel, Z, X, what):
+        Kuu = kernel(Z)
+        eps = INDUCING_JITTER * kernel.outputscale
+        Kuu = 0.5 * (Kuu + Kuu.T) + eps * torch.eye(Z.shape[0], dtype=Z.dtype, device=Z.device)
+        L, _ = cholesky_with_jitter(Kuu, f"{what} (inducing points)")
+        A = torch.linalg.solve_triangular(L, kernel(Z, X), upper=False)  # [M, N]
+        return L, A, A @ A.T
+
+    @staticmethod
+    def _groups(noise, n_columns):
+        if noise.dim() == 0:
+            return [(noise, slice(0, n_columns))]
+        return [(noise[d], slice(d, d + 1)) for d in range(n_columns)]
+
+    def log_marginal(self, kernel, X, Y, noise, what):
+        N, C = Y.shape
+        Z = self.inducing_points()
+        _, A, AAt = self._factors(kernel, Z, X, what)
+        eye = torch.eye(Z.shape[0], dtype=X.dtype, device=X.device)
+        trace_gap = kernel.diag(X).sum() - torch.diagonal(AAt).sum()  # tr(K_ff - Q) >= 0
+        value = X.new_zeros(())
+        for s, cols in self._groups(noise, C):
+            Yc = Y[:, cols]
+            c = Yc.shape[1]
+            LB, _ = cholesky_with_jitter(eye + AAt / s, f"{what} (sparse bound)")
+            b = torch.linalg.solve_triangular(LB, A @ Yc, upper=False) / s
+            logdet = 2.0 * torch.log(torch.diagonal(LB)).sum() + N * torch.log(s)
+            quad = (Yc * Yc).sum() / s - (b * b).sum()
+            value = value - 0.5 * (c * logdet + quad + N * c * math.log(2.0 * math.pi)) - 0.5 * c * trace_gap / s
+        return value
+
+    def posterior(self, kernel, X, Y, noise, what):
+        from gphdm.errors import GPHDMError
+
+        if noise.dim() == 1 and noise.shape[0] != Y.shape[1]:
+            raise GPHDMError(f"{what}: {noise.shape[0]} noise variances for {Y.shape[1]} target columns")
+        with torch.no_grad():
+            X, Y, noise = X.detach(), Y.detach(), noise.detach()
+            Z = self.inducing_points().detach()
+            L, A, AAt = self._factors(kernel, Z, X, what)
+            eye = torch.eye(Z.shape[0], dtype=X.dtype, device=X.device)
+            chol_b, weights = [], []
+            for s, cols in self._groups(noise, Y.shape[1]):
+                LB, _ = cholesky_with_jitter(eye + AAt / s, f"{what} (sparse posterior)")
+                b = torch.linalg.solve_triangular(LB, A @ Y[:, cols], upper=False) / s
+                w = torch.linalg.solve_triangular(L.T, torch.linalg.solve_triangular(LB.T, b, upper=True), upper=True)
+                chol_b.append(LB)
+                weights.append(w)
+        return SparsePosterior(kernel, Z, Y, noise, L, chol_b, torch.cat(weights, 1))
