@@ -133,6 +133,9 @@ BAD = {
     "train bad latent dim": ["train", "--out", "{tmp}/m.pt", "--latent-dim", "0"],
     "train lr (no learning rate any more)": ["train", "--out", "{tmp}/m.pt", "--lr", "0.1"],
     "train bad geometry": ["train", "--out", "{tmp}/m.pt", "--geometry", "spherical"],
+    "train bad gp": ["train", "--out", "{tmp}/m.pt", "--gp", "approximate"],
+    "train zero inducing": ["train", "--out", "{tmp}/m.pt", "--gp", "sparse", "--inducing", "0"],
+    "train inducing without sparse": ["train", "--out", "{tmp}/m.pt", "--inducing", "20"],
     "demo zero iterations": ["demo", "--out", "{tmp}/d", "--iterations", "0"],
     "compare zero dims": ["compare", "--out", "{tmp}/c", "--latent-dims", "0"],
     "compare zero iterations": ["compare", "--out", "{tmp}/c", "--iterations", "0"],
@@ -489,6 +492,21 @@ def test_train_reports_how_training_ended_and_accepts_graph_radius_none(small_da
     # resuming says nothing about --data it was not given
     code, _, err = run_main(["train", "--out", str(out), "--resume", "--iterations", "4"], capsys)
     assert code == 0 and "--data" not in err
+
+
+def test_train_a_sparse_model_and_resume_it(small_data, tmp_path, capsys):
+    out = tmp_path / "sparse.pt"
+    code, _, err = run_main(["train", "--data", str(small_data), "--out", str(out), "--iterations", "3",
+                             "--gp", "sparse", "--inducing", "25"], capsys)
+    assert code == 0, err
+    m = gphdm.load(out)
+    assert m.config["gp"] == "sparse" and m.gp_y.coords.shape == (25, 2)
+    assert m.fit_info["gp"].startswith("sparse") and "sparse GP" in m.fit_info["preconditioner"]
+    code, _, err = run_main(["train", "--out", str(out), "--resume", "--iterations", "5", "--gp", "exact"], capsys)
+    assert code == 2 and "gp='sparse'" in err, err
+    code, _, err = run_main(["train", "--out", str(out), "--resume", "--iterations", "5"], capsys)
+    assert code == 0, err
+    assert gphdm.load(out).fitted_iterations == 5
 
 
 @pytest.mark.parametrize("name", ["m.txt", "noext"])

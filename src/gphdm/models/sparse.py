@@ -9,7 +9,8 @@ energy, "VFE")
 a lower bound on the exact log marginal of Eq. (8) (Sec. II) and of each latent dimension's term of the
 dynamics prior (Eq. (17), Sec. III-B); equal to it when Z are the training inputs. It replaces the exact
 term of the MAP objective (Eq. (22), Sec. III-C) when the model is built with ``gp="sparse"``. Computed
-from L = chol(K_uu + eps I), A = L^-1 K_uf [M, N] and, per noise group, L_B = chol(I + A A' / s):
+from L = chol(K_uu + eps I), A = L^-1 K_uf (never formed: A A' = L^-1 K_uf K_fu L^-T and A y =
+L^-1 K_uf y) and, per noise group, L_B = chol(I + A A' / s):
 
     log N(y; 0, Q + s I) = -1/2 [log|B| + N log s + y'y / s - |L_B^-1 A y|^2 / s^2 + N log 2 pi],
 
@@ -62,6 +63,22 @@ def farthest_points(manifold, X: torch.Tensor, m: int) -> torch.Tensor:
     return torch.as_tensor(chosen, dtype=torch.long)
 
 
+class _Gram(torch.autograd.Function):
+    """K' K [M, M] of K [N, M], symmetrized, with the one-product backward K (G + G'): autograd's backward of
+    ``K.T @ K`` makes two N x M x M products, one per operand."""
+
+    @staticmethod
+    def forward(ctx, K):
+        ctx.save_for_backward(K)
+        P = K.T @ K
+        return 0.5 * (P + P.T)
+
+    @staticmethod
+    def backward(ctx, g):
+        (K,) = ctx.saved_tensors
+        return K @ (g + g.T)
+
+
 class SparsePosterior(Posterior):
     """The VFE posterior (the module's docstring): factors L of K_uu + eps I and L_B,g of I + A A' / s_g."""
 
@@ -108,13 +125,20 @@ class SparseGP(GaussianProcess):
             raise RuntimeError("SparseGP.prepare() was not called (no data attached)")
         return from_chart(self.manifold, self.coords)
 
-    def _factors(self, kernel, Z, X, what):
+    def _statistics(self, kernel, Z, X, Y, what):
+        """(L, A A', A Y) with L = chol(K_uu + eps I) and A = L^-1 K_uf, from the two products of K_uf that
+        depend on N, K_uf K_fu [M, M] and K_uf Y [M, C] (2 M^2 N + 2 M N C flops and their backward: A [M, N]
+        itself is never formed, which would cost a triangular solve of M^2 N and its backward)."""
         Kuu = kernel(Z)
         eps = INDUCING_JITTER * kernel.outputscale
         Kuu = 0.5 * (Kuu + Kuu.T) + eps * torch.eye(Z.shape[0], dtype=Z.dtype, device=Z.device)
         L, _ = cholesky_with_jitter(Kuu, f"{what} (inducing points)")
-        A = torch.linalg.solve_triangular(L, kernel(Z, X), upper=False)  # [M, N]
-        return L, A, A @ A.T
+        Kfu = kernel(X, Z)  # [N, M]: the kernel's loops run in row blocks of the N rows
+        psi = _Gram.apply(Kfu)
+        half = torch.linalg.solve_triangular(L, psi, upper=False)
+        AAt = torch.linalg.solve_triangular(L, half.T, upper=False)
+        AY = torch.linalg.solve_triangular(L, Kfu.T @ Y, upper=False)
+        return L, 0.5 * (AAt + AAt.T), AY
 
     @staticmethod
     def _groups(noise, n_columns):
@@ -125,7 +149,7 @@ class SparseGP(GaussianProcess):
     def log_marginal(self, kernel, X, Y, noise, what):
         N, C = Y.shape
         Z = self.inducing_points()
-        _, A, AAt = self._factors(kernel, Z, X, what)
+        _, AAt, AY = self._statistics(kernel, Z, X, Y, what)
         eye = torch.eye(Z.shape[0], dtype=X.dtype, device=X.device)
         trace_gap = kernel.diag(X).sum() - torch.diagonal(AAt).sum()  # tr(K_ff - Q) >= 0
         value = X.new_zeros(())
@@ -133,7 +157,7 @@ class SparseGP(GaussianProcess):
             Yc = Y[:, cols]
             c = Yc.shape[1]
             LB, _ = cholesky_with_jitter(eye + AAt / s, f"{what} (sparse bound)")
-            b = torch.linalg.solve_triangular(LB, A @ Yc, upper=False) / s
+            b = torch.linalg.solve_triangular(LB, AY[:, cols], upper=False) / s
             logdet = 2.0 * torch.log(torch.diagonal(LB)).sum() + N * torch.log(s)
             quad = (Yc * Yc).sum() / s - (b * b).sum()
             value = value - 0.5 * (c * logdet + quad + N * c * math.log(2.0 * math.pi)) - 0.5 * c * trace_gap / s
@@ -147,12 +171,12 @@ class SparseGP(GaussianProcess):
         with torch.no_grad():
             X, Y, noise = X.detach(), Y.detach(), noise.detach()
             Z = self.inducing_points().detach()
-            L, A, AAt = self._factors(kernel, Z, X, what)
+            L, AAt, AY = self._statistics(kernel, Z, X, Y, what)
             eye = torch.eye(Z.shape[0], dtype=X.dtype, device=X.device)
             chol_b, weights = [], []
             for s, cols in self._groups(noise, Y.shape[1]):
                 LB, _ = cholesky_with_jitter(eye + AAt / s, f"{what} (sparse posterior)")
-                b = torch.linalg.solve_triangular(LB, A @ Y[:, cols], upper=False) / s
+                b = torch.linalg.solve_triangular(LB, AY[:, cols], upper=False) / s
                 w = torch.linalg.solve_triangular(L.T, torch.linalg.solve_triangular(LB.T, b, upper=True), upper=True)
                 chol_b.append(LB)
                 weights.append(w)
