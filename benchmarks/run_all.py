@@ -21,7 +21,7 @@ import common  # noqa: E402
 
 #: Module names, in the order they run (cheap first).
 BENCHMARKS = ("kernels", "kernel_accuracy", "gpy_parity", "training", "predecessor", "scaling", "concurrency",
-              "generation", "recognition")
+              "generation", "recognition", "sparse")
 
 
 def module_argv(name: str, args) -> list[str]:
@@ -32,6 +32,8 @@ def module_argv(name: str, args) -> list[str]:
         argv += ["--threads", str(args.threads)]
     if args.repeats is not None:
         argv += ["--repeats", str(args.repeats)]
+    if name == "scaling":
+        argv += ["--gp", "both"]
     if name == "recognition" and args.quick:
         argv += ["--data", "builtin"]
     if name == "training":

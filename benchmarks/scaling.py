@@ -79,6 +79,14 @@ def fit_exponent(ns, ts) -> float:
 
 
 def run(args) -> list[common.Report]:
+    """The parts that ``--gp`` selects: exact (the iteration against its floor), sparse, or both."""
+    reports = run_exact(args) if args.gp in ("exact", "both") else []
+    if args.gp in ("sparse", "both"):
+        reports.append(run_sparse(args))
+    return reports
+
+
+def run_exact(args) -> list[common.Report]:
     device = common.setup_run(args)
     sizes = tuple(args.sizes) if args.sizes else (QUICK_SIZES if args.quick else FULL_SIZES)
     dims = tuple(args.dims)
@@ -218,10 +226,7 @@ def parser():
 
 def main(argv=None):
     args = parser().parse_args(argv)
-    reports = run(args) if args.gp in ("exact", "both") else []
-    if args.gp in ("sparse", "both"):
-        reports.append(run_sparse(args))
-    common.emit(reports, args.device)
+    common.emit(run(args), args.device)
 
 
 if __name__ == "__main__":

@@ -720,3 +720,28 @@ def test_a_timed_motion_file_keeps_its_time(tmp_path):
         torch.testing.assert_close(back.time, motion.time)
         torch.testing.assert_close(back.mean, motion.mean)
         assert back.info["timing"] == "data"
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+def test_dynamics_curvature_of_a_path_is_gauss_newton_of_the_step_residuals(geometry):
+    """J_r' diag(1/var) J_r against the residuals' full Jacobian by torch.autograd.functional.jacobian (not the
+    banded backward passes the function uses), at a path off the geodesic."""
+    from gphdm.generation.conditional import dynamics_curvature_of_path
+    from gphdm.models.dynamics import local_steps
+
+    m = tiny_model(geometry, 2)
+    M = m.manifold
+    X = m.generate("geodesic", m.end_nodes[0], goal=m.end_nodes[3], steps=7, timing="raw").latent
+    X = M.exp(X, M.from_local(X, 0.05 * torch.randn(7, 2, dtype=torch.float64)))
+    V = M.basis(X)
+
+    def residuals(u):
+        P = M.exp(X, torch.einsum("tad,td->ta", V, u.reshape(7, 2)))
+        mean, _ = m.dynamics_step(P[:-1], differentiable=True)
+        return (local_steps(M, P[:-1], P[1:]) - mean).reshape(-1)
+
+    J = torch.autograd.functional.jacobian(residuals, torch.zeros(14, dtype=torch.float64))
+    var = m.dynamics_step(X[:-1])[1].reshape(-1)
+    expected = J.T @ (J / var[:, None])
+    got = dynamics_curvature_of_path(m, X)
+    assert torch.allclose(got, expected, rtol=1e-9, atol=1e-9 * float(expected.abs().max()))

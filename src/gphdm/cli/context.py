@@ -17,6 +17,7 @@ from pathlib import Path
 
 from gphdm._files import atomic_write_text  # noqa: F401  (re-exported for compare)
 from gphdm.errors import GPHDMError
+from gphdm.generation.methods import METHOD_TITLES, METHODS  # noqa: F401  (the registry, re-exported for the commands)
 from gphdm.training.fit import DEFAULT_MAX_ITERATIONS  # noqa: F401  (re-exported for main and demo)
 
 #: Every command trains to convergence, capped by the one default of fit(); --quick caps lower.
@@ -27,9 +28,6 @@ DEMO_QUICK_ITERATIONS = 60
 THREADS_NOTE = ""
 #: The --threads the user gave (None: fit() chooses), set by :func:`gphdm.cli.main.main`.
 THREADS_GIVEN = None
-
-METHOD_TITLES = {"mean": "mean prediction", "conditional": "conditional optimization",
-                 "pullback": "pullback-metric geodesic", "geodesic": "hyperbolic geodesic"}
 
 
 # ---------------------------------------------------------------------------------- helpers

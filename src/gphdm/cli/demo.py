@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 from gphdm.cli import context
-from gphdm.cli.context import (DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS, METHOD_TITLES, Log, fit_model,
+from gphdm.cli.context import (DEFAULT_MAX_ITERATIONS, DEMO_QUICK_ITERATIONS, METHOD_TITLES, METHODS, Log, fit_model,
                                output_folder, write_json)
 from gphdm.cli.plot import distance_error_figure, label_colors, latent_figure, model_colors
 from gphdm.errors import GPHDMError
@@ -22,27 +22,16 @@ def _pick_joint(model, start_pose, goal_pose) -> int:
     return int(torch.argmax((torch.as_tensor(goal_pose) - torch.as_tensor(start_pose)).abs()))
 
 
-#: Smaller optimization budgets of the generation methods under ``demo --quick``.
-_QUICK_METHOD_OPTIONS = {"pullback": {"iterations": 100}, "conditional": {"iterations": 80}}
-
-
 def _method_options(method: str, quick: bool, iterations: int | None = None) -> dict:
-    """Options for ``model.generate`` (only those the method's function accepts)."""
-    import inspect
+    """Options for ``model.generate``: the registry's smaller budgets under ``--quick``
+    (:mod:`gphdm.generation.methods`), or ``iterations`` for a method that has such a budget."""
+    from gphdm.generation.methods import REGISTRY
 
-    wanted = dict(_QUICK_METHOD_OPTIONS.get(method, {})) if quick else {}
-    if iterations is not None and method in _QUICK_METHOD_OPTIONS:
+    budget = REGISTRY[method].quick_options
+    wanted = dict(budget) if quick else {}
+    if iterations is not None and "iterations" in budget:
         wanted["iterations"] = int(iterations)
-    if not wanted:
-        return {}
-    try:
-        from gphdm.generation import conditional, pullback
-
-        func = {"pullback": pullback.pullback_geodesic, "conditional": conditional.conditional_path}.get(method)
-        accepted = set(inspect.signature(func).parameters) if func is not None else set()
-    except (ImportError, AttributeError, ValueError, TypeError):
-        return {}
-    return {k: v for k, v in wanted.items() if k in accepted}
+    return wanted
 
 
 def cmd_demo(args, signals) -> int:
@@ -116,7 +105,7 @@ def cmd_demo(args, signals) -> int:
     refs_goal = [dataset.trajectories[i] for i in goal_idx]
     refs_start = [torch.flip(dataset.trajectories[i], dims=[0]) for i in start_idx]
     motions, summaries, failures = {}, {}, {}
-    for method in ("mean", "conditional", "pullback", "geodesic"):
+    for method in METHODS:
         t = time.perf_counter()
         opts = _method_options(method, quick=bool(args.quick), iterations=args.generation_iterations)
         try:

@@ -63,7 +63,9 @@ def parse_methods(model, text: str) -> list[str]:
         raise GPHDMError(f"--methods {text!r}: unknown method {bad[0] if bad else '(none)'!r} "
                          f"(choose from {', '.join(METHODS)})")
     if not model.dynamics:
-        dyn = [m for m in methods if m in ("mean", "conditional")]
+        from gphdm.generation.methods import REGISTRY
+
+        dyn = [m for m in methods if REGISTRY[m].needs_dynamics]
         if dyn:
             raise GPHDMError(f"--methods: {dyn[0]!r} needs a model with a dynamics prior; {model.name} has none")
     return methods

@@ -11,8 +11,9 @@ import math
 from gphdm import __version__
 from gphdm.errors import GPHDMError
 
+from gphdm.generation.methods import METHODS
+
 PROG = "gphdm"
-METHODS = ("mean", "conditional", "pullback", "geodesic")
 
 
 class UsageError(GPHDMError):

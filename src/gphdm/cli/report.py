@@ -135,6 +135,7 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
     figures in ``out`` with what each shows, the generated motions (``summaries`` per method, ``failures``
     with why) and the command that reproduces the run."""
     from gphdm.cli.context import METHOD_TITLES
+    from gphdm.generation.methods import METHODS, REGISTRY
     from gphdm.metrics import format_mean_spread as fmt_pm
 
     rep = Report("gphdm demo: a taxonomy-aware hyperbolic latent space of hand grasps",
@@ -196,7 +197,7 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
         f"class's mean training pose.")
     rows = []
     fin = lambda v, f: f.format(v) if v is not None and math.isfinite(v) else "–"  # noqa: E731
-    for m in ("mean", "conditional", "pullback", "geodesic"):
+    for m in METHODS:
         if m in summaries:
             s = summaries[m]
             rows.append([METHOD_TITLES[m], str(s["points"]), fin(s["latent_length"], "{:.3f}"),
@@ -211,7 +212,7 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
                   "(what the pullback geodesic minimizes; computed for it and the plain geodesic); σ is the "
                   "predictive standard deviation of the decoded joints along the path.", cls="note")
     qrows = []
-    for m in ("mean", "conditional", "pullback", "geodesic"):
+    for m in METHODS:
         q = summaries.get(m, {}).get("quality")
         if q:
             qrows.append([METHOD_TITLES[m], fin(q["decoded_msj"], "{:.4g}"), fin(q["var_mean"], "{:.3g}"),
@@ -228,25 +229,8 @@ def demo_report(out, model, dataset, metrics, info, summaries, failures, args, j
                           "class's spread, and the dynamics prior's log-density of the path's steps.")
     for m, why in failures.items():
         rep.paragraph(f"{METHOD_TITLES[m].capitalize()} failed: {why}", cls="note")
-    texts = {
-        "mean": ("Mean prediction (Eq. (24), Sec. IV-A): from the start point, each next point maximizes "
-                 "the dynamics prior's wrapped conditional density. It follows the learned flow of the training "
-                 "motions outwards and slows down where they end; it cannot aim at a goal (the goal only stops it "
-                 "once it comes close)."),
-        "conditional": ("Conditional optimization (Eq. (25), Sec. IV-A): the free points between the "
-                        "fixed start and goal maximize the joint density of the decoded poses and the dynamics "
-                        "prior, starting from the geodesic. The dynamics prior is directional (the training motions "
-                        "all run outwards from rest), so a path between two grasps may be pulled towards the "
-                        "training flow or away from the data."),
-        "pullback": ("Pullback-metric geodesic (Eqs. (29)-(30), Sec. IV-B): the shortest "
-                     "path under the expected metric of the decoder, which makes travel through regions without "
-                     "data expensive (the decoder's variance term). It bends to stay on the data support, so its "
-                     "decoded motion has low uncertainty and poses like the training grasps."),
-        "geodesic": ("The plain hyperbolic geodesic: the shortest path in the Poincaré disk, blind to the data. It "
-                     "cuts across the training trajectories and through empty regions, where the decoded poses "
-                     "revert towards the data mean with a wide uncertainty band (the paper's Fig. 3)."),
-    }
-    for m in ("mean", "conditional", "pullback", "geodesic"):
+    texts = {name: m.description for name, m in REGISTRY.items()}
+    for m in METHODS:
         if m not in summaries:
             continue
         s = summaries[m]

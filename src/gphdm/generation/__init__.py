@@ -19,7 +19,8 @@ method: :func:`~gphdm.generation.mean_prediction.mean_prediction` (tol, goal_tol
 :func:`~gphdm.generation.conditional.conditional_path` (via, iterations, ftol),
 :func:`~gphdm.generation.pullback.pullback_geodesic` (lam, iterations, init, ftol).
 Every path is decoded by ``model.predict``; "pullback" and "geodesic" motions also carry their curve
-energy under the expected pullback metric (``Motion.energy``).
+energy under the expected pullback metric (``Motion.energy``). The methods, what each needs and how it is
+called are one registry (:mod:`gphdm.generation.methods`): a new method is a module and an entry there.
 """
 
 from __future__ import annotations
@@ -30,14 +31,10 @@ import torch
 
 from gphdm._validate import integer
 from gphdm.errors import GPHDMError
+from gphdm.generation.methods import METHODS, REGISTRY
 from gphdm.generation.motion import Motion
 
 __all__ = ["generate", "Motion", "expected_metric", "curve_energy", "METHODS", "class_point"]
-
-METHODS = ("mean", "conditional", "pullback", "geodesic")
-_NEEDS_GOAL = ("conditional", "pullback", "geodesic")
-_NEEDS_DYNAMICS = ("mean", "conditional")
-
 
 def __getattr__(name):  # keep `import gphdm.generation` light: the methods load when used
     if name in ("expected_metric", "curve_energy"):
@@ -101,10 +98,10 @@ def generate(model, method: str, start, goal=None, steps: int = 50, timing: str 
     if timing not in TIMINGS:
         raise GPHDMError(f"unknown timing {timing!r}; valid timings: {', '.join(TIMINGS)}")
     steps = _check_steps(steps)
-    if method in _NEEDS_DYNAMICS and not model.dynamics:
+    if REGISTRY[method].needs_dynamics and not model.dynamics:
         raise GPHDMError(f"method {method!r} needs a model with a dynamics prior; {model.name} has none "
                          f"(train with dynamics=True, or use 'pullback' or 'geodesic')")
-    if method in _NEEDS_GOAL and goal is None:
+    if REGISTRY[method].needs_goal and goal is None:
         raise GPHDMError(f"method {method!r} needs a goal (a taxonomy class or a latent point)")
     model._require_fitted()
     from gphdm.models.gp import record_jitter
@@ -122,34 +119,16 @@ def _generate(model, method, start, goal, steps, kwargs, timing) -> Motion:
     x0 = resolve_point(model, start, "start")
     x1 = None if goal is None else resolve_point(model, goal, "goal")
     labels = (point_label(start, x0), point_label(goal, x1))
+    entry = REGISTRY[method]
+    func = entry.load()
+    _check_kwargs(func, method, kwargs)
+    latent, info = func(model, x0, goal=x1, steps=steps, return_info=True, **kwargs)
+    info.pop("history", None)
     energy = None
-    if method == "mean":
-        from gphdm.generation.mean_prediction import mean_prediction
+    if entry.energy:
+        from gphdm.generation.pullback import curve_energy
 
-        _check_kwargs(mean_prediction, method, kwargs)
-        latent, info = mean_prediction(model, x0, steps=steps, goal=x1, return_info=True, **kwargs)
-    elif method == "conditional":
-        from gphdm.generation.conditional import conditional_path
-
-        _check_kwargs(conditional_path, method, kwargs)
-        latent, info = conditional_path(model, x0, x1, steps=steps, return_info=True, **kwargs)
-    elif method == "pullback":
-        from gphdm.generation.pullback import curve_energy, pullback_geodesic
-
-        _check_kwargs(pullback_geodesic, method, kwargs)
-        latent, info = pullback_geodesic(model, x0, x1, steps=steps, return_info=True, **kwargs)
-        info.pop("history", None)
         with torch.no_grad():
-            energy = float(curve_energy(model, latent))
-    else:
-        from gphdm.generation.geodesic import geodesic_path
-
-        _check_kwargs(geodesic_path, method, kwargs)
-        latent = geodesic_path(model, x0, x1, steps=steps)
-        info = {"iterations": 0, "converged": True, "stop_reason": "closed form"}
-        with torch.no_grad():
-            from gphdm.generation.pullback import curve_energy
-
             energy = float(curve_energy(model, latent))
     info = {"method": method, "returned_start": False, **info}
     info = {k: (float(v) if isinstance(v, torch.Tensor) else v) for k, v in info.items()}

@@ -24,7 +24,7 @@ import math
 
 import torch
 
-from gphdm.generation._path_optimizer import FTOL, minimize_path
+from gphdm.generation._path_optimizer import FTOL, REFRESH, minimize_path
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
@@ -73,6 +73,34 @@ def conditional_dynamics_log_prob(model, X: torch.Tensor):
         dyn = dyn + _gaussian_logpdf(steps[:, d], means[:, d], 0.5 * (cov + cov.T), "conditional dynamics covariance")
     r = torch.sqrt((steps * steps).sum(-1) + 1e-300)
     return dyn, M.volume_log_ratio(r).sum()
+
+
+def dynamics_curvature_of_path(model, X: torch.Tensor) -> torch.Tensor:
+    """J_r' diag(1 / var) J_r [T D, T D] (point-major, the points' local charts): a Gauss-Newton
+    approximation of the negated conditional dynamics density's Hessian, for the step residuals
+    r_t = x~_{t+1} - m~(x_t) of a path X [T, A] (J_r by autograd: r_t depends on points t and t + 1 only, so
+    2 D backward passes give it; var the steps' predictive variances, noise included)."""
+    M = model.manifold
+    T, D = X.shape[0], model.latent_dim
+    V = M.basis(X)
+    u = torch.zeros(T, D, dtype=X.dtype, device=X.device, requires_grad=True)
+    with torch.enable_grad():
+        P = M.exp(X.detach(), torch.einsum("tad,td->ta", V.detach(), u))
+        mean, var = model.dynamics_step(P[:-1], differentiable=True)
+        r = local_steps(M, P[:-1], P[1:]) - mean  # [T - 1, D]
+        Jr = torch.zeros(T - 1, D, T, D, dtype=X.dtype, device=X.device)
+        rows = torch.arange(T - 1, device=X.device)
+        for d in range(D):
+            for parity in (0, 1):
+                sel = rows[rows % 2 == parity]
+                if sel.numel() == 0:
+                    continue
+                (g,) = torch.autograd.grad(r[sel, d].sum(), [u], retain_graph=True)
+                for t in sel.tolist():
+                    Jr[t, d, t:t + 2] = g[t:t + 2]
+    Jr = Jr.reshape((T - 1) * D, T * D)
+    w = (1.0 / var.detach()).reshape(-1, 1)
+    return Jr.T @ (w * Jr)
 
 
 def conditional_objective(model, X: torch.Tensor, parts: bool = False):
@@ -127,7 +155,8 @@ def _fixed_points(model, start, goal, steps: int, via) -> dict:
 
 
 def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
-                     iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL, return_info: bool = False):
+                     iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL, return_info: bool = False,
+                     precondition: bool = True):
     """The conditionally optimized path [steps, A] from ``start`` to ``goal`` (both kept exactly).
 
     ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
@@ -136,8 +165,11 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     this path; ``timing="raw"`` keeps the indices). The free points start on the geodesics through the fixed ones and are optimized with
     L-BFGS in their local charts (:mod:`gphdm.generation._path_optimizer`): at most ``iterations``
     iterations, converged once the objective changes by less than ``ftol`` (relative) over 10
-    iterations. With ``return_info``, also a dict of the objective's terms, the iterations run,
-    whether it converged and why it stopped.
+    iterations. ``precondition`` (default True): L-BFGS's initial inverse Hessian is the inverse of the
+    dynamics term's Gauss-Newton curvature on the free points (:func:`dynamics_curvature_of_path`: its steps
+    are the stiff directions, variance ~ the dynamics noise), rebuilt every 10 iterations; False: the scalar
+    scaling. With ``return_info``, also a dict of the objective's terms, the iterations run, whether it
+    converged and why it stopped, and the preconditioner.
     """
     if not model.dynamics:
         raise GPHDMError(
@@ -157,8 +189,17 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
                 "returned_start": True, "stop_reason": "no free points" if free_idx.numel() == 0 else
                 "iterations=0: the starting path", **parts}
         return (X0, info) if return_info else X0
+    def curvature(P):  # the dynamics' Gauss-Newton curvature on the free points (the observation term's is left to L-BFGS)
+        D = model.latent_dim
+        cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1).to(P.device)
+        with torch.no_grad():
+            H = dynamics_curvature_of_path(model, P)
+        return H[cols][:, cols]
+
     X, info = minimize_path(model.manifold, X0, free_idx, lambda P: -conditional_objective(model, P), iterations,
-                            ftol=ftol)
+                            ftol=ftol, curvature=curvature if precondition else None)
+    info["preconditioner"] = (f"the dynamics' Gauss-Newton curvature, rebuilt every {REFRESH} iterations" if precondition
+                              else "none (scalar L-BFGS scaling)")
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
         info.pop("history")

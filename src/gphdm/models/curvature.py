@@ -146,9 +146,9 @@ def sparse_dynamics_curvature(model) -> list:
     with torch.no_grad():
         X = model.latent_matrix().detach()
         Z = gp.inducing_points().detach()
-        L, AAt, _ = gp._statistics(model.kernel_x, Z, X[src], X.new_zeros(src.shape[0], 0),
-                                   "dynamics kernel matrix (preconditioner)")
-        A = torch.linalg.solve_triangular(L, model.kernel_x(Z, X[src]), upper=False)  # [M, S]
+        _, At = gp.factor(model.kernel_x, Z, X[src], "dynamics kernel matrix (preconditioner)")
+        A = At.T  # [M, S]
+        AAt = A @ At
         V = torch.zeros(N, A.shape[0], dtype=A.dtype, device=A.device).index_add_(0, dst, A.T).index_add_(0, src, -A.T)
         deg = torch.zeros(N, dtype=A.dtype).index_add_(0, dst.cpu(), torch.ones(dst.shape[0], dtype=A.dtype))
         deg.index_add_(0, src.cpu(), torch.ones(src.shape[0], dtype=A.dtype))

@@ -33,7 +33,7 @@ from gphdm.models.dynamics import local_steps, step_indices
 from gphdm.models.gp import record_jitter
 from gphdm.models.latents import BackConstrainedLatents, FreeLatents, sample_classes
 from gphdm.models.objective import map_objective_terms
-from gphdm.models.posterior import make_gaussian_process
+from gphdm.models.gp_registry import make_gaussian_process
 from gphdm.models.stress import anchors, graph_distance_matrix
 
 MODEL_NAMES = {("euclidean", False): "GPLVM", ("euclidean", True): "GPDM",

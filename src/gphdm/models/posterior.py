@@ -158,21 +158,3 @@ class ExactGP(GaussianProcess):
             else:
                 weights = torch.cat([torch.cholesky_solve(Y[:, g:g + 1], L) for g, L in enumerate(factors)], 1)
         return ExactPosterior(kernel, X, Y, noise, factors, weights)
-
-
-#: The GP implementations by name (the model's ``gp`` argument).
-GP_NAMES = ("exact", "sparse")
-
-
-def make_gaussian_process(name: str, inducing: int | None = None) -> GaussianProcess:
-    """The GP called ``name`` ("exact" or "sparse"; ``inducing``: a sparse GP's number of inducing points)."""
-    key = str(name).strip().lower()
-    if key == "exact":
-        if inducing is not None:
-            raise GPHDMError(f"GPHDM(inducing={inducing}) needs gp='sparse' (the exact GP has no inducing points)")
-        return ExactGP()
-    if key == "sparse":
-        from gphdm.models.sparse import SparseGP
-
-        return SparseGP(inducing)
-    raise GPHDMError(f"GPHDM(gp=...): unknown gp {name!r}; expected one of {list(GP_NAMES)}")

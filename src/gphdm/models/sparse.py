@@ -9,8 +9,7 @@ energy, "VFE")
 a lower bound on the exact log marginal of Eq. (8) (Sec. II) and of each latent dimension's term of the
 dynamics prior (Eq. (17), Sec. III-B); equal to it when Z are the training inputs. It replaces the exact
 term of the MAP objective (Eq. (22), Sec. III-C) when the model is built with ``gp="sparse"``. Computed
-from L = chol(K_uu + eps I), A = L^-1 K_uf (never formed: A A' = L^-1 K_uf K_fu L^-T and A y =
-L^-1 K_uf y) and, per noise group, L_B = chol(I + A A' / s):
+from L = chol(K_uu + eps I), A = L^-1 K_uf [M, N] and, per noise group, L_B = chol(I + A A' / s):
 
     log N(y; 0, Q + s I) = -1/2 [log|B| + N log s + y'y / s - |L_B^-1 A y|^2 / s^2 + N log 2 pi],
 
@@ -125,20 +124,23 @@ class SparseGP(GaussianProcess):
             raise RuntimeError("SparseGP.prepare() was not called (no data attached)")
         return from_chart(self.manifold, self.coords)
 
-    def _statistics(self, kernel, Z, X, Y, what):
-        """(L, A A', A Y) with L = chol(K_uu + eps I) and A = L^-1 K_uf, from the two products of K_uf that
-        depend on N, K_uf K_fu [M, M] and K_uf Y [M, C] (2 M^2 N + 2 M N C flops and their backward: A [M, N]
-        itself is never formed, which would cost a triangular solve of M^2 N and its backward)."""
+    def factor(self, kernel, Z, X, what):
+        """(L, A') with L = chol(K_uu + eps I) and A' = K_fu L^-T [N, M] (differentiable)."""
         Kuu = kernel(Z)
         eps = INDUCING_JITTER * kernel.outputscale
         Kuu = 0.5 * (Kuu + Kuu.T) + eps * torch.eye(Z.shape[0], dtype=Z.dtype, device=Z.device)
         L, _ = cholesky_with_jitter(Kuu, f"{what} (inducing points)")
         Kfu = kernel(X, Z)  # [N, M]: the kernel's loops run in row blocks of the N rows
-        psi = _Gram.apply(Kfu)
-        half = torch.linalg.solve_triangular(L, psi, upper=False)
-        AAt = torch.linalg.solve_triangular(L, half.T, upper=False)
-        AY = torch.linalg.solve_triangular(L, Kfu.T @ Y, upper=False)
-        return L, 0.5 * (AAt + AAt.T), AY
+        return L, torch.linalg.solve_triangular(L.T, Kfu, upper=True, left=False)
+
+    def _statistics(self, kernel, Z, X, Y, what):
+        """(L, A A', A Y) with A = L^-1 K_uf formed explicitly (:meth:`factor`): A A' is then positive
+        semi-definite to rounding. The cheaper L^-1 (K_uf K_fu) L^-T is not: with inducing points closer than
+        the lengthscale K_uu's condition number reaches ~1e10, its rounding errors exceed the dynamics noise
+        and I + A A' / s fails to factor (measured: a 2-D GPHDM on the built-in data, M = 256, stopped at
+        iteration 317 on a failed line search after 16 jitter escalations)."""
+        L, At = self.factor(kernel, Z, X, what)
+        return L, _Gram.apply(At), At.T @ Y
 
     @staticmethod
     def _groups(noise, n_columns):

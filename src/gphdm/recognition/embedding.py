@@ -46,9 +46,8 @@ from gphdm._validate import integer, number
 from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.generation._path_optimizer import FTOL, minimize_path
-from gphdm.generation.conditional import conditional_dynamics_log_prob
+from gphdm.generation.conditional import conditional_dynamics_log_prob, dynamics_curvature_of_path
 from gphdm.generation.pullback import jacobian_mean
-from gphdm.models.dynamics import local_steps
 from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.recognition.alignment import dtw
 from gphdm.recognition.motion_input import motion_matrix
@@ -166,11 +165,9 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=
     """A Gauss-Newton approximation [T D, T D] of the negated objective's Hessian in the points' local charts
     (point-major), L-BFGS's initial inverse Hessian: the likelihood's Fisher information of the mean,
     beta1 blockdiag(mu_J,O^T mu_J,O / v_t) (mu_J the mean's Jacobian, :func:`jacobian_mean`; v_t the
-    frame's predictive variance), plus, with dynamics, beta2 J_r' diag(1 / var) J_r for the step residuals
-    r_t = x~_{t+1} - m~(x_t) (J_r by autograd: r_t depends on points t and t + 1 only, so 2 D backward
-    passes give it; var the steps' predictive variances) and beta2 I for the first point's N_H(mu0, I);
+    frame's predictive variance), plus, with dynamics, beta2 times the dynamics' Gauss-Newton curvature
+    (:func:`gphdm.generation.conditional.dynamics_curvature_of_path`) and beta2 I for the first point's N_H(mu0, I);
     without dynamics, beta2 I per point."""
-    M = model.manifold
     T, D = X.shape[0], model.latent_dim
     beta1, beta2 = _weights(model, dynamics_weight)
     mu = jacobian_mean(model, X)
@@ -183,25 +180,7 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=
     H[:D, :D] += beta2 * eye
     if T == 1:
         return H
-    V = M.basis(X)
-    u = torch.zeros(T, D, dtype=X.dtype, device=X.device, requires_grad=True)
-    with torch.enable_grad():
-        P = M.exp(X, torch.einsum("tad,td->ta", V, u))
-        mean, var = model.dynamics_step(P[:-1], differentiable=True)
-        r = local_steps(M, P[:-1], P[1:]) - mean  # [T - 1, D]
-        Jr = torch.zeros(T - 1, D, T, D, dtype=X.dtype, device=X.device)
-        rows = torch.arange(T - 1, device=X.device)
-        for d in range(D):
-            for parity in (0, 1):
-                sel = rows[rows % 2 == parity]
-                if sel.numel() == 0:
-                    continue
-                (g,) = torch.autograd.grad(r[sel, d].sum(), [u], retain_graph=True)
-                for t in sel.tolist():
-                    Jr[t, d, t:t + 2] = g[t:t + 2]
-    Jr = Jr.reshape((T - 1) * D, T * D)
-    w = (1.0 / var.detach()).reshape(-1, 1)
-    return H + beta2 * Jr.T @ (w * Jr)
+    return H + beta2 * dynamics_curvature_of_path(model, X)
 
 
 def _laplace(model, X: torch.Tensor, objective) -> tuple[torch.Tensor, torch.Tensor, int]:
