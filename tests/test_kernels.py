@@ -257,3 +257,33 @@ def test_graph_matern_on_one_edge_closed_form():
                           atol=1e-14)
     with pytest.raises(GPHDMError, match="symmetric"):
         graph_matern_kernel(np.array([[1.0, -1.0], [0.0, 1.0]]))
+
+
+def test_a_new_profile_is_one_class_and_runs_through_torch():
+    """A profile the fused loops do not know (``residual_kind`` None): the inverse multiquadric times the
+    Gaussian, (1 + rho^2)^c exp(-rho^2 / (2 l^2)), on R^2. Its Gram matrix against the formula and its
+    gradients against finite differences (no KeyError from the fused loops' table)."""
+    from gphdm.kernels.profiles import Profile
+    from gphdm.kernels.stationary import StationaryKernel, use_fused
+
+    c = -0.7
+
+    class InverseMultiquadricGaussian(Profile):
+        def coefficients(self, rho_max, l):
+            return None
+
+        def residual(self, rho, sinh_rho, l, coeffs):
+            return c * torch.log1p(rho * rho), 2 * c * rho / (1 + rho * rho)
+
+        def dlogk_dq_at_zero(self, l):
+            return 2 * c - 1.0 / l**2
+
+    k = StationaryKernel(Euclidean(2), InverseMultiquadricGaussian(), lengthscale=0.8, outputscale=1.5)
+    X = torch.randn(12, 2, dtype=torch.float64)
+    Z = torch.randn(7, 2, dtype=torch.float64)
+    assert not use_fused(X, k.profile)
+    r2 = torch.cdist(X, Z) ** 2
+    expected = 1.5 * (1 + r2) ** c * torch.exp(-r2 / (2 * 0.8**2))
+    assert torch.allclose(k(X, Z), expected, rtol=1e-12, atol=1e-14)
+    Xg = X.clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda x: k(x, Z), (Xg,), eps=1e-6, atol=1e-7)

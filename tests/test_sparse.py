@@ -226,3 +226,20 @@ def test_a_sparse_model_predicts_generates_and_evaluates():
     page = explorer_data(m, steps=10, grid=5)
     assert page["n_points"] == m.n_points and sum(len(t["points"]) for t in page["trajectories"]) == m.n_points
     assert page["std"] == "grid"
+
+
+def test_table_one_and_new_motions_on_sparse_models():
+    """The paper's protocol with every model sparse (``compare --gp sparse``), and a new motion embedded and
+    recognized on a sparse model."""
+    from gphdm.experiments import table_one
+
+    data = hand_grasps(per_grasp=1).subset(range(4))
+    table = table_one(data, latent_dims=(2,), max_iterations=2, gp="sparse", inducing=12)
+    assert table.settings["gp"] == "sparse" and "sparse GP" in table.caption()
+    assert all(r["latent_dim"] == 2 for r in table.runs) and len(table.runs) == 4
+    m = gphdm.GPHDM(2, gp="sparse", inducing=20).fit(data.subset(range(3)), iterations=10, progress=False)
+    motion = data.trajectories[3]
+    emb = m.embed(motion[:8], uncertainty=False)
+    assert emb.latent.shape == (8, 3) and torch.isfinite(emb.latent).all()
+    rec = m.recognize(motion[:8])
+    assert abs(sum(rec.probabilities.values()) - 1.0) < 1e-9

@@ -25,8 +25,11 @@ def _all_pairs(args) -> int:
     for opt, given in (("--start", args.start), ("--goal", args.goal), ("--animate", args.animate)):
         if given is not None:
             raise GPHDMError(f"--all-pairs makes every pair: leave out {opt}")
-    if args.method == "mean":
-        raise GPHDMError("--all-pairs needs a method that aims at a goal (conditional, pullback or geodesic)")
+    from gphdm.generation.methods import REGISTRY
+
+    if not REGISTRY[args.method].needs_goal:
+        aiming = ", ".join(n for n, m in REGISTRY.items() if m.needs_goal)
+        raise GPHDMError(f"--all-pairs needs a method that aims at a goal ({aiming})")
     folder = Path(args.out)
     if folder.suffix.lower() in (".csv", ".npz"):
         raise GPHDMError(f"--out {folder}: with --all-pairs, --out is a folder (one CSV per pair and summary.csv)")
@@ -84,7 +87,9 @@ def cmd_generate(args, signals) -> int:
     goal = None
     if args.goal is not None:
         goal = parse_endpoint(model, args.goal, "--goal")
-    if args.method != "mean" and goal is None:
+    from gphdm.generation.methods import REGISTRY
+
+    if REGISTRY[args.method].needs_goal and goal is None:
         raise GPHDMError(f"--method {args.method} needs --goal CLASS")
     same = goal is not None and (start == goal if isinstance(start, str) and isinstance(goal, str) else
                                  isinstance(start, torch.Tensor) and isinstance(goal, torch.Tensor)

@@ -25,6 +25,7 @@ through the spline.
 
 from __future__ import annotations
 
+import abc
 import math
 from functools import lru_cache
 
@@ -119,7 +120,34 @@ def _gauss_legendre01() -> tuple[np.ndarray, np.ndarray]:
     return 0.5 * (x + 1.0), 0.5 * w
 
 
-class HeatProfile:
+class Profile(abc.ABC):
+    """The contract of a stationary kernel's radial profile, log(k(rho) / k(0)) = r(rho) - rho^2 / (2 l^2):
+    a Gaussian in the distance times exp of a smooth residual r. A new kernel is one subclass (and a
+    :class:`gphdm.kernels.stationary.StationaryKernel` that holds it).
+
+    ``closed_form``: r needs no coefficients (``coefficients`` returns None). ``residual_kind``: the name of r
+    in the fused CPU loops ("zero", "h3", "spline"), or None for a residual they do not know, which then
+    runs through torch (:func:`gphdm.kernels.stationary.use_fused`).
+    """
+
+    closed_form: bool = True
+    residual_kind: str | None = None
+    n_coefficients: int = 0
+
+    @abc.abstractmethod
+    def coefficients(self, rho_max: float, l: torch.Tensor) -> torch.Tensor | None:
+        """The residual's coefficients covering distances up to ``rho_max`` (None for a closed form)."""
+
+    @abc.abstractmethod
+    def residual(self, rho: torch.Tensor, sinh_rho: torch.Tensor, l: torch.Tensor, coeffs):
+        """(r(rho), dr/drho), plain torch operations (differentiable in rho and l)."""
+
+    @abc.abstractmethod
+    def dlogk_dq_at_zero(self, l: torch.Tensor) -> torch.Tensor:
+        """d log k / dq at q = 0."""
+
+
+class HeatProfile(Profile):
     """log(k(rho) / k(0)) of the heat kernel on H^dim as a function of the distance rho.
 
     ``log_profile(rho, sinh_rho, l)`` returns (log k, d log k / d rho) — vectorized, built from plain
@@ -251,7 +279,7 @@ class HeatProfile:
         return -nxt[0] / val[0]
 
 
-class RBFProfile:
+class RBFProfile(Profile):
     """The Euclidean squared exponential exp(-rho^2 / (2 l^2)): zero residual, no spline."""
 
     closed_form = True

@@ -46,7 +46,7 @@ class _Gram(torch.autograd.Function):
         ctx.kernel = kernel
         ctx.has_coeffs = coeffs is not None
         ctx.n_coeffs = 0 if coeffs is None else coeffs.shape[0]
-        ctx.fused = use_fused(X)
+        ctx.fused = use_fused(X, kernel.profile)
         ctx.symmetric = Z is X
         with torch.no_grad():
             if ctx.fused:
@@ -102,9 +102,15 @@ def _spline_coefficient_grad(profile, gK, rho, n):
 FUSED = True
 
 
-def use_fused(X: torch.Tensor) -> bool:
-    """Whether the one-pass CPU path computes this Gram matrix (CPU float64 tensors, numba present)."""
-    return FUSED and _fused.AVAILABLE and X.device.type == "cpu" and X.dtype == torch.float64
+#: The residuals the fused loops compute (a profile's ``residual_kind``); any other runs through torch.
+FUSED_RESIDUALS = ("zero", "h3", "spline")
+
+
+def use_fused(X: torch.Tensor, profile=None) -> bool:
+    """Whether the one-pass CPU path computes this Gram matrix (CPU float64 tensors, numba present, and a
+    residual the loops know; ``profile`` None: any of them)."""
+    known = profile is None or getattr(profile, "residual_kind", None) in FUSED_RESIDUALS
+    return FUSED and _fused.AVAILABLE and known and X.device.type == "cpu" and X.dtype == torch.float64
 
 
 def _residual_kind(profile) -> int:
