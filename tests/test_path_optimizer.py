@@ -178,3 +178,39 @@ def test_a_line_search_failure_that_is_not_at_the_floor_is_not_converged():
     path, info = minimize_path(M, base, free_idx, Uphill.apply, 50)
     assert not info["converged"] and "line search" in info["stop_reason"] and info["iterations"] == 0, info
     assert torch.equal(path, base)
+
+
+def test_the_one_driver_stops_where_the_rule_says():
+    """gphdm.optim.driver.minimize on a fake optimizer whose loss after k steps is 1 + 0.5**k: the rule
+    |f_k - f_{k-w}| / max(|f_k|, 1) <= ftol first holds at the k computed here by hand; a failed step after
+    a change below floor x ftol is the precision floor (converged), after a larger one it is not."""
+    import math
+
+    from gphdm.optim import StepResult
+    from gphdm.optim.driver import StoppingRule, minimize
+
+    class Fake:
+        def __init__(self, fail_at=None):
+            self.k, self.fail_at = 0, fail_at
+            self.state = {"g": torch.ones(1), "f": 2.0}
+
+        def step(self, closure):
+            if self.fail_at is not None and self.k == self.fail_at:
+                return StepResult(False, 0.0, "no decrease")
+            self.k += 1
+            self.state["f"] = 1.0 + 0.5 ** self.k
+            return StepResult(True, 0.0, "")
+
+    ftol, w = 1e-3, 5
+    expected = next(k for k in range(w, 100) if (0.5 ** (k - w) - 0.5 ** k) / (1 + 0.5 ** k) <= ftol)
+    out = minimize(Fake(), None, StoppingRule(ftol, 0.0, w), 100, values=[2.0])
+    assert out.converged and out.iterations == expected, (out, expected)
+    out = minimize(Fake(), None, StoppingRule(ftol, 0.0, w), expected - 1, values=[2.0])
+    assert not out.converged and "max_iterations" in out.stop_reason
+    # a failed line search: at the precision floor only when the last change was below floor * ftol
+    k_floor = next(k for k in range(1, 100) if 0.5 ** k / (1 + 0.5 ** k) <= 1e-3 * 1e-6)
+    out = minimize(Fake(fail_at=k_floor), None, StoppingRule(1e-6, 0.0, 1000), 100, values=[2.0])
+    assert out.converged and "precision floor" in out.stop_reason and out.iterations == k_floor
+    out = minimize(Fake(fail_at=3), None, StoppingRule(1e-6, 0.0, 1000), 100, values=[2.0])
+    assert not out.converged and out.stop_reason.startswith("stopped") and out.iterations == 3
+    assert math.isclose(StoppingRule(1e-3, 0.0, 1, scale=1e-300).change([1e-6, 2e-6]), 0.5)

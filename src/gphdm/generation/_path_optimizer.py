@@ -2,13 +2,12 @@
 
 Each free point is x_i = Exp_{b_i}(V_{b_i} u_i) in the local chart of its starting position b_i, so the
 problem is unconstrained in u (F x D numbers) and :class:`gphdm.optim.LBFGS` applies; the fixed points
-stay exactly where they are. It stops when the objective's relative change over the last ``window``
-iterations is below ``ftol``, when the largest gradient entry is below ``gtol`` (both: converged), when
-``iterations`` were run, or when an iteration fails (the line search found no decrease, also after a
-restart along the steepest descent when there was curvature information; or the gradient is zero); the
-point reached is kept and the info says why. A failed line search right after an iteration that changed
-the objective by at most FLOOR x ftol (relative) is the objective's precision floor: converged, and the
-stop reason says so. The path returned is the last accepted point, which is also the lowest: L-BFGS only
+stay exactly where they are. The iterations and the stopping rule are the one driver of
+:mod:`gphdm.optim.driver` (as training's): converged when the objective's relative change over the last
+``window`` iterations is below ``ftol`` or the largest gradient entry below ``gtol``, or at the objective's
+precision floor (a failed line search right after an iteration that changed it by at most FLOOR x ftol);
+not converged when ``iterations`` were run or an iteration fails elsewhere; the point reached is kept and
+the info says why. The path returned is the last accepted point, which is also the lowest: L-BFGS only
 accepts points that decrease the objective.
 """
 
@@ -19,6 +18,7 @@ import math
 import torch
 
 from gphdm.optim import LBFGS, BlockPreconditioner
+from gphdm.optim.driver import StoppingRule, minimize
 
 #: Relative change of the objective over WINDOW iterations below which a path has converged.
 FTOL = 1e-6
@@ -124,29 +124,17 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
         info["preconditioner_failures"] += pre is None
 
     precondition()
-    stop = f"iterations {iterations} reached before convergence"
-    for it in range(1, int(iterations) + 1):
-        if it > 1 and (it - 1) % refresh == 0:
+    rule = StoppingRule(ftol=ftol, gtol=gtol, window=window, scale=1e-300, floor=FLOOR)
+
+    def before_step(done):
+        if done > 0 and done % refresh == 0:
             precondition()
-        if float(opt.state["g"].abs().max()) <= gtol:
-            stop, info["converged"] = f"converged: largest gradient entry <= {gtol:g}", True
-            break
-        result = opt.step(closure)
-        if not result.ok:
-            stop = f"stopped at iteration {it}: {result.message}"
-            if len(history) >= 2 and abs(history[-1] - history[-2]) <= FLOOR * ftol * max(abs(history[-1]), 1e-300):
-                last = abs(history[-1] - history[-2]) / max(abs(history[-1]), 1e-300)
-                stop = (f"converged: the objective's precision floor (the last iteration changed it by {last:.1e}, "
-                        f"relative; then {result.message})")
-                info["converged"] = True
-            break
-        history.append(opt.state["f"])
-        info["iterations"] = it
-        if it >= window:
-            old = history[-1 - window]
-            if abs(old - history[-1]) <= ftol * max(abs(history[-1]), 1e-300):
-                stop, info["converged"] = (f"converged: less than {ftol:g} relative change in {window} iterations"), True
-                break
+
+    def after_step(done):
+        info["iterations"] = done
+
+    outcome = minimize(opt, closure, rule, int(iterations), history, before_step=before_step, after_step=after_step)
+    stop, info["converged"] = outcome.stop_reason, outcome.converged
     info["evaluations"] = opt.state["evaluations"]
     info["stop_reason"] = stop
     info["returned_start"] = info["iterations"] == 0

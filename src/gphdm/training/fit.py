@@ -5,14 +5,17 @@ trainable parameter at once: the latents in the exponential chart at the origin 
 back-constraints' weights), and the log-hyperparameters. It minimizes the negated objective of
 paper Eq. (22) (``model.loss()``).
 
-Stopping rule (``fit_info["stop_reason"]`` says which one ended the fit):
+Stopping rule (the one driver of :mod:`gphdm.optim.driver`, as the path optimizers'; ``fit_info["stop_reason"]``
+says which one ended the fit):
 
 - converged: the objective's relative change over the last ``window`` iterations,
   |f_k - f_{k-window}| / max(|f_k|, 1), is at most ``ftol`` (default: less than 0.01 % in 100
-  iterations), or the largest entry of its gradient is at most ``gtol``;
+  iterations), or the largest entry of its gradient is at most ``gtol``, or the line search found no
+  decrease right after an iteration that changed the objective by at most 1e-3 x ``ftol`` (its
+  precision floor);
 - not converged: ``max_iterations`` (total, resumed runs included) reached, or the line search found
-  no better point even along the steepest direction (the objective is then flat to rounding at
-  the current point, or not smooth there).
+  no better point even along the steepest direction while the objective was still changing (it is then
+  not smooth at the current point).
 
 Nothing is silent. ``model.fit_info`` records ``converged``, ``iterations``, ``stop_reason``,
 ``seconds`` (wall time, resumed runs added), ``evaluations``, ``rollbacks`` (times the curvature
@@ -37,6 +40,7 @@ from gphdm._validate import choice, integer, number
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.models.curvature import curvature_operators, trajectory_modes
 from gphdm.models.gp import record_jitter, separate_jitter
+from gphdm.optim.driver import StoppingRule, minimize
 from gphdm.optim.lbfgs import LBFGS, BlockPreconditioner, CoarseSplit
 
 #: Below this many samples fit() uses one thread unless told otherwise: the factorizations are too small
@@ -282,41 +286,33 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
         bar = tqdm(total=cap, initial=min(it, cap), disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
                    dynamic_ncols=True, leave=False)
         stop, converged = "", False
+        rule = StoppingRule(ftol=ftol, gtol=gtol, window=window, scale=1.0)
+        values = [-h["objective"] for h in model.history]  # the loss after each iteration so far
+
+        def before_step(done):
+            if precondition != "none" and done % PRECONDITIONER_REFRESH == 0:
+                _refresh_preconditioner(model, optimizer, record, precondition)
+
+        def after_step(done):
+            set_flat_parameters(model, st["x"])
+            model.fitted_iterations = done
+            rec = {"iteration": done, **optimizer.extra, "evaluations": st["evaluations"],
+                   "gradient_max": float(st["g"].abs().max()), "step": st["last_step"]}
+            model.history.append(rec)
+            if progress:
+                bar.set_postfix(objective=f"{rec['objective']:.6g}", grad=f"{rec['gradient_max']:.1e}")
+            bar.update(1)
+            if callback is not None:
+                callback(done, rec)
+            if checkpoint_every and done % checkpoint_every == 0 and done < cap:
+                _update_record(record, model, optimizer, jitter, seconds_before, started, False, "in progress")
+                save_checkpoint(model, checkpoint_path, optimizer.state_dict(), record)
+
         try:
-            while True:
-                gmax = float(st["g"].abs().max()) if st["g"].numel() else 0.0
-                if gtol > 0 and gmax <= gtol:
-                    stop, converged = f"converged: largest gradient entry {gmax:.2g} <= gtol {gtol:g}", True
-                    break
-                change = _window_change(model.history, it, window)
-                if ftol > 0 and change is not None and change <= ftol:
-                    stop, converged = (f"converged: the objective changed by {change:.2g} (relative) in the last "
-                                       f"{window} iterations, <= ftol {ftol:g}"), True
-                    break
-                if it >= cap:
-                    stop = f"max_iterations {cap} reached before convergence"
-                    break
-                if precondition != "none" and it % PRECONDITIONER_REFRESH == 0:
-                    _refresh_preconditioner(model, optimizer, record, precondition)
-                result = optimizer.step(closure)
-                if not result.ok:
-                    set_flat_parameters(model, st["x"])
-                    stop = f"stopped: {result.message} (largest gradient entry {gmax:.2g})"
-                    break
-                set_flat_parameters(model, st["x"])
-                it += 1
-                model.fitted_iterations = it
-                rec = {"iteration": it, **optimizer.extra, "evaluations": st["evaluations"],
-                       "gradient_max": float(st["g"].abs().max()), "step": st["last_step"]}
-                model.history.append(rec)
-                if progress:
-                    bar.set_postfix(objective=f"{rec['objective']:.6g}", grad=f"{rec['gradient_max']:.1e}")
-                bar.update(1)
-                if callback is not None:
-                    callback(it, rec)
-                if checkpoint_every and it % checkpoint_every == 0 and it < cap:
-                    _update_record(record, model, optimizer, jitter, seconds_before, started, False, "in progress")
-                    save_checkpoint(model, checkpoint_path, optimizer.state_dict(), record)
+            outcome = minimize(optimizer, closure, rule, cap, values, done=it, before_step=before_step,
+                               after_step=after_step)
+            set_flat_parameters(model, st["x"])
+            stop, converged = outcome.stop_reason, outcome.converged
         except KeyboardInterrupt:
             set_flat_parameters(model, st["x"])
             _update_record(record, model, optimizer, jitter, seconds_before, started, False, "interrupted")
@@ -331,17 +327,6 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
     if checkpoint_path is not None:
         save_checkpoint(model, checkpoint_path, model.optimizer_state, record)
     return model
-
-
-def _window_change(history, it, window):
-    """|f_it - f_{it-window}| / max(|f_it|, 1) from the training history (None before ``window`` iterations)."""
-    if not history or history[-1]["iteration"] != it:
-        return None
-    k = len(history) - 1 - window
-    if k < 0 or history[k]["iteration"] != it - window:
-        return None
-    now, then = history[-1]["objective"], history[k]["objective"]
-    return abs(now - then) / max(abs(now), 1.0)
 
 
 def _gram_path(model) -> str:
