@@ -5,16 +5,18 @@ For N = 325, 650, 1300, 2600, 5200 (``--sizes``): built-in hand-grasp motions wi
 types until N is reached; the actual N is printed), a ``GPHDM(2)`` and a ``GPHDM(3)`` set up with
 seed 0, and for each:
 
-- the time of one training iteration (objective, backward, RiemannianAdam step; median of repeats,
+- the time of one training iteration (one objective + gradient, an L-BFGS evaluation; median of repeats,
   fewer at large N: a 5200 x 5200 float64 Cholesky alone is ~1.5 s here and its backward much more),
-- the Cholesky floor at the same N (``torch.linalg.cholesky`` of an N x N SPD matrix plus its
-  autograd backward), interleaved with the iteration, and the ratio iteration / floor,
+- the model's linear-algebra floor at the same N (the training benchmark's: a Cholesky factorization, a
+  solve and a Cholesky inverse per matrix the model factors, ``training.floor_fn``; not autograd's
+  Cholesky backward, which the model does not use), interleaved with the iteration, and the ratio
+  iteration / floor,
 - the peak memory of one iteration (its first, untimed call);
 
 then the exponent of time against N (least squares on log-log, over N >= 1300; target <= 3.2; taken
 on the process CPU time, which with ``--threads 1`` does not move with the machine's load, and also
 shown on the wall time),
-the ratio target (<= 4 from N = 1300 up), and at the smallest N the share of an iteration that is
+the ratio target (<= 1.5 from N = 1300 up, the training benchmark's), and at the smallest N the share of an iteration that is
 not kernel or Cholesky work (torch.profiler: the fixed per-iteration overhead).
 
     python benchmarks/scaling.py [--sizes 325 650 1300 2600 5200] [--dims 2 3] [--device cpu] [--quick]
@@ -37,7 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import common  # noqa: E402
-from training import evaluation_fn, make_model  # noqa: E402
+from training import evaluation_fn, floor_fn, make_model  # noqa: E402
 
 FULL_SIZES = (325, 650, 1300, 2600, 5200)
 QUICK_SIZES = (120, 240)
@@ -45,22 +47,6 @@ QUICK_SIZES = (120, 240)
 SPARSE_SIZES = (1346, 5000, 10000, 20000, 40000)
 SPARSE_QUICK_SIZES = (120, 240)
 BIG_N = 3000  # above: one timed call of each (they take minutes)
-
-
-def cholesky_backward_fn(n: int, device, seed: int = 0):
-    """Cholesky of an n x n SPD matrix plus its backward (torch autograd), a fixed random cotangent."""
-    import torch
-
-    g = torch.Generator(device=device).manual_seed(seed)
-    B = torch.randn(n, n, generator=g, dtype=torch.float64, device=device)
-    A = (B @ B.T / n + torch.eye(n, dtype=torch.float64, device=device)).requires_grad_(True)
-    G = torch.randn(n, n, generator=g, dtype=torch.float64, device=device).tril()
-
-    def f():
-        A.grad = None
-        (torch.linalg.cholesky(A) * G).sum().backward()
-        return A.grad
-    return f
 
 
 def reps_for(n: int, args) -> int:
@@ -100,7 +86,7 @@ def run_exact(args) -> list[common.Report]:
         for D in dims:
             model, setup_s = make_model(dataset, D, device)
             it = evaluation_fn(model)
-            ch = cholesky_backward_fn(N, device)
+            ch = floor_fn(model, device)
             r = reps_for(N, args)
             if N <= BIG_N or r > 1:
                 mem = common.peak_memory(it, device)  # also the iteration's warm-up call
@@ -123,7 +109,7 @@ def run_exact(args) -> list[common.Report]:
                 headers, rows, other = common.iteration_breakdown(it, device)
                 overhead[D] = (headers, rows, other)
             del model, it, ch
-            print(f"[scaling] N={N} H^{D}: iteration {common.fmt_s(res['it'])}, Cholesky floor "
+            print(f"[scaling] N={N} H^{D}: iteration {common.fmt_s(res['it'])}, floor "
                   f"{common.fmt_s(res['chol'])}, ratio {res['ratio']:.3g}", file=sys.stderr, flush=True)
     rows = []
     for D in dims:
@@ -132,11 +118,11 @@ def run_exact(args) -> list[common.Report]:
                          common.fmt_x(res["ratio"]), common.fmt_s(res["it_cpu"]), common.fmt_s(res["chol_cpu"]),
                          common.fmt_x(res["ratio_cpu"]), f"{common.fmt_bytes(res['mem']['peak_bytes'])} "
                          f"(+{common.fmt_bytes(res['mem']['delta_bytes'])})", res["reps"]])
-    rep.table(["model", "N", "trajectories", "iteration (wall)", "Cholesky + backward (wall)", "ratio (wall)",
-               "iteration (CPU)", "Cholesky + backward (CPU)", "ratio (CPU)",
+    rep.table(["model", "N", "trajectories", "iteration (wall)", "linear-algebra floor (wall)", "ratio (wall)",
+               "iteration (CPU)", "linear-algebra floor (CPU)", "ratio (CPU)",
                f"peak memory of an iteration ({results[dims[0]][0]['mem']['kind']}; rise)", "repeats"], rows,
-              caption="Iteration: one objective + gradient (an L-BFGS evaluation); floor: Cholesky of an N x N SPD matrix "
-                      "+ its torch autograd backward, interleaved with it. Medians; ratios are medians of paired "
+              caption="Iteration: one objective + gradient (an L-BFGS evaluation); floor: the model's factorizations alone "
+                      "(Cholesky, solve and Cholesky inverse per matrix), interleaved with it. Medians; ratios are medians of paired "
                       "ratios. CPU: the process's CPU time, which with one thread (--threads 1) is the work itself "
                       "and does not grow with the machine's load as the wall time does.")
     ex_rows = []
@@ -154,10 +140,10 @@ def run_exact(args) -> list[common.Report]:
                    f"{e_itc:.3g} (wall {e_it:.3g})", ok)
         big = [r for r in results[D] if r["N"] >= fit_from * 0.97]
         worst = max((r["ratio"] for r in big), default=float("nan"))
-        rep.target(f"H^{D}: iteration / Cholesky floor <= 4 for N >= {fit_from}",
-                   ", ".join(f"{r['N']}: {r['ratio']:.3g}x" for r in big), worst <= 4 if big else None)
-    rep.table(["model", "N range", "exponent: iteration (CPU)", "exponent: Cholesky floor (CPU)",
-               "exponent: iteration (wall)", "exponent: Cholesky floor (wall)"], ex_rows,
+        rep.target(f"H^{D}: iteration / linear-algebra floor <= 1.5 for N >= {fit_from} (the training benchmark's target)",
+                   ", ".join(f"{r['N']}: {r['ratio']:.3g}x" for r in big), worst <= 1.5 if big else None)
+    rep.table(["model", "N range", "exponent: iteration (CPU)", "exponent: floor (CPU)",
+               "exponent: iteration (wall)", "exponent: floor (wall)"], ex_rows,
               caption="Least-squares slope of log time against log N (the wall-time slopes also carry the changes "
                       "of the machine's load between sizes).")
     for D in dims:
