@@ -4,6 +4,7 @@ browser (headless Chromium through Selenium; slow)."""
 from __future__ import annotations
 
 import csv
+import math
 import json
 import os
 import re
@@ -241,8 +242,11 @@ def test_explorer_in_chromium_3d_grid_std(trained_paths, trained_models, tmp_pat
             assert np.abs(_joints(driver, Dy) - mean.numpy()).max() < 1e-9
             # the std is the grid's bilinear interpolant at the point (the grid itself is the model's std,
             # and its stated error is measured: test_grid_is_the_models_std_and_its_error_is_measured)
-            assert float(_value(driver, "std")) == pytest.approx(_bilinear(data, panel, p[a], p[b]), abs=1e-12)
-        assert bound > 0  # measured (a grid this coarse interpolates with some error)
+            shown = float(_value(driver, "std"))
+            assert shown == pytest.approx(_bilinear(data, panel, p[a], p[b]), abs=1e-12)
+            # and the stated error bound (the largest error at the cells' centres, where a bilinear
+            # interpolant of a smooth function errs most) holds here against the model's exact std
+            assert abs(shown - math.sqrt(float(var))) <= bound, (shown, math.sqrt(float(var)), bound)
         assert _errors(driver) == []
     finally:
         driver.quit()

@@ -17,6 +17,7 @@ import math
 
 import torch
 
+from gphdm.errors import NumericalError
 from gphdm.optim import LBFGS, BlockPreconditioner
 from gphdm.optim.driver import StoppingRule, minimize
 
@@ -77,7 +78,9 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
     inverse is L-BFGS's initial inverse Hessian, rebuilt every ``refresh`` iterations; a build that
     fails (not finite, not positive definite) falls back to the scalar scaling until the next and is
     counted. Returns (path, info) with info: iterations, evaluations, converged, stop_reason,
-    returned_start, preconditioner_failures (with a curvature), history (the objective after each iteration).
+    returned_start, preconditioner_failures (with a curvature), nonfinite_trials (trial steps shortened because
+    the objective was not finite there, or a covariance failed to factor), restarts and nondescent_restarts
+    (the optimizer's curvature memory discarded), history (the objective after each iteration).
     """
     B = base[free_idx].detach()
     V = manifold.basis(B)  # [F, A, D]
@@ -89,14 +92,17 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
 
     def closure(flat):
         u = flat.detach().clone().requires_grad_(True)
-        with torch.enable_grad():
-            path = assemble(u)
-            if prepare is not None:
-                prepare(path.detach())
-            f = objective(path)
-            if not torch.isfinite(f):
-                return float("nan"), None, None
-            (g,) = torch.autograd.grad(f, [u])
+        try:
+            with torch.enable_grad():
+                path = assemble(u)
+                if prepare is not None:
+                    prepare(path.detach())
+                f = objective(path)
+                if not torch.isfinite(f):
+                    return float("nan"), None, None
+                (g,) = torch.autograd.grad(f, [u])
+        except NumericalError:  # a trial path where a covariance is not finite or not definite: a non-finite trial
+            return float("nan"), None, None
         return float(f.detach()), g.detach(), None
 
     opt = LBFGS(history=20)
@@ -136,6 +142,10 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
     outcome = minimize(opt, closure, rule, int(iterations), history, before_step=before_step, after_step=after_step)
     stop, info["converged"] = outcome.stop_reason, outcome.converged
     info["evaluations"] = opt.state["evaluations"]
+    # the optimizer's events, where the motion's info shows them
+    info["nonfinite_trials"] = int(opt.state["nonfinite_trials"])  # trial steps shortened: not finite there
+    info["restarts"] = int(opt.state["restarts"])  # failed line searches restarted along the steepest descent
+    info["nondescent_restarts"] = int(opt.state.get("nondescent_restarts", 0))
     info["stop_reason"] = stop
     info["returned_start"] = info["iterations"] == 0
     with torch.no_grad():
