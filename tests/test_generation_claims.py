@@ -104,23 +104,23 @@ def test_pullback_decoded_jerk_below_the_geodesic(figures):
     assert all(v < g for _, _, g, v in rows), rows
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "with both motions retimed alike (timing='data', the default since 2026-12-17) it fails on La->St and "
-    "St->ET (dynamics log-density -2561 and -11866 against the geodesic's -2540 and -7911; 3 of 5 hold); "
-    "with the methods' raw spacing it held on all 5: the density is of the latent steps, so it measures the "
-    "spacing the optimizer chose as much as the path, and retiming to the decoded speed gives that spacing "
-    "up. Not fixed (candidate: optimize the path's timing with it, or score the retimed path's steps)"))
 def test_conditional_follows_the_dynamics_better_than_the_geodesic(figures):
+    """Both motions retimed alike (timing='data'), so the conditional path's own spacing, which its optimizer
+    chose for this density, is given up: not a claim that holds by construction. It failed on 2 of 5 with
+    the unpreconditioned optimizer (La->St -2561 and St->ET -11866 against the geodesic's -2540 and -7911);
+    with the dynamics' Gauss-Newton preconditioner (2026-12-18) it holds on all 5 (La->St -1818, St->ET
+    -6946)."""
     rows = _report(figures, "conditional", "dynamics_logpdf")
     assert all(v > g for _, _, g, v in rows), rows
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with both motions retimed alike (timing='data') it fails on Ri->PS, ET->LD and PE->MW (mean distance to "
-    "the data 0.125, 0.056, 0.179 against the geodesic's 0.117, 0.055, 0.114; 2 of 5 hold; with the raw "
-    "spacing La->St, ET->LD and PE->MW failed): the dynamics prior, which the raw path follows better than "
-    "the geodesic on every pair, pulls some paths along the training flow and off the data between the two "
-    "classes; the optimizer also stops at its 200-iteration cap. Not fixed"))
+    "with both motions retimed alike (timing='data') and the preconditioned optimizer (2026-12-18) it fails "
+    "on Ri->PS, PE->MW and St->ET (mean distance to the data 0.128, 0.178, 0.0649 against the geodesic's "
+    "0.117, 0.114, 0.0618; 2 of 5 hold; unpreconditioned it failed on Ri->PS, ET->LD and PE->MW): the "
+    "dynamics prior, which the path follows better than the geodesic on every pair, pulls some paths along "
+    "the training flow and off the data between the two classes; the optimizer also stops at its "
+    "200-iteration cap. Not fixed"))
 def test_conditional_stays_near_the_data(figures):
     rows = _report(figures, "conditional", "data_distance")
     assert all(v <= g for _, _, g, v in rows), rows
