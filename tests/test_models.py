@@ -279,8 +279,8 @@ def test_posteriors_match_dense_closed_forms(small, geometry):
     assert torch.allclose(mean, m.posterior().mean(P) + m.y_mean) and torch.allclose(var, m.posterior().variance(P)[:, 0])
     ms, vs = m.dynamics_step(P)
     assert torch.allclose(vs, m.dynamics_posterior().variance(P) + m.noise_x.detach())
-    with pytest.raises(GPHDMError, match="unknown gp 'sparse'"):
-        gphdm.GPHDM(2, gp="sparse")
+    with pytest.raises(GPHDMError, match="unknown gp 'approximate'"):
+        gphdm.GPHDM(2, gp="approximate")
 
 
 def test_back_constrained_latents(small):

@@ -59,18 +59,21 @@ def test_bound_equals_the_exact_log_marginal_at_the_training_inputs(geometry, mo
     s = torch.tensor(0.05, dtype=F64)
     exact = float(ExactGP().log_marginal(k, X, Y, s, "K").detach())
     gp = _sparse_at(M, X)
-    with_jitter = float(gp.log_marginal(k, X, Y, s, "K"))
-    monkeypatch.setattr(sparse, "INDUCING_JITTER", 0.0)
-    without = float(gp.log_marginal(k, X, Y, s, "K"))
+    with torch.no_grad():
+        with_jitter = float(gp.log_marginal(k, X, Y, s, "K"))
+        monkeypatch.setattr(sparse, "INDUCING_JITTER", 0.0)
+        without = float(gp.log_marginal(k, X, Y, s, "K"))
     assert abs(without - exact) <= 1e-8 * abs(exact), (without, exact)
     assert abs(with_jitter - exact) <= 1e-6 * abs(exact), (with_jitter, exact)
     # per-column noises (the dynamics prior's groups)
     s3 = torch.tensor([0.05, 0.2, 0.01], dtype=F64)
-    exact3 = float(ExactGP().log_marginal(k, X, Y, s3, "K"))
-    assert abs(float(gp.log_marginal(k, X, Y, s3, "K")) - exact3) <= 1e-8 * abs(exact3)
+    with torch.no_grad():
+        exact3 = float(ExactGP().log_marginal(k, X, Y, s3, "K"))
+        assert abs(float(gp.log_marginal(k, X, Y, s3, "K")) - exact3) <= 1e-8 * abs(exact3)
 
 
 @pytest.mark.parametrize("geometry", GEOMETRIES)
+@torch.no_grad()
 def test_bound_is_below_the_exact_and_matches_its_dense_formula(geometry):
     M, X, Y, k = _problem(geometry, seed=1)
     s = torch.tensor(0.05, dtype=F64)
