@@ -37,6 +37,7 @@ import torch
 from torch import nn
 
 from gphdm._validate import integer
+from gphdm.errors import GPHDMError
 from gphdm.models.gp import cholesky_with_jitter
 from gphdm.models.latents import chart_coords, from_chart
 from gphdm.models.posterior import GaussianProcess, Posterior
@@ -48,8 +49,8 @@ INDUCING_JITTER = 1e-8
 
 
 def farthest_points(manifold, X: torch.Tensor, m: int) -> torch.Tensor:
-    """Indices of ``m`` rows of X [N, A] by greedy farthest-point sampling (the first: the row nearest the
-    inputs' first point's farthest row, i.e. an extreme point; deterministic)."""
+    """Indices of ``m`` rows of X [N, A] by greedy farthest-point sampling, starting from the row farthest from
+    the first one (an extreme point); deterministic."""
     with torch.no_grad():
         n = X.shape[0]
         d = manifold.pointwise_dist(X, X[:1].expand_as(X))
@@ -62,7 +63,7 @@ def farthest_points(manifold, X: torch.Tensor, m: int) -> torch.Tensor:
     return torch.as_tensor(chosen, dtype=torch.long)
 
 
-class _Gram(torch.autograd.Function):
+class _SelfProduct(torch.autograd.Function):
     """K' K [M, M] of K [N, M], symmetrized, with the one-product backward K (G + G'): autograd's backward of
     ``K.T @ K`` makes two N x M x M products, one per operand."""
 
@@ -140,7 +141,7 @@ class SparseGP(GaussianProcess):
         and I + A A' / s fails to factor (measured: a 2-D GPHDM on the built-in data, M = 256, stopped at
         iteration 317 on a failed line search after 16 jitter escalations)."""
         L, At = self.factor(kernel, Z, X, what)
-        return L, _Gram.apply(At), At.T @ Y
+        return L, _SelfProduct.apply(At), At.T @ Y
 
     @staticmethod
     def _groups(noise, n_columns):
@@ -166,8 +167,6 @@ class SparseGP(GaussianProcess):
         return value
 
     def posterior(self, kernel, X, Y, noise, what):
-        from gphdm.errors import GPHDMError
-
         if noise.dim() == 1 and noise.shape[0] != Y.shape[1]:
             raise GPHDMError(f"{what}: {noise.shape[0]} noise variances for {Y.shape[1]} target columns")
         with torch.no_grad():
