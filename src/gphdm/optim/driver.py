@@ -45,6 +45,14 @@ class StoppingRule:
                     f"iterations, <= ftol {self.ftol:g}")
         return None
 
+    def distance(self, values) -> str:
+        """How far from the ftol rule the objective still is, for a stop reason ('' before ``window`` iterations)."""
+        change = self.change(values)
+        if self.ftol <= 0 or change is None:
+            return ""
+        return (f" (the objective still changed by {change:.2g}, relative, in the last {self.window} iterations; "
+                f"the rule needs <= {self.ftol:g})")
+
     def at_precision_floor(self, values) -> float | None:
         """The last iteration's relative change when it is at most ``floor`` x ``ftol`` (else None)."""
         if len(values) < 2:
@@ -76,7 +84,8 @@ def minimize(optimizer, closure, rule: StoppingRule, max_iterations: int, values
         if reason is not None:
             return Outcome(reason, True, done)
         if done >= max_iterations:
-            return Outcome(f"max_iterations {max_iterations} reached before convergence", False, done)
+            return Outcome(f"max_iterations {max_iterations} reached before convergence{rule.distance(values)}", False,
+                           done)
         if before_step is not None:
             before_step(done)
         result = optimizer.step(closure)
