@@ -110,8 +110,6 @@ def compare(args, rep: common.Report) -> None:
 
 
 def big(args, rep: common.Report) -> None:
-    import torch  # noqa: F401
-
     from gphdm import GPHDM
     from gphdm.datasets import hand_grasps
 

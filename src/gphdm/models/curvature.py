@@ -122,7 +122,7 @@ def curvature_operators(model) -> list | None:
     :func:`sparse_dynamics_curvature` (O(N M^2)). None for a model without dynamics."""
     if not model.dynamics:
         return None
-    if getattr(model.gp_x, "name", "exact") == "sparse":
+    if model.gp_x.name == "sparse":
         return sparse_dynamics_curvature(model)
     return [CholeskyCurvature(L) for L in dynamics_curvature(model)]
 

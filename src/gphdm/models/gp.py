@@ -121,7 +121,7 @@ def _factor_with_noise(K: torch.Tensor, noise: torch.Tensor, what: str):
     return _with_jitter(B, B.diagonal().clone(), what)
 
 
-def _noise_groups(noise: torch.Tensor, n_columns: int):
+def noise_groups(noise: torch.Tensor, n_columns: int):
     """Columns that share one noise variance: [(variance, column slice)]."""
     if noise.dim() == 0:
         return [(noise, slice(0, n_columns))]
@@ -138,7 +138,7 @@ class _GaussianLogLik(torch.autograd.Function):
             raise NumericalError(f"{what} has non-finite entries (NaN or inf): the parameters diverged")
         value = -0.5 * N * D * math.log(2.0 * math.pi)
         factors = []
-        for s, cols in _noise_groups(noise, D):
+        for s, cols in noise_groups(noise, D):
             L, _ = _factor_with_noise(K, s, what)
             Yc = Y[:, cols]
             alpha = torch.cholesky_solve(Yc, L)

@@ -38,7 +38,7 @@ from torch import nn
 
 from gphdm._validate import integer
 from gphdm.errors import GPHDMError
-from gphdm.models.gp import cholesky_with_jitter
+from gphdm.models.gp import cholesky_with_jitter, noise_groups
 from gphdm.models.latents import chart_coords, from_chart
 from gphdm.models.posterior import GaussianProcess, Posterior
 
@@ -143,12 +143,6 @@ class SparseGP(GaussianProcess):
         L, At = self.factor(kernel, Z, X, what)
         return L, _SelfProduct.apply(At), At.T @ Y
 
-    @staticmethod
-    def _groups(noise, n_columns):
-        if noise.dim() == 0:
-            return [(noise, slice(0, n_columns))]
-        return [(noise[d], slice(d, d + 1)) for d in range(n_columns)]
-
     def log_marginal(self, kernel, X, Y, noise, what):
         N, C = Y.shape
         Z = self.inducing_points()
@@ -156,7 +150,7 @@ class SparseGP(GaussianProcess):
         eye = torch.eye(Z.shape[0], dtype=X.dtype, device=X.device)
         trace_gap = kernel.diag(X).sum() - torch.diagonal(AAt).sum()  # tr(K_ff - Q) >= 0
         value = X.new_zeros(())
-        for s, cols in self._groups(noise, C):
+        for s, cols in noise_groups(noise, C):
             Yc = Y[:, cols]
             c = Yc.shape[1]
             LB, _ = cholesky_with_jitter(eye + AAt / s, f"{what} (sparse bound)")
@@ -175,7 +169,7 @@ class SparseGP(GaussianProcess):
             L, AAt, AY = self._statistics(kernel, Z, X, Y, what)
             eye = torch.eye(Z.shape[0], dtype=X.dtype, device=X.device)
             chol_b, weights = [], []
-            for s, cols in self._groups(noise, Y.shape[1]):
+            for s, cols in noise_groups(noise, Y.shape[1]):
                 LB, _ = cholesky_with_jitter(eye + AAt / s, f"{what} (sparse posterior)")
                 b = torch.linalg.solve_triangular(LB, AY[:, cols], upper=False) / s
                 w = torch.linalg.solve_triangular(L.T, torch.linalg.solve_triangular(LB.T, b, upper=True), upper=True)

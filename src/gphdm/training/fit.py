@@ -285,7 +285,6 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
             _refresh_preconditioner(model, optimizer, record, precondition, st["aux"]["preconditioner_anchor"], count=False)
         bar = tqdm(total=cap, initial=min(it, cap), disable=not progress, desc=f"fit {model.name} D={model.latent_dim}",
                    dynamic_ncols=True, leave=False)
-        stop, converged = "", False
         rule = StoppingRule(ftol=ftol, gtol=gtol, window=window, scale=1.0)
         values = [-h["objective"] for h in model.history]  # the loss after each iteration so far
 
