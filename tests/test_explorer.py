@@ -1,5 +1,6 @@
 """``gphdm explore``: the page's data against the model, its command line, and the page itself in a real
-browser (headless Chromium through Selenium; slow)."""
+browser (headless Chromium through Selenium; slow): the pose under the pointer, the motions, the embedded
+motions (``--motion``) and the 3-D model's ball rotated by dragging."""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ import torch
 import gphdm
 from gphdm.cli.main import main
 from gphdm.datasets import hand_grasps
-from gphdm.explorer import explorer_data, render_page
+from gphdm.explorer import explorer_data, render_page, write_explorer
+from gphdm.explorer.data import BALL_AZIMUTH, BALL_DRAG_TURN, BALL_ELEVATION
 from gphdm.plotting.hand import hand_points
 
 CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
@@ -86,6 +88,90 @@ def test_explore_command_errors(tiny, tmp_path, capsys):
     gplvm.save(tmp_path / "gplvm.pt")
     assert main(["explore", str(tmp_path / "gplvm.pt"), "--out", str(tmp_path / "e.html"), "--methods", "mean"]) == 2
     assert "needs a model with a dynamics prior" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------- embedded motions
+def _new_motion(frames=6):
+    """A motion no test model saw: the first frames of a reach of another draw of the built-in data."""
+    return hand_grasps(seed=1, per_grasp=1).trajectories[3][:frames]
+
+
+def _write_motion(path, names, Y):
+    path.write_text(",".join(names) + "\n" + "\n".join(",".join(repr(float(v)) for v in row) for row in Y) + "\n")
+    return path
+
+
+def _page_data(page):
+    return json.loads(re.search(r'<script id="gphdm-data" type="application/json">(.*?)</script>', page.read_text(),
+                                re.S).group(1))
+
+
+def test_embedded_motion_data_and_std_band(tiny):
+    m, _ = tiny
+    made = []
+    data = explorer_data(m, grid=5, embedded={"new.csv": _new_motion()},
+                         on_embedding=lambda emb, label: made.append((label, emb)))
+    [(label, emb)], [entry] = made, data["embedded"]
+    assert label == entry["label"] == "new.csv" and entry["frames"] == len(emb) == 6
+    P = m.manifold.to_poincare(emb.latent).numpy()
+    assert np.abs(np.array(entry["points"]) - P).max() < 1e-11
+    # each disc of the band is the geodesic ball of radius max_d std about its frame's latent: points at that
+    # geodesic distance in random directions of the latent's local chart lie on the disc's circle
+    C, r = np.array(entry["band"]["centres"]), np.array(entry["band"]["radii"])
+    radius = emb.std.max(1).values
+    g = torch.Generator().manual_seed(1)
+    for _ in range(3):
+        u = torch.randn(len(emb), m.latent_dim, generator=g, dtype=torch.float64)
+        u = radius[:, None] * u / u.norm(dim=1, keepdim=True)
+        step = torch.einsum("tad,td->ta", m.manifold.basis(emb.latent), u)
+        edge = m.manifold.to_poincare(m.manifold.exp(emb.latent, step))
+        assert np.abs(np.linalg.norm(edge.numpy() - C, axis=1) - r).max() < 1e-9
+    assert np.all(np.linalg.norm(P - C, axis=1) < r)
+    assert np.array(entry["latent_std"]) == pytest.approx(emb.std.numpy(), abs=1e-12)
+    assert entry["converged"] is emb.info["converged"]
+    assert entry["info"].startswith("converged in" if emb.info["converged"] else "NOT converged")
+    assert data["ball"] is None  # a 2-D model has no ball
+
+
+def test_explore_embeds_a_motion_and_says_whether_it_converged(tiny, tmp_path, capsys, monkeypatch):
+    m, path = tiny
+    motion = _write_motion(tmp_path / "new.csv", m.dataset.joint_names, _new_motion().numpy())
+    page = tmp_path / "e.html"
+    argv = ["explore", str(path), "--out", str(page), "--pairs", "La:St", "--methods", "geodesic", "--grid", "5",
+            "--motion", str(motion)]
+    assert main(argv) == 0
+    [entry] = _page_data(page)["embedded"]
+    emb = m.embed(_new_motion())
+    assert np.abs(np.array(entry["points"]) - m.manifold.to_poincare(emb.latent).numpy()).max() < 1e-9
+    [line] = capsys.readouterr().out.splitlines()
+    assert f"new.csv embedded: {entry['info']}," in line and entry["converged"] is emb.info["converged"]
+    # an embedding stopped at its cap says so: in the page, in the line printed, and as a warning
+    embed = gphdm.GPHDM.embed
+    monkeypatch.setattr(gphdm.GPHDM, "embed",
+                        lambda self, motion, observed=None: embed(self, motion, observed, iterations=1))
+    assert main(argv) == 0
+    [entry] = _page_data(page)["embedded"]
+    out, err = capsys.readouterr()
+    assert entry["converged"] is False and entry["info"].startswith("NOT converged: stopped after 1 iterations")
+    assert f"new.csv embedded: {entry['info']}," in out
+    assert "warning: the embedding of new.csv did not converge" in err
+
+
+def test_explore_motion_errors(tiny, tmp_path, capsys):
+    m, path = tiny
+    names, Y = list(m.dataset.joint_names), _new_motion().numpy()
+    good = _write_motion(tmp_path / "good.csv", names, Y)
+    (tmp_path / "other").mkdir()
+    for motion, message in [
+        (_write_motion(tmp_path / "short.csv", names[2:], Y[:, 2:]), "short.csv lacks 2 of the model's joints: RWx_joint, RWy_joint"),
+        (tmp_path / "missing.csv", "no such file"),
+        (_write_motion(tmp_path / "other" / "good.csv", names, Y), "same file name"),
+    ]:
+        code = main(["explore", str(path), "--out", str(tmp_path / "e.html"), "--motion", str(good), "--motion", str(motion)])
+        err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+        assert code == 2 and len(err) == 1 and str(motion) in err[0] and message in err[0], err  # what and where
+        assert "Traceback" not in "".join(err)
+    assert not (tmp_path / "e.html").exists()
 
 
 # ---------------------------------------------------------------------------------------- the browser
@@ -247,6 +333,111 @@ def test_explorer_in_chromium_3d_grid_std(trained_paths, trained_models, tmp_pat
             # and the stated error bound (the largest error at the cells' centres, where a bilinear
             # interpolant of a smooth function errs most) holds here against the model's exact std
             assert abs(shown - math.sqrt(float(var))) <= bound, (shown, math.sqrt(float(var)), bound)
+        assert _errors(driver) == []
+    finally:
+        driver.quit()
+
+
+def _rotation_x(a):
+    return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+
+
+def _rotation_y(a):
+    return np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+
+
+def _ball_pixels(P, R, size, half_width):
+    """Canvas pixels of display points P [n, 3] in the ball's orthographic view with rotation R."""
+    Q, s = P @ R.T, size / 2
+    return np.stack([s + Q[:, 0] / half_width * s, s - Q[:, 1] / half_width * s], 1)
+
+
+@pytest.mark.slow
+@pytest.mark.trained("gphdm-3d")
+def test_explorer_in_chromium_3d_ball_and_embedded_motion(trained_models, tmp_path):
+    """The ball: drawn where the documented projection puts the points (the embedded motion's latents from
+    model.embed, a training trajectory), turned by drags as the rule predicts, read under the pointer on the
+    plane through the centre facing the viewer; the embedded motion played as its decoded mean."""
+    from selenium.webdriver.common.action_chains import ActionChains
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+    from selenium.webdriver.support.ui import Select
+
+    model = trained_models["gphdm-3d"]
+    page, made = tmp_path / "ball.html", []
+    write_explorer(model, page, pairs=[("La", "St")], methods=["geodesic"], grid=11, embedded={"new.csv": _new_motion()},
+                   on_embedding=lambda emb, label: made.append(emb))
+    [emb] = made
+    P = model.manifold.to_poincare(emb.latent).numpy()
+    shown = _page_data(page)
+    T0 = np.array(shown["trajectories"][0]["points"])
+    band = shown["embedded"][0]["band"]  # its geometry: test_embedded_motion_data_and_std_band
+    centres, radii = np.array(band["centres"]), np.array(band["radii"])
+    driver = _browser()
+    try:
+        driver.get(page.as_uri())
+        assert _errors(driver) == []
+        data = driver.execute_script("return window.gphdmExplorer.data")
+        assert data["std"] == "exact"
+        ball = driver.find_element(By.ID, "ball")
+        size, w = int(ball.get_attribute("width")), data["ball"]["half_width"]
+        R = _rotation_x(math.radians(BALL_ELEVATION)) @ _rotation_y(math.radians(BALL_AZIMUTH))
+        turn = BALL_DRAG_TURN / size  # per CSS pixel (the canvas is not scaled)
+
+        def check_drawn(R):
+            assert np.abs(np.array(driver.execute_script("return window.gphdmExplorer.rotation()")) - R).max() < 1e-12
+            drawn = driver.execute_script("return window.gphdmExplorer.drawn('ball')")
+            assert np.abs(np.array(drawn["embedded new.csv"]) - _ball_pixels(P, R, size, w)).max() < 1e-6
+            assert np.abs(np.array(drawn["trajectory 0"]) - _ball_pixels(T0, R, size, w)).max() < 1e-6
+            discs = np.array(drawn["band new.csv"])  # a ball's orthographic projection: a disc of its radius
+            assert np.abs(discs[:, :2] - _ball_pixels(centres, R, size, w)).max() < 1e-6
+            assert np.abs(discs[:, 2] - radii / w * size / 2).max() < 1e-9
+            return np.array(drawn["embedded new.csv"])
+
+        before = check_drawn(R)
+        ActionChains(driver).move_to_element(ball).click_and_hold().move_by_offset(60, 0).release().perform()
+        R = _rotation_y(turn * 60) @ R
+        after = check_drawn(R)
+        assert np.abs(after - before).max() > 1.0  # the drag moved the motion on the screen
+        ActionChains(driver).move_to_element(ball).click_and_hold().move_by_offset(0, 40).release().perform()
+        R = _rotation_x(turn * 40) @ R
+        check_drawn(R)
+        # the pointer reads the point of the view plane through the centre: R^T (u, v, 0)
+        Dy, s = len(model.dataset.joint_names), size / 2
+        for dx, dy in ((50, -30), (-90, 70)):
+            ActionChains(driver).move_to_element_with_offset(ball, dx, dy).perform()
+            p = np.array(json.loads(_value(driver, "coords")))
+            assert np.allclose(p, R.T @ np.array([dx / s * w, -dy / s * w, 0.0]), atol=1.01 * w / s)
+            assert abs(float(R[2] @ p)) < 1e-12  # on the plane facing the viewer
+            mean, var = model.predict(model.manifold.from_poincare(torch.as_tensor(p)))
+            assert np.abs(_joints(driver, Dy) - mean.numpy()).max() < 1e-9
+            assert abs(float(_value(driver, "std")) - float(var.sqrt())) < 1e-9
+        # the pointer on an embedded frame: its latent std
+        pixels = _ball_pixels(P, R, size, w)
+        offset = np.round(pixels[3] - s)  # from the canvas's centre, to frame 4
+        ActionChains(driver).move_to_element_with_offset(ball, int(offset[0]), int(offset[1])).perform()
+        nearest = int(np.argmin(np.linalg.norm(pixels - (s + offset), axis=1)))
+        shown = driver.find_element(By.ID, "embedded-near").text
+        assert shown.startswith(f"new.csv frame {nearest + 1}: latent std "
+                                + ", ".join(f"{v:.4f}" for v in emb.std[nearest].tolist())), shown
+        # the slices draw the motion too, on their coordinate planes
+        a, b = data["grid"]["panels"][0]["axes"]
+        drawn = np.array(driver.execute_script("return window.gphdmExplorer.drawn('panel-0')")["embedded new.csv"])
+        half, radius = int(driver.find_element(By.ID, "panel-0").get_attribute("width")) / 2, data["radius"]
+        assert np.abs(drawn - np.stack([half + P[:, a] / radius * half, half - P[:, b] / radius * half], 1)).max() < 1e-6
+        # play it: the decoded posterior mean at its latents, frame by frame; its convergence stated
+        Select(driver.find_element(By.ID, "embedded")).select_by_value("new.csv")
+        slider = driver.find_element(By.ID, "frame")
+        for t in range(len(emb)):
+            assert np.abs(_joints(driver, Dy) - emb.mean[t].numpy()).max() < 1e-9, t
+            assert float(_value(driver, "std")) == pytest.approx(float(emb.var[t].sqrt()), abs=1e-12)
+            slider.send_keys(Keys.ARROW_RIGHT)
+        state = "converged in" if emb.info["converged"] else "NOT converged"
+        assert driver.find_element(By.ID, "motion-info").text.startswith(f"embedding {state}")
+        item = driver.find_element(By.CSS_SELECTOR, "#embedded-list li")
+        assert state in item.text and (item.get_attribute("class") == "warning") != emb.info["converged"]
+        for folder in _shots_dir(tmp_path):
+            driver.save_screenshot(str(folder / "explorer-ball.png"))
         assert _errors(driver) == []
     finally:
         driver.quit()

@@ -1,5 +1,5 @@
 """``gphdm explore``: one self-contained HTML page to explore a trained model (the latent space, the pose
-under the pointer, generated motions played as an animated hand)."""
+under the pointer, generated and embedded motions played as an animated hand)."""
 
 from __future__ import annotations
 
@@ -71,15 +71,34 @@ def parse_methods(model, text: str) -> list[str]:
     return methods
 
 
+def read_embedded_motions(model, paths) -> dict:
+    """{file name: [T, Dy] joint angles} of the ``--motion`` CSVs (read as ``gphdm embed`` reads them), each
+    checked against the model's joints before anything is computed."""
+    from gphdm.cli.recognize import read_motion
+    from gphdm.recognition.motion_input import motion_matrix
+
+    motions, given = {}, {}
+    for path in paths:
+        label = Path(path).name
+        if label in motions:
+            raise GPHDMError(f"--motion {path}: another --motion ({given[label]}) has the same file name, which "
+                             "labels it on the page; rename one")
+        motions[label], _ = motion_matrix(model, read_motion(path), what=f"--motion {path}")
+        given[label] = path
+    return motions
+
+
 def cmd_explore(args, signals) -> int:
     from gphdm.explorer import render_page, explorer_data
     from gphdm._files import atomic_write_text
+    from gphdm.cli.recognize import embedding_notes
 
     out = output_file(args.out, (".html",))
     log = Log("explore")
     model = load_model(args.model)
     pairs = parse_pairs(model, args.pairs, args.all_pairs)
     methods = parse_methods(model, args.methods)
+    embedded = read_embedded_motions(model, args.motion)
     motions_dir = None
     if args.save_motions is not None:
         motions_dir = Path(args.save_motions)
@@ -87,7 +106,8 @@ def cmd_explore(args, signals) -> int:
             raise GPHDMError(f"--save-motions {motions_dir}: exists and is not a folder")
         motions_dir.mkdir(parents=True, exist_ok=True)
     log(f"{model_label(model)}: {len(pairs)} pairs x {', '.join(METHOD_TITLES[m] for m in methods)}, "
-        f"{args.steps} points each; std grid {args.grid} x {args.grid}")
+        f"{args.steps} points each; std grid {args.grid} x {args.grid}"
+        + (f"; embedding {', '.join(embedded)}" if embedded else ""))
     t0 = time.perf_counter()
     made = []
 
@@ -98,8 +118,11 @@ def cmd_explore(args, signals) -> int:
         if motions_dir is not None:
             motion.save(motions_dir / f"{start}-{goal}-{method}.csv")
 
+    def on_embedding(embedding, label):
+        embedding_notes(log, embedding.info, f"embedding of {label}")
+
     data = explorer_data(model, pairs=pairs, methods=methods, steps=args.steps, grid=args.grid, std=args.std,
-                         on_motion=on_motion)
+                         on_motion=on_motion, embedded=embedded, on_embedding=on_embedding)
     for f in data["failed"]:
         log(f"warning: no {f['method']} motion {f['start']} -> {f['goal']}: {f['error']}")
     text = render_page(data)
@@ -107,6 +130,7 @@ def cmd_explore(args, signals) -> int:
     log("done")
     size = len(text.encode("utf-8"))
     how = "exact" if data["std"] == "exact" else f"from the grid, error <= {data['grid']['std_error']:.2g}"
-    print(f"wrote {out}: {size / 1e6:.2f} MB, {len(made)} motions, predictive std {how}, "
+    embeddings = "".join(f", {e['label']} embedded: {e['info']}" for e in data["embedded"])
+    print(f"wrote {out}: {size / 1e6:.2f} MB, {len(made)} motions{embeddings}, predictive std {how}, "
           f"built in {time.perf_counter() - t0:.1f} s" + (f"; motions in {motions_dir}" if motions_dir else ""))
     return 0

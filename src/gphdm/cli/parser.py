@@ -305,7 +305,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "space with its training trajectories by class; under the pointer, the decoded hand pose "
                     "(the GP posterior mean, computed exactly in the page) and its predictive std (exact, or "
                     "from a grid whose error the page states: see --std); and generated motions between class pairs, played as an "
-                    "animated hand beside their path. 3-D models show three linked slices of the Poincare ball.")
+                    "animated hand beside their path; recorded motions (--motion) embedded and drawn with their "
+                    "uncertainty. 3-D models show the Poincare ball (or R^3) in a view rotated by dragging, beside "
+                    "three linked slices through its origin that carry the std.")
     p.add_argument("model", metavar="MODEL", help="a trained model file")
     p.add_argument("--out", required=True, metavar="FILE", help="output page, .html")
     p.add_argument("--pairs", default=None, metavar="A:B,C:D",
@@ -322,6 +324,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "grid (its error printed), or auto: exact up to 2,000 training points (default)")
     p.add_argument("--save-motions", default=None, metavar="DIR",
                    help="also write each motion as DIR/<start>-<goal>-<method>.csv")
+    p.add_argument("--motion", action="append", default=[], metavar="FILE",
+                   help="a recorded motion (a CSV as gphdm embed reads: a header of joint names, one row per frame), "
+                        "embedded in the model and drawn, labelled by its file name, with its std band, and played as "
+                        "the decoded posterior mean at its latents; repeat for several")
     _debug_option(p, top=False)
 
     # embed, recognize -------------------------------------------------------------------------------

@@ -28,7 +28,7 @@ def _observed(text):
     return names
 
 
-def _notes(log, info: dict, what: str) -> None:
+def embedding_notes(log, info: dict, what: str) -> None:
     if not info.get("converged"):
         log(f"warning: the {what} did not converge: {info.get('stop_reason')}")
     if info.get("jitter_count"):
@@ -44,7 +44,7 @@ def cmd_embed(args, signals) -> int:
     model = load_model(args.model)
     log = Log("embed")
     emb = model.embed(motion, observed=_observed(args.observed))
-    _notes(log, emb.info, "embedding")
+    embedding_notes(log, emb.info, "embedding")
     A, D = emb.latent.shape[1], emb.std.shape[1]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -77,7 +77,7 @@ def cmd_recognize(args, signals) -> int:
                                      "predicted": rec.predicted, "probabilities": rec.probabilities,
                                      "horizons": rec.horizons, "info": rec.info}), indent=2, allow_nan=False))
         return 0
-    _notes(log, info, "embedding")
+    embedding_notes(log, info, "embedding")
     print(f"{model_label(model)}: {args.motion}, first {frames} of {T} frames: {rec.predicted}")
     for c, p in rec.top(args.top):
         print(f"  {c:>12s}  {p:.3f}")

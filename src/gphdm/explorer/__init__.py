@@ -1,4 +1,5 @@
-"""An interactive explorer of a trained model: one self-contained HTML page (``gphdm explore``).
+"""An interactive explorer of a trained model, its generated and embedded motions: one self-contained HTML
+page (``gphdm explore``).
 
 :func:`explorer_data` gathers what the page shows from a model (:mod:`gphdm.explorer.data`);
 :func:`render_page` writes it into the page (:mod:`gphdm.explorer.page`, the script in

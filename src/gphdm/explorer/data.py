@@ -12,9 +12,16 @@ a grid over each panel instead, and its largest error at the cells' centres (the
 bilinear interpolant) against ``model.predict`` is measured here and shown on the page. The panels'
 shading (the std) always comes from that grid.
 
-Panels: a 2-D model has one, its latent plane (the Poincare disk, or the Euclidean plane); a 3-D model
-has three, the coordinate planes through the origin of the Poincare ball (or of R^3), linked: a point
-hovered in one is marked in all.
+Panels: a 2-D model has one, its latent plane (the Poincare disk, or the Euclidean plane). A 3-D model
+has the ball (the Poincare ball, or R^3) in an orthographic view that the user rotates by dragging
+(:func:`ball_view`), and beside it the three coordinate planes through the origin, which carry the std's
+shading and grid (a grid for every orientation of the rotated view would need G^3 predictions); all
+linked: a point hovered in one is marked in all.
+
+Embedded motions (``embedded=``): each is embedded with ``model.embed`` and drawn with a band of discs,
+at each frame the geodesic ball whose radius is the largest of the frame's Laplace standard deviations
+(in the point's local chart, geodesic units; :func:`std_balls`); the page plays the decoded posterior
+mean at the embedded latents.
 """
 
 from __future__ import annotations
@@ -38,6 +45,11 @@ VIEW_MARGIN = 0.75
 #: size grows as N^2: ~20 MB of page at this N), from the grid above it.
 EXACT_STD_MAX = 2000
 STD_MODES = ("auto", "exact", "grid")
+#: The 3-D ball's first view: turned this far about the vertical, then tilted this far toward the viewer
+#: (degrees; see :func:`ball_view`).
+BALL_AZIMUTH, BALL_ELEVATION = -35.0, 20.0
+#: Dragging the ball across the width of its view turns it by this angle (radians).
+BALL_DRAG_TURN = math.pi
 
 
 def _b64(a) -> str:
@@ -81,6 +93,55 @@ def kernel_table(model, rho_max: float) -> dict:
         dr = torch.as_tensor(dr, dtype=torch.float64).expand(n).clone()
     return {"step": PROFILE_STEP, "n": n, "r": _b64(r), "dr": _b64(dr),
             "outputscale": float(kernel.outputscale.detach()), "lengthscale": float(kernel.lengthscale.detach())}
+
+
+def rotation_x(angle: float) -> np.ndarray:
+    """Rotation about the view's horizontal axis: positive turns the ball's front downward."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rotation_y(angle: float) -> np.ndarray:
+    """Rotation about the view's vertical axis: positive turns the ball's front to the right."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def ball_view(model, radius: float) -> dict:
+    """The 3-D view's projection: view coordinates q = R p of display coordinates p (q0 right, q1 up,
+    q2 toward the viewer; drawn orthographically, q2 dropped), R at first ``rotation_x(elevation)
+    rotation_y(azimuth)``; a drag by (dx, dy) CSS pixels on a view w pixels wide turns it to
+    ``rotation_x(t dy) rotation_y(t dx) R``, t = ``turn`` / w; the view's half-width in display
+    coordinates: the boundary sphere and a margin (hyperbolic), the panels' radius (Euclidean)."""
+    R = rotation_x(math.radians(BALL_ELEVATION)) @ rotation_y(math.radians(BALL_AZIMUTH))
+    return {"rotation": R.tolist(), "turn": BALL_DRAG_TURN,
+            "half_width": 1.04 if model.geometry == "hyperbolic" else radius}
+
+
+def std_balls(model, latent: torch.Tensor, radius: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Display-coordinate centres [T, D] and radii [T] of the geodesic balls of radii ``radius`` [T] about
+    latent points [T, A]. In the Poincare ball, the ball of geodesic radius r about the point p is a
+    Euclidean ball whose diameter lies on the line through the origin and p, its ends at signed geodesic
+    distances 2 atanh|p| +- r from the origin along p / |p|; in R^D the ball is itself."""
+    P = _display(model, latent)
+    r = radius.detach().cpu().numpy()
+    if model.geometry == "euclidean":
+        return P, r
+    rho = np.linalg.norm(P, axis=1)
+    d0 = 2.0 * np.arctanh(rho)
+    far, near = np.tanh((d0 + r) / 2.0), np.tanh((d0 - r) / 2.0)  # signed, along p / |p|
+    direction = P / np.maximum(rho, np.finfo(np.float64).tiny)[:, None]  # 0 at the origin, where far = -near
+    return direction * ((far + near) / 2.0)[:, None], (far - near) / 2.0
+
+
+def embedding_line(info: dict) -> str:
+    """Whether an embedding converged, in one line (the page and ``gphdm explore`` show it)."""
+    text = (f"converged in {info['iterations']} iterations" if info.get("converged")
+            else f"NOT converged: stopped after {info['iterations']} iterations ({info.get('stop_reason')})")
+    if info.get("hessian_clamped"):
+        text += (f"; {info['hessian_clamped']} Laplace Hessian eigenvalue(s) raised to a floor (the std there is "
+                 "a bound, not an estimate)")
+    return text
 
 
 def _planes(D: int) -> list[tuple[int, int]]:
@@ -137,6 +198,16 @@ def _motion_entry(model, motion, start: str, goal: str, method: str) -> dict:
             "frames": int(motion.latent.shape[0]), "info": motion.info_line() if motion.info else ""}
 
 
+def _embedded_entry(model, label: str, emb) -> dict:
+    centres, radii = std_balls(model, emb.latent, emb.std.max(1).values)
+    return {"label": label, "points": _display(model, emb.latent).round(12).tolist(),
+            "latent_std": emb.std.cpu().numpy().round(12).tolist(),
+            "band": {"centres": centres.round(12).tolist(), "radii": radii.round(12).tolist()},
+            "mean": _b64(emb.mean.cpu().numpy()), "std": _b64(emb.var.clamp_min(0).sqrt().cpu().numpy()),
+            "loglik": _b64(emb.loglik.cpu().numpy()), "frames": len(emb),
+            "converged": bool(emb.info["converged"]), "info": embedding_line(emb.info)}
+
+
 def _packed_factor(post) -> str | None:
     """The rows of the lower Cholesky factor, concatenated (row i: i + 1 numbers), or None when the
     posterior has no single factor (a GP other than the exact one)."""
@@ -148,12 +219,14 @@ def _packed_factor(post) -> str | None:
 
 
 def explorer_data(model, pairs=(), methods=("pullback",), steps: int = 40, grid: int = 61, std: str = "auto",
-                  on_motion=None) -> dict:
+                  on_motion=None, embedded=None, on_embedding=None) -> dict:
     """Everything the page shows, for a trained model: training trajectories by class, the decoder
-    (training latents, weights, kernel table), the std grids and their error, and one motion per
-    (pair, method). ``on_motion(motion, start, goal, method)`` is called for each motion made (the CLI
-    saves them and counts); a pair that a method cannot make is listed with its error under
-    ``"failed"``."""
+    (training latents, weights, kernel table), the std grids and their error, one motion per
+    (pair, method), and the embedded motions. ``on_motion(motion, start, goal, method)`` is called for
+    each motion made (the CLI saves them and counts); a pair that a method cannot make is listed with its
+    error under ``"failed"``. ``embedded``: a mapping label -> recorded motion (what ``model.embed``
+    takes: a [T, Dy] array in the model's joint order, or joint name -> [T] values), each embedded and
+    drawn with its std band; ``on_embedding(embedding, label)`` is called for each."""
     model._require_fitted()
     if model.latent_dim not in (2, 3):
         raise GPHDMError(f"the explorer shows 2-D and 3-D latent spaces; this model has D = {model.latent_dim}")
@@ -192,6 +265,12 @@ def explorer_data(model, pairs=(), methods=("pullback",), steps: int = 40, grid:
             motions.append(_motion_entry(model, motion, start, goal, method))
             if on_motion is not None:
                 on_motion(motion, start, goal, method)
+    embeddings = []
+    for label, recorded in (embedded or {}).items():
+        emb = model.embed(recorded)
+        embeddings.append(_embedded_entry(model, str(label), emb))
+        if on_embedding is not None:
+            on_embedding(emb, str(label))
     return {
         "model": model.name, "geometry": model.geometry, "latent_dim": model.latent_dim,
         "n_points": int(X.shape[0]), "joint_names": list(model.dataset.joint_names),
@@ -204,5 +283,6 @@ def explorer_data(model, pairs=(), methods=("pullback",), steps: int = 40, grid:
                     "cholesky": factor},
         "std": "exact" if factor is not None else "grid",
         "grid": {"size": grid, "panels": panels, "std_error": std_error},
-        "motions": motions, "failed": failed,
+        "ball": ball_view(model, radius) if model.latent_dim == 3 else None,
+        "motions": motions, "failed": failed, "embedded": embeddings,
     }

@@ -1,5 +1,6 @@
-// gphdm explorer: the latent space of a trained model, the pose decoded under the pointer, and the
-// generated motions played as an animated hand. Reads the JSON block #gphdm-data (gphdm.explorer).
+// gphdm explorer: the latent space of a trained model (a 3-D one as a ball rotated by dragging), the pose
+// decoded under the pointer, and the generated and embedded motions played as an animated hand. Reads the
+// JSON block #gphdm-data (gphdm.explorer).
 "use strict";
 (function () {
   const DATA = JSON.parse(document.getElementById("gphdm-data").textContent);
@@ -181,14 +182,34 @@
     }
   }
 
-  // ---- the page -----------------------------------------------------------------------------------
+  // ---- the views: the planes (the 2-D disk or plane; a 3-D model's slices) and a 3-D model's ball --------
   const $ = (id) => document.getElementById(id);
-  const panelCanvases = [], state = { hover: null, motion: null, frame: 0, timer: null };
-  const MOTIONS = DATA.motions.map((m) => Object.assign({}, m, { meanArr: f64(m.mean), stdArr: f64(m.std) }));
+  const views = [], state = { hover: null, motion: null, frame: 0, timer: null, drag: null, drawn: {} };
+  const withArrays = (m, kind) => Object.assign({ kind }, m, { meanArr: f64(m.mean), stdArr: f64(m.std) });
+  const MOTIONS = DATA.motions.map((m) => withArrays(m, "generated"));
+  const EMBEDDED = DATA.embedded.map((m) => Object.assign(withArrays(m, "embedded"), { loglikArr: f64(m.loglik) }));
+  const BALL = DATA.ball;  // the rotatable view's projection (gphdm.explorer.data.ball_view), 3-D models only
+  let ROTATION = BALL ? BALL.rotation.map((row) => row.slice()) : null;
+  const rotationX = (a) => [[1, 0, 0], [0, Math.cos(a), -Math.sin(a)], [0, Math.sin(a), Math.cos(a)]];
+  const rotationY = (a) => [[Math.cos(a), 0, Math.sin(a)], [0, 1, 0], [-Math.sin(a), 0, Math.cos(a)]];
+  const transpose = (M) => M[0].map((_, j) => M.map((row) => row[j]));
 
-  function toPixel(canvas, u, v) {
-    const s = canvas.width / 2;
-    return [s + (u / RADIUS) * s, s - (v / RADIUS) * s];
+  // each view: its canvas, its panel (the std grid; null for the ball), pixels per display unit, and
+  // project(p): the canvas pixel [x, y] of display coordinates p
+  function planeView(canvas, k) {
+    const [a, b] = PANELS[k].axes, s = canvas.width / 2;
+    return { canvas, panel: k, scale: s / RADIUS, project: (p) => [s + (p[a] / RADIUS) * s, s - (p[b] / RADIUS) * s] };
+  }
+
+  function ballView(canvas) {  // orthographic: the view coordinates q = R p, q2 (toward the viewer) dropped
+    const s = canvas.width / 2, w = BALL.half_width;
+    return { canvas, panel: null, scale: s / w,
+      project: (p) => { const q = matvec(ROTATION, p); return [s + (q[0] / w) * s, s - (q[1] / w) * s]; } };
+  }
+
+  function pointer(canvas, ev) {  // the pointer's offset from the canvas's centre, in canvas pixels (y up)
+    const rect = canvas.getBoundingClientRect(), k = canvas.width / canvas.clientWidth, half = canvas.width / 2;
+    return [(ev.clientX - rect.left - canvas.clientLeft) * k - half, half - (ev.clientY - rect.top - canvas.clientTop) * k];
   }
 
   const shades = [];
@@ -212,71 +233,162 @@
     return (shades[k] = c);
   }
 
-  function drawPanel(k) {
-    const canvas = panelCanvases[k], ctx = canvas.getContext("2d"), size = canvas.width, [a, b] = PANELS[k].axes;
-    ctx.clearRect(0, 0, size, size);
-    ctx.drawImage(shade(k, size), 0, 0);
-    if (hyperbolic) {
-      ctx.beginPath(); ctx.arc(size / 2, size / 2, size / 2 / RADIUS, 0, 2 * Math.PI);
-      ctx.strokeStyle = "#999"; ctx.lineWidth = 1; ctx.stroke();
-    }
-    const line = (pts, color, width) => {
+  function ring(ctx, view, radius, color, dash) {  // a circle about the origin, radius in display units
+    const c = view.canvas.width / 2;
+    ctx.setLineDash(dash); ctx.beginPath(); ctx.arc(c, c, radius * view.scale, 0, 2 * Math.PI);
+    ctx.strokeStyle = color; ctx.lineWidth = 1; ctx.stroke(); ctx.setLineDash([]);
+  }
+
+  function drawBallFrame(ctx, view) {  // the boundary sphere, the coordinate planes' great circles, the axes
+    const r = hyperbolic ? 1 : RADIUS, origin = view.project([0, 0, 0]);
+    if (hyperbolic) { ring(ctx, view, 1, "#666", []); ring(ctx, view, RADIUS, "#bbb", [3, 3]); }
+    ctx.strokeStyle = "#ddd"; ctx.lineWidth = 1;
+    for (const [a, b] of [[0, 1], [0, 2], [1, 2]]) {
       ctx.beginPath();
-      pts.forEach((p, i) => { const [x, y] = toPixel(canvas, p[a], p[b]); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
-      ctx.strokeStyle = color; ctx.lineWidth = width; ctx.stroke();
+      for (let i = 0; i <= 96; i++) {
+        const t = (i / 96) * 2 * Math.PI, p = [0, 0, 0];
+        p[a] = r * Math.cos(t); p[b] = r * Math.sin(t);
+        const [x, y] = view.project(p);
+        i ? ctx.lineTo(x, y) : ctx.moveTo(x, y);
+      }
+      ctx.stroke();
+    }
+    ctx.fillStyle = "#888"; ctx.font = "11px system-ui, sans-serif";
+    for (let a = 0; a < 3; a++) {
+      const p = [0, 0, 0];
+      p[a] = 0.25 * r;
+      const [x, y] = view.project(p);
+      ctx.beginPath(); ctx.moveTo(origin[0], origin[1]); ctx.lineTo(x, y); ctx.strokeStyle = "#888"; ctx.stroke();
+      ctx.fillText("x" + a, x + 3, y - 3);
+    }
+  }
+
+  function drawView(view) {  // what each view draws, its pixels kept in state.drawn[canvas id][item]
+    const { canvas, project } = view, ctx = canvas.getContext("2d"), size = canvas.width;
+    const drawn = (state.drawn[canvas.id] = {});
+    ctx.clearRect(0, 0, size, size);
+    if (view.panel === null) drawBallFrame(ctx, view);
+    else {
+      ctx.drawImage(shade(view.panel, size), 0, 0);
+      if (hyperbolic) ring(ctx, view, 1, "#999", []);
+    }
+    const line = (item, pts, color, width, dash) => {
+      const px = pts.map(project);
+      ctx.setLineDash(dash); ctx.beginPath();
+      px.forEach(([x, y], i) => (i ? ctx.lineTo(x, y) : ctx.moveTo(x, y)));
+      ctx.strokeStyle = color; ctx.lineWidth = width; ctx.stroke(); ctx.setLineDash([]);
+      return (drawn[item] = px);
     };
-    DATA.trajectories.forEach((t) => { ctx.setLineDash(t.reversed ? [4, 3] : []); line(t.points, DATA.classes[t.class], 1.2); });
-    ctx.setLineDash([]);
+    DATA.trajectories.forEach((t, i) => line("trajectory " + i, t.points, DATA.classes[t.class], 1.2, t.reversed ? [4, 3] : []));
+    EMBEDDED.forEach((m) => {
+      // the std band: the projected balls' discs (a ball's orthographic projection is a disc of its radius),
+      // filled as one path (non-zero winding: their union, one shade)
+      const band = m.band.centres.map((c, t) => project(c).concat([m.band.radii[t] * view.scale]));
+      ctx.beginPath();
+      band.forEach(([x, y, r]) => { ctx.moveTo(x + r, y); ctx.arc(x, y, r, 0, 2 * Math.PI); });
+      ctx.fillStyle = "rgba(60, 60, 60, 0.14)"; ctx.fill();
+      drawn["band " + m.label] = band;
+      const px = line("embedded " + m.label, m.points, "#000", state.motion === m ? 2.4 : 1.4, [2, 3]);
+      ctx.strokeStyle = "#000"; ctx.lineWidth = 1;
+      px.forEach(([x, y]) => { ctx.beginPath(); ctx.arc(x, y, 2.2, 0, 2 * Math.PI); ctx.stroke(); });
+      const [x, y] = px[px.length - 1];
+      ctx.fillStyle = "#000"; ctx.font = "11px system-ui, sans-serif"; ctx.fillText(m.label, x + 6, y - 6);
+    });
     if (state.motion) {
-      line(state.motion.points, "#111", 2.5);
-      const p = state.motion.points[state.frame], [x, y] = toPixel(canvas, p[a], p[b]);
+      if (state.motion.kind === "generated") line("motion", state.motion.points, "#111", 2.5, []);
+      const [x, y] = project(state.motion.points[state.frame]);
       ctx.beginPath(); ctx.arc(x, y, 5, 0, 2 * Math.PI); ctx.fillStyle = "#111"; ctx.fill();
     }
     if (state.hover) {
-      const [x, y] = toPixel(canvas, state.hover[a], state.hover[b]);
+      const [x, y] = project(state.hover);
       ctx.beginPath(); ctx.arc(x, y, 6, 0, 2 * Math.PI); ctx.strokeStyle = "#d00"; ctx.lineWidth = 2; ctx.stroke();
     }
   }
-  const redraw = () => panelCanvases.forEach((_, k) => drawPanel(k));
+  const redraw = () => views.forEach(drawView);
 
-  function showPose(angles, std, label) {
+  // ---- the readouts -------------------------------------------------------------------------------
+  const fixed = (values, digits) => values.map((v) => v.toFixed(digits)).join(", ");
+
+  function showPose(angles, std, label, stdNote) {
     drawHand($("hand"), angles);
     angles.forEach((v, j) => { const td = $("joint-" + j); td.textContent = v.toFixed(4); td.dataset.value = String(v); });
-    $("std").textContent = Number.isFinite(std) ? std.toFixed(4) : "outside the grid";
+    $("std").textContent = Number.isFinite(std) ? std.toFixed(4) : stdNote;
     $("std").dataset.value = String(std);
     $("pose-label").textContent = label;
   }
 
-  function onHover(k, ev) {
-    const canvas = panelCanvases[k], rect = canvas.getBoundingClientRect(), half = rect.width / 2;
-    const u = (ev.clientX - rect.left - half) / half * RADIUS, v = -(ev.clientY - rect.top - rect.height / 2) / half * RADIUS;
-    if (hyperbolic && u * u + v * v >= RADIUS * RADIUS) return;
-    const p = new Array(D).fill(0), [a, b] = PANELS[k].axes;
-    p[a] = u; p[b] = v;
+  function showNearestEmbeddedFrame(view, ev) {  // the embedded frame drawn within 8 pixels of the pointer
+    const [dx, dy] = pointer(view.canvas, ev), half = view.canvas.width / 2, x = half + dx, y = half - dy;
+    let best = null, bestD2 = 64;
+    EMBEDDED.forEach((m) => state.drawn[view.canvas.id]["embedded " + m.label].forEach(([px, py], t) => {
+      const d2 = (px - x) * (px - x) + (py - y) * (py - y);
+      if (d2 < bestD2) { bestD2 = d2; best = [m, t]; }
+    }));
+    const [m, t] = best || [];
+    $("embedded-near").textContent = best ? `${m.label} frame ${t + 1}: latent std ${fixed(m.latent_std[t], 4)}`
+      + ` (Laplace, local chart), log-likelihood ${m.loglikArr[t].toFixed(2)}` : "-";
+  }
+
+  function hoverAt(view, ev, p, std, stdNote) {
     state.hover = p;
-    $("coords").textContent = p.map((c) => c.toFixed(4)).join(", ");
+    $("coords").textContent = fixed(p, 4);
     $("coords").dataset.value = JSON.stringify(p);
-    showPose(meanAt(p), CHOL ? exactStd(p) : gridStd(PANELS[k], u, v), "decoded at the pointer");
+    showPose(meanAt(p), std, "decoded at the pointer", stdNote);
+    redraw();
+    showNearestEmbeddedFrame(view, ev);
+  }
+
+  function onPlaneHover(view, ev) {  // the point of the panel's plane under the pointer
+    const [dx, dy] = pointer(view.canvas, ev), u = dx / view.scale, v = dy / view.scale;
+    if (hyperbolic && u * u + v * v >= RADIUS * RADIUS) return;
+    const p = new Array(D).fill(0), [a, b] = PANELS[view.panel].axes;
+    p[a] = u; p[b] = v;
+    hoverAt(view, ev, p, CHOL ? exactStd(p) : gridStd(PANELS[view.panel], u, v), "outside the grid");
+  }
+
+  function onBallHover(view, ev) {  // the point under the pointer on the plane through the centre facing the viewer
+    const [dx, dy] = pointer(view.canvas, ev), p = matvec(transpose(ROTATION), [dx / view.scale, dy / view.scale, 0]);
+    if (hyperbolic && dot(p, p) >= RADIUS * RADIUS) return;
+    hoverAt(view, ev, p, CHOL ? exactStd(p) : NaN, "from the grid: hover a slice");
+  }
+
+  function onBallDrag(view, ev) {  // R <- Rx(t dy) Ry(t dx) R (gphdm.explorer.data.ball_view)
+    const t = BALL.turn / view.canvas.clientWidth, dx = ev.clientX - state.drag[0], dy = ev.clientY - state.drag[1];
+    state.drag = [ev.clientX, ev.clientY];
+    ROTATION = matmul(matmul(rotationX(t * dy), rotationY(t * dx)), ROTATION);
     redraw();
   }
 
+  // ---- the motions --------------------------------------------------------------------------------
   function showFrame(i) {
     const m = state.motion;
     if (!m) return;
     state.frame = i;
     $("frame").value = String(i);
-    $("frame-label").textContent = `frame ${i + 1} / ${m.frames}`;
+    $("frame-label").textContent = `frame ${i + 1} / ${m.frames}` + (m.kind === "embedded"
+      ? `; latent std ${fixed(m.latent_std[i], 4)} (Laplace, local chart), log-likelihood ${m.loglikArr[i].toFixed(2)}` : "");
     showPose(Array.from(m.meanArr.subarray(i * Dy, (i + 1) * Dy)), m.stdArr[i],
-      `${m.method}: ${m.start} \u2192 ${m.goal}`);
+      m.kind === "embedded" ? `${m.label} (embedded): the decoded posterior mean at its latents`
+        : `${m.method}: ${m.start} \u2192 ${m.goal}`);
     redraw();
+  }
+
+  function useMotion(m, none) {
+    state.motion = m;
+    $("motion-info").textContent = m ? (m.kind === "embedded" ? `embedding ${m.info}` : (m.info || "")) : none;
+    $("frame").max = m ? String(m.frames - 1) : "0";
+    if (m) showFrame(0); else redraw();
   }
 
   function selectMotion() {
     const key = [$("start").value, $("goal").value, $("method").value].join("|");
-    state.motion = MOTIONS.find((m) => [m.start, m.goal, m.method].join("|") === key) || null;
-    $("motion-info").textContent = state.motion ? (state.motion.info || "") : "no motion precomputed for this choice";
-    $("frame").max = state.motion ? String(state.motion.frames - 1) : "0";
-    if (state.motion) showFrame(0); else redraw();
+    $("embedded").value = "";
+    useMotion(MOTIONS.find((m) => [m.start, m.goal, m.method].join("|") === key) || null, "no motion precomputed for this choice");
+  }
+
+  function selectEmbedded() {
+    if ($("embedded").value === "") { selectMotion(); return; }
+    useMotion(EMBEDDED.find((m) => m.label === $("embedded").value), "");
   }
 
   function play() {
@@ -286,18 +398,49 @@
     state.timer = setInterval(() => showFrame((state.frame + 1) % state.motion.frames), 80);
   }
 
-  function build() {
+  // ---- building the page --------------------------------------------------------------------------
+  function figure(parent, id, size, caption) {
+    const box = document.createElement("figure"), canvas = document.createElement("canvas");
+    const cap = document.createElement("figcaption");
+    canvas.width = canvas.height = size;
+    canvas.id = id;
+    cap.textContent = caption;
+    box.append(canvas, cap); parent.append(box);
+    return { canvas, cap };
+  }
+
+  function buildViews() {
     const panels = $("panels");
+    if (BALL) {
+      const { canvas, cap } = figure(panels, "ball", 480, (hyperbolic ? "Poincar\u00e9 ball" : "R^3") + ": drag to rotate ");
+      canvas.className = "ball";
+      const view = ballView(canvas), reset = document.createElement("button");
+      reset.id = "reset-view"; reset.textContent = "reset view";
+      reset.addEventListener("click", () => { ROTATION = BALL.rotation.map((row) => row.slice()); redraw(); });
+      cap.append(reset);
+      canvas.addEventListener("pointerdown", (ev) => {
+        state.drag = [ev.clientX, ev.clientY];
+        canvas.setPointerCapture(ev.pointerId);
+      });
+      canvas.addEventListener("pointermove", (ev) => (state.drag ? onBallDrag(view, ev) : onBallHover(view, ev)));
+      const release = () => { state.drag = null; };
+      canvas.addEventListener("pointerup", release); canvas.addEventListener("pointercancel", release);
+      views.push(view);
+    }
+    const slices = document.createElement("div");
+    slices.id = "slices"; panels.append(slices);
     PANELS.forEach((p, k) => {
-      const box = document.createElement("figure"), canvas = document.createElement("canvas");
-      canvas.width = canvas.height = PANELS.length === 1 ? 520 : 300;
-      canvas.id = "panel-" + k;
-      canvas.addEventListener("mousemove", (ev) => onHover(k, ev));
-      const cap = document.createElement("figcaption");
-      cap.textContent = PANELS.length === 1 ? (hyperbolic ? "Poincar\u00e9 disk" : "latent plane")
-        : `slice x${p.axes[0]}-x${p.axes[1]} through the origin` + (hyperbolic ? " (Poincar\u00e9 ball)" : "");
-      box.append(canvas, cap); panels.append(box); panelCanvases.push(canvas);
+      const { canvas } = figure(slices, "panel-" + k, PANELS.length === 1 ? 520 : 200, PANELS.length === 1
+        ? (hyperbolic ? "Poincar\u00e9 disk" : "latent plane")
+        : `slice x${p.axes[0]}-x${p.axes[1]} through the origin` + (hyperbolic ? " (Poincar\u00e9 ball)" : ""));
+      const view = planeView(canvas, k);
+      canvas.addEventListener("mousemove", (ev) => onPlaneHover(view, ev));
+      views.push(view);
     });
+  }
+
+  function build() {
+    buildViews();
     const legend = $("legend");
     Object.entries(DATA.classes).forEach(([name, color]) => {
       const s = document.createElement("span");
@@ -308,21 +451,43 @@
       const tr = document.createElement("tr"), th = document.createElement("th"), td = document.createElement("td");
       th.textContent = name.replace(/_joint$/, ""); td.id = "joint-" + j; tr.append(th, td); table.append(tr);
     });
-    const fill = (id, values) => [...new Set(values)].forEach((v) => { const o = document.createElement("option"); o.value = o.textContent = v; $(id).append(o); });
+    const option = (id, value, text) => {
+      const o = document.createElement("option");
+      o.value = value; o.textContent = text; $(id).append(o);
+    };
+    const fill = (id, values) => [...new Set(values)].forEach((v) => option(id, v, v));
     fill("start", MOTIONS.map((m) => m.start)); fill("goal", MOTIONS.map((m) => m.goal)); fill("method", MOTIONS.map((m) => m.method));
     ["start", "goal", "method"].forEach((id) => $(id).addEventListener("change", selectMotion));
+    option("embedded", "", "-");
+    fill("embedded", EMBEDDED.map((m) => m.label));
+    $("embedded").addEventListener("change", selectEmbedded);
+    EMBEDDED.forEach((m) => {
+      const li = document.createElement("li");
+      li.textContent = `${m.label}: ${m.frames} frames, embedding ${m.info}`;
+      if (!m.converged) li.className = "warning";
+      $("embedded-list").append(li);
+    });
+    for (const id of ["embedded-controls", "embedded-readout", "help-embedded"]) $(id).hidden = !EMBEDDED.length;
+    $("help-ball").hidden = !BALL;
     $("frame").addEventListener("input", () => showFrame(Number($("frame").value)));
     $("play").addEventListener("click", play);
     $("std-method").textContent = CHOL ? "computed exactly in the page (the Cholesky factor is inlined)"
       : `interpolated from a ${G} x ${G} grid per panel; largest error at the cells' centres ${DATA.grid.std_error.toExponential(2)}`;
     $("title").textContent = `${DATA.model}, D = ${D}, ${DATA.n_points} training points`;
-    PANELS.forEach((_, k) => shade(k, panelCanvases[k].width));
+    PANELS.forEach((_, k) => shade(k, $("panel-" + k).width));
     $("shade-max").textContent = Math.max(...PANELS.map((p) => p.smax)).toFixed(3);
     DATA.failed.forEach((f) => { const li = document.createElement("li"); li.textContent = `${f.method} ${f.start} \u2192 ${f.goal}: ${f.error}`; $("failed").append(li); });
-    if (MOTIONS.length) selectMotion(); else { showPose(meanAt(new Array(D).fill(0)), CHOL ? exactStd(new Array(D).fill(0)) : gridStd(PANELS[0], 0, 0), "decoded at the origin"); redraw(); }
+    if (MOTIONS.length) selectMotion();
+    else if (EMBEDDED.length) { $("embedded").value = EMBEDDED[0].label; selectEmbedded(); }
+    else {
+      const origin = new Array(D).fill(0);
+      showPose(meanAt(origin), CHOL ? exactStd(origin) : gridStd(PANELS[0], 0, 0), "decoded at the origin", "outside the grid");
+      redraw();
+    }
   }
 
   window.gphdmExplorer = { meanAt, exactStd: CHOL ? exactStd : null, gridStd: (k, u, v) => gridStd(PANELS[k], u, v),
-    handPoints, showFrame, data: DATA };
+    handPoints, showFrame, data: DATA, rotation: () => ROTATION && ROTATION.map((row) => row.slice()),
+    drawn: (id) => state.drawn[id] };
   build();
 })();
