@@ -59,6 +59,10 @@ RECIPES = {
     "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), iterations=None,
                                       subset=CLAIM_MOTIONS, dynamics_weight="balanced"),
 }
+# the mean-prediction claim (tests/test_generation.py) at the shipped default: the free 2-D GPHDM of Table I
+# below ("table-gphdm-2d-free") and its 3-D twin, trained to convergence under fit()'s own cap on the eight grasps
+RECIPES["gphdm-3d-claims"] = dict(_recipe(3, "hyperbolic", True, per_grasp=1), iterations=None, subset=TABLE_MOTIONS,
+                                  dynamics_weight="balanced")
 # Table I by the paper's protocol (back-constrained), with the taxonomy-based back-constraints and with free
 # latents, every model to convergence under fit()'s default cap with the default weights (the 'balanced'
 # dynamics weight), as gphdm compare trains them
