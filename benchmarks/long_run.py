@@ -10,6 +10,13 @@ draws the objective and its terms against the iteration from such a file (``--fr
 
     python benchmarks/long_run.py --cap 8000 --out long-run.json [--bc taxonomy] [--threads 1]
     python benchmarks/long_run.py --from long-run.json --plot docs/images/long-run.png
+    python benchmarks/long_run.py --cap 1500 --noise-floors 1e-4,1e-4 --out F.json   # GPyTorch's floors
+
+``--noise-floors Y,X`` replaces the noise floors (sigma^2 = floor + exp(raw); gphdm's are 1e-4 of each GP's
+target variance, gphdm.models.gphdm.NOISE_FLOOR) by these absolute ones for the likelihood (Y) and the
+dynamics prior (X; ``-`` keeps gphdm's), the initial noises kept where the model puts them (or at twice the floor, if that is
+higher): e.g. 1e-4,1e-4, the bound of GPyTorch's Gaussian likelihood, which the GPHLVM authors' code uses
+on the centered joint angles (radians). The experiment of docs/training.md, "The noise floors".
 """
 
 from __future__ import annotations
@@ -29,7 +36,27 @@ def hyperparameters(model) -> dict:
             if p.requires_grad and not n.startswith("latent_map")}
 
 
-def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None) -> dict:
+def set_noise_floors(model, floor_y: float, floor_x: float | None) -> None:
+    """Absolute noise floors for a model that ``setup`` has initialized (see the module docstring): the
+    floor moved, the initial noise variance (and the noise prior's location, which is the initial raw
+    noise) kept, or raised to twice the floor."""
+    import math
+
+    import torch
+
+    locs = model.prior_locs
+    for name, floor in (("y", floor_y), ("x", floor_x)):
+        if floor is None or f"noise_floor_{name}" not in locs:
+            continue
+        raw = getattr(model, f"raw_noise_{name}")
+        variance = max(locs[f"noise_floor_{name}"] + float(raw.detach().exp().max()), 2.0 * floor)
+        with torch.no_grad():
+            raw.fill_(math.log(variance - floor))
+        locs[f"noise_floor_{name}"], locs[f"noise_{name}"] = floor, math.log(variance - floor)
+    model.invalidate()
+
+
+def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, floors=None) -> dict:
     import torch
 
     import gphdm
@@ -58,8 +85,15 @@ def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None) -> 
         if out:
             Path(out).write_text(json.dumps({"model": model.name, "rows": rows}))
 
-    model.fit(dataset, seed=0, max_iterations=cap, callback=record, threads=threads)
+    if floors is None:
+        model.fit(dataset, seed=0, max_iterations=cap, callback=record, threads=threads)
+    else:  # the same start, the floors moved, then the same fit
+        model.setup(dataset, seed=0)
+        model.fitted_iterations, model.history = 0, []
+        set_noise_floors(model, *floors)
+        model.fit(None, max_iterations=cap, callback=record, threads=threads)
     result = {"model": model.name, "points": model.n_points, "fit_info": model.fit_info, "rows": rows,
+              "noise_floors": {k: model.prior_locs.get(f"noise_floor_{k}") for k in ("y", "x")},
               "machine": common.machine_line("cpu")}
     if out:
         Path(out).write_text(json.dumps(result))
@@ -99,7 +133,7 @@ def run(args) -> list[common.Report]:
 
         data = hand_grasps(per_grasp=1).subset(range(3)) if args.quick else hand_grasps(seed=0)
         result = long_run(data, args.bc, 20 if args.quick else args.cap, 5 if args.quick else args.every,
-                          args.out, args.threads)
+                          args.out, args.threads, args.noise_floors)
     if args.plot:
         plot(result, args.plot)
     rows = result["rows"]
@@ -117,6 +151,20 @@ def run(args) -> list[common.Report]:
     return [rep]
 
 
+def floors(text: str) -> tuple[float, float | None]:
+    """``Y,X``: two positive numbers; X may be ``-`` (the dynamics prior's floor left as gphdm sets it)."""
+    import argparse
+
+    try:
+        y, x = text.split(",")
+        y, x = float(y), None if x.strip() == "-" else float(x)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two numbers Y,X (X may be -), got {text!r}") from None
+    if not (y > 0 and (x is None or x > 0)):
+        raise argparse.ArgumentTypeError(f"floors must be positive, got {text!r}")
+    return y, x
+
+
 def parser():
     p = common.base_parser(__doc__.splitlines()[0])
     p.add_argument("--bc", default="none", choices=["none", "data", "taxonomy"], help="back-constraints (default none)")
@@ -125,6 +173,8 @@ def parser():
     p.add_argument("--out", default=None, help="write the records (JSON) here")
     p.add_argument("--from", dest="from_json", default=None, help="read the records from this JSON instead of fitting")
     p.add_argument("--plot", default=None, help="draw the curve into this PNG")
+    p.add_argument("--noise-floors", default=None, type=floors, metavar="Y,X",
+                   help="absolute noise-variance floors of the likelihood and the dynamics prior (X may be -; default: gphdm's)")
     return p
 
 
