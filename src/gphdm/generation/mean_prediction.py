@@ -43,15 +43,22 @@ def _volume_terms(r: float):
     return math.log(r / sh), (1.0 / r - 1.0 / math.tanh(r)) / r, -1.0 / (r * r) + 1.0 / (sh * sh)
 
 
-def step_maximizer(m: torch.Tensor, var: torch.Tensor, dim: int) -> tuple[torch.Tensor, int, bool]:
+#: step_maximizer's verdicts: the gradient reached Newton's tolerance; no decrease was found along Newton's
+#: direction with the gradient within NEAR_FACTOR x the tolerance (the objective's rounding floor: counted and
+#: reported, not called solved); neither.
+SOLVED, NEAR, UNSOLVED = "solved", "near", "unsolved"
+NEAR_FACTOR = 1e3
+
+
+def step_maximizer(m: torch.Tensor, var: torch.Tensor, dim: int) -> tuple[torch.Tensor, int, str]:
     """The minimizer u~ [D] of f above (``dim`` = D; the volume weight is D - 1), the Newton steps taken,
-    and whether the gradient reached the tolerance."""
+    and the verdict: ``SOLVED``, ``NEAR`` or ``UNSOLVED`` (see there)."""
     m64 = m.detach().to(torch.float64)
     s = var.detach().to(torch.float64)
     c = float(dim - 1)
     u = m64.clone()
     if c == 0.0:
-        return u, 0, True
+        return u, 0, SOLVED
 
     def value(u):
         r = float(u.norm())
@@ -64,7 +71,7 @@ def step_maximizer(m: torch.Tensor, var: torch.Tensor, dim: int) -> tuple[torch.
         _, h1r, h2 = _volume_terms(r)
         grad = (u - m64) / s - c * h1r * u
         if float((grad * s).norm()) <= tol:  # the gradient in length units (times the variances)
-            return u, k, True
+            return u, k, SOLVED
         if k == NEWTON_STEPS:
             break
         uu = torch.outer(u, u) / (r * r) if r > 0 else torch.zeros(dim, dim, dtype=torch.float64)
@@ -78,10 +85,10 @@ def step_maximizer(m: torch.Tensor, var: torch.Tensor, dim: int) -> tuple[torch.
             if ft <= f + 1e-13 * abs(f):  # (near the minimum, f changes below its rounding)
                 break
             t *= 0.5
-            if t < 1e-8:  # no decrease along Newton's direction: keep u, say whether it is the minimum
-                return u, k, bool(float((grad * s).norm()) <= 1e3 * tol)
+            if t < 1e-8:  # no decrease along Newton's direction: keep u, say how near the minimum it is
+                return u, k, NEAR if float((grad * s).norm()) <= NEAR_FACTOR * tol else UNSOLVED
         u, f = trial, ft
-    return u, NEWTON_STEPS, False
+    return u, NEWTON_STEPS, UNSOLVED
 
 
 def _next_point(model, x: torch.Tensor):
@@ -89,12 +96,12 @@ def _next_point(model, x: torch.Tensor):
     m, var = model.dynamics_step(x[None])
     m, var = m[0], var[0]
     if not isinstance(M, Lorentz):
-        u, k, ok = m.detach(), 0, True  # the volume term is 0: the Gaussian's maximizer is exact
+        u, k, verdict = m.detach(), 0, SOLVED  # the volume term is 0: the Gaussian's maximizer is exact
     else:
-        u, k, ok = step_maximizer(m, var, M.dim)
+        u, k, verdict = step_maximizer(m, var, M.dim)
     with torch.no_grad():
         nxt = M.project_point(M.exp(x, M.from_local(x, u.to(x.dtype))))
-    return nxt, k, ok
+    return nxt, k, verdict
 
 
 #: A rollout has come to rest when a step is shorter than this fraction of the median training step.
@@ -123,12 +130,13 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e
     rest = max(float(tol), REST_FRACTION * median_step)
     path = [start.detach().clone()]
     stop = f"{int(steps)} points"
-    newton, unsolved, at_rest = 0, 0, False
+    newton, unsolved, near, at_rest = 0, 0, 0, False
     for _ in range(int(steps) - 1):
         x = path[-1]
-        nxt, k, ok = _next_point(model, x)
+        nxt, k, verdict = _next_point(model, x)
         newton += k
-        unsolved += not ok
+        unsolved += verdict == UNSOLVED
+        near += verdict == NEAR
         step = float(M.pointwise_dist(x, nxt))
         path.append(nxt)
         if step < rest:
@@ -142,9 +150,10 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e
             break
     out = torch.stack(path)
     if return_info:
-        # each point is the exact maximizer (Newton to a 1e-12 gradient): converged unless one was not reached
+        # each point is the exact maximizer (Newton to a 1e-12 gradient): converged unless one was not reached;
+        # steps stopped at the rounding floor within NEAR_FACTOR x the tolerance are counted and said
         info = {"iterations": newton, "converged": unsolved == 0, "stop_reason": stop, "points": len(path),
-                "came_to_rest": at_rest}
+                "came_to_rest": at_rest, "steps_near_tolerance": near}
         if at_rest:  # where: the last point, and the nearest class with data (its Frechet-mean point)
             from gphdm.generation.endpoints import class_point, classes_with_data
 
@@ -157,5 +166,8 @@ def mean_prediction(model, start: torch.Tensor, steps: int = 50, tol: float = 1e
                 info["rest_distance_to_class"] = d[near]
         if unsolved:
             info["stop_reason"] += f"; {unsolved} step(s) did not reach Newton's tolerance in {NEWTON_STEPS} steps"
+        if near:
+            info["stop_reason"] += (f"; {near} step(s) stopped at the objective's rounding floor, within "
+                                    f"{NEAR_FACTOR:g} x Newton's tolerance")
         return out, info
     return out
