@@ -114,6 +114,9 @@ def cmd_generate(args, signals) -> int:
         log(f"note: {motion.info.get('stop_reason')}")
     if model.prediction_jitter:
         log(f"note: the model's kernel matrices needed Cholesky jitter {model.prediction_jitter:.2g} for prediction")
+    if motion.info.get("frechet_unconverged"):
+        log(f"note: {motion.info['frechet_unconverged']} class point(s) (Frechet means) stopped at their iteration cap, "
+            f"last step {motion.info['frechet_last_step']:.2g}")
     if motion.info.get("preconditioner_failures"):
         log(f"note: {motion.info['preconditioner_failures']} rebuild(s) of the path optimizer's preconditioner failed; "
             "the scalar L-BFGS scaling was used until the next")

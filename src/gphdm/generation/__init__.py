@@ -104,12 +104,15 @@ def generate(model, method: str, start, goal=None, steps: int = 50, timing: str 
     if REGISTRY[method].needs_goal and goal is None:
         raise GPHDMError(f"method {method!r} needs a goal (a taxonomy class or a latent point)")
     model._require_fitted()
+    from gphdm.generation.endpoints import record_frechet_means
     from gphdm.models.gp import record_jitter
 
-    with record_jitter() as jitter:
+    with record_jitter() as jitter, record_frechet_means() as means:
         motion = _generate(model, method, start, goal, steps, kwargs, timing)
     if jitter.count:
         motion.info.update(jitter_count=jitter.count, max_jitter=jitter.max)
+    if means["unconverged"]:
+        motion.info.update(frechet_unconverged=means["unconverged"], frechet_last_step=means["last_step"])
     return motion
 
 

@@ -2,19 +2,38 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import torch
 
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import depth_first_order
 
-__all__ = ["class_point", "class_points", "resolve_point", "point_label", "frechet_mean", "classes_with_data"]
+__all__ = ["class_point", "class_points", "resolve_point", "point_label", "frechet_mean", "classes_with_data",
+           "record_frechet_means"]
+
+_RECORDS: list[dict] = []
+
+
+@contextmanager
+def record_frechet_means():
+    """Collect the Frechet means computed inside the block that stopped at their iteration cap before their
+    tolerance: ``{"unconverged": count, "last_step": the largest final step}`` (``generate`` puts them in
+    ``motion.info``; nothing is silent)."""
+    record = {"unconverged": 0, "last_step": 0.0}
+    _RECORDS.append(record)
+    try:
+        yield record
+    finally:
+        _RECORDS.remove(record)
 
 
 def frechet_mean(manifold, P: torch.Tensor, iterations: int = 100, tol: float = 1e-12) -> torch.Tensor:
     """The Frechet (Karcher) mean of the rows of P [K, A]: x <- Exp_x(mean_i Log_x(p_i)).
 
     Starts at the point of P with the smallest sum of squared distances to the others. On H^D (and R^D)
-    the mean is unique and the iteration converges (in one step on R^D).
+    the mean is unique and the iteration converges (in one step on R^D). A mean that reaches ``iterations``
+    before its step falls below ``tol`` is counted in every active :func:`record_frechet_means` block.
     """
     P = P.detach()
     if P.shape[0] == 1:
@@ -25,8 +44,13 @@ def frechet_mean(manifold, P: torch.Tensor, iterations: int = 100, tol: float = 
         for _ in range(iterations):
             v = manifold.log(x.expand_as(P), P).mean(0)
             x = manifold.exp(x, v)
-            if float(manifold.norm(v, x)) < tol:
+            step = float(manifold.norm(v, x))
+            if step < tol:
                 break
+        else:
+            for record in _RECORDS:
+                record["unconverged"] += 1
+                record["last_step"] = max(record["last_step"], step)
     return x
 
 
