@@ -196,7 +196,7 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     optimizer = LBFGS(history=HISTORY)
     record = {"converged": False, "iterations": 0, "stop_reason": "", "seconds": 0.0, "evaluations": 0,
               "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0, "threads": 0,
-              "preconditioner_failures": 0}
+              "preconditioner_failures": 0, "preconditioner_jitter_count": 0, "preconditioner_max_jitter": 0.0}
     if resume:
         if checkpoint_path is None:
             raise GPHDMError("resume=True needs a checkpoint_path")
