@@ -33,6 +33,10 @@ MODELS = (("GPLVM", "euclidean", False), ("GPDM", "euclidean", True),
 METRICS = ("stress", "msj", "mse")
 _HEADERS = (("stress", "Stress ↓", 1.0), ("msj", "MSJ (×100) ↓", 100.0), ("mse", "MSE (×100) ↓", 100.0))
 #: The paper's Table I (back-constrained, its recorded motions): (stress, MSJ x100, MSE x100) means.
+#: Criterion (3)'s absolute bound: an MSE below (1 degree)^2 in radians^2, i.e. reconstruction RMS under one
+#: degree (the training issue's decision; joint angles in radians, as the built-in data and the paper's).
+MSE_ONE_DEGREE = (math.pi / 180.0) ** 2
+
 PAPER_TABLE_ONE = {
     2: {"GPLVM": (0.21, 1.87, 0.50), "GPDM": (0.18, 0.04, 2.11), "GPHLVM": (0.09, 2.53, 1.26),
         "GPHDM": (0.10, 0.03, 2.03)},
@@ -144,31 +148,46 @@ class TableOne:
     def criteria(self) -> list[dict]:
         """The paper's claims, per latent dimension, on the seeds' means: (1) stress of the hyperbolic
         models below their Euclidean twins; (2) MSJ of the dynamical models at least 10x below both
-        models without dynamics; (3), back-constrained only, MSE of GPHDM at most 3x GPHLVM's (with free
-        latents a model without a prior can drive its MSE to the noise floor, so the ratio says nothing)."""
+        models without dynamics; (3), back-constrained only, MSE of GPHDM at most 3x GPHLVM's or below
+        ``MSE_ONE_DEGREE`` (RMS under one degree, for joint angles in radians: where both models
+        reconstruct to a fraction of a degree the ratio measures the noise, not the model; the training
+        issue's decision). With free latents a model without a prior can drive its MSE to the noise floor,
+        so the ratio says nothing there.
+
+        Each criterion has ``holds`` (on the figures), ``fits_converged`` ("k of n": the fits of the models
+        it compares) and ``verdict``: "holds" or "fails" when every one of those fits converged, else
+        "holds at the cap" / "fails at the cap" (the figures of fits that stopped at their iteration cap
+        are not those of the optimum)."""
         found, rows = [], self.rows
         for D in self.settings["latent_dims"]:
             r = {row["name"]: row for row in rows if row["latent_dim"] == D}
             if set(r) != {m[0] for m in MODELS}:
                 continue
             m = {name: {k: row[k]["mean"] for k in METRICS} for name, row in r.items()}
+
+            def add(criterion, names, holds, figures):
+                runs = [x for x in self.runs if x["latent_dim"] == D and x["name"] in names]
+                k = sum(bool(x["converged"]) for x in runs)
+                verdict = ("holds" if holds else "fails") + ("" if k == len(runs) else " at the cap")
+                found.append({"criterion": criterion, "latent_dim": D, "holds": bool(holds), "figures": figures,
+                              "fits_converged": f"{k} of {len(runs)}", "verdict": verdict})
+
             for hyp, euc in (("GPHLVM", "GPLVM"), ("GPHDM", "GPDM")):
-                found.append({"criterion": f"stress {hyp} < {euc}", "latent_dim": D,
-                              "holds": m[hyp]["stress"] < m[euc]["stress"],
-                              "figures": f"{m[hyp]['stress']:.4g} vs {m[euc]['stress']:.4g}"})
+                add(f"stress {hyp} < {euc}", (hyp, euc), m[hyp]["stress"] < m[euc]["stress"],
+                    f"{m[hyp]['stress']:.4g} vs {m[euc]['stress']:.4g}")
             jerk_with = max(m["GPDM"]["msj"], m["GPHDM"]["msj"])  # the rougher of the two with dynamics
             jerk_without = min(m["GPLVM"]["msj"], m["GPHLVM"]["msj"])  # the smoother of the two without
-            found.append({"criterion": "MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10", "latent_dim": D,
-                          "holds": 10 * jerk_with <= jerk_without,
-                          "figures": f"x100: GPDM {100 * m['GPDM']['msj']:.4g}, GPHDM {100 * m['GPHDM']['msj']:.4g}, "
-                                     f"GPLVM {100 * m['GPLVM']['msj']:.4g}, GPHLVM {100 * m['GPHLVM']['msj']:.4g}"})
+            add("MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10", ("GPDM", "GPHDM", "GPLVM", "GPHLVM"),
+                10 * jerk_with <= jerk_without,
+                f"x100: GPDM {100 * m['GPDM']['msj']:.4g}, GPHDM {100 * m['GPHDM']['msj']:.4g}, "
+                f"GPLVM {100 * m['GPLVM']['msj']:.4g}, GPHLVM {100 * m['GPHLVM']['msj']:.4g}")
             if self.settings["back_constraints"]:
                 ratio = m["GPHDM"]["mse"] / m["GPHLVM"]["mse"] if m["GPHLVM"]["mse"] > 0 else math.inf
-                found.append({"criterion": "MSE GPHDM <= 3 x MSE GPHLVM", "latent_dim": D, "holds": ratio <= 3.0,
-                              "figures": f"ratio {ratio:.3g} (x100: {100 * m['GPHDM']['mse']:.4g} vs "
-                                         f"{100 * m['GPHLVM']['mse']:.4g}; the paper: "
-                                         f"{PAPER_TABLE_ONE[D]['GPHDM'][2] / PAPER_TABLE_ONE[D]['GPHLVM'][2]:.2g})"
-                              if D in PAPER_TABLE_ONE else f"ratio {ratio:.3g}"})
+                paper = (f"; the paper: {PAPER_TABLE_ONE[D]['GPHDM'][2] / PAPER_TABLE_ONE[D]['GPHLVM'][2]:.2g}"
+                         if D in PAPER_TABLE_ONE else "")
+                add("MSE GPHDM <= 3 x MSE GPHLVM, or RMS < 1 degree", ("GPHDM", "GPHLVM"),
+                    ratio <= 3.0 or m["GPHDM"]["mse"] < MSE_ONE_DEGREE,
+                    f"ratio {ratio:.3g} (x100: {100 * m['GPHDM']['mse']:.4g} vs {100 * m['GPHLVM']['mse']:.4g}{paper})")
         return found
 
     def protocol(self) -> str:

@@ -23,9 +23,9 @@ from gphdm.errors import GPHDMError
 
 
 def criteria_markdown(criteria: list[dict]) -> str:
-    lines = ["| criterion | D | holds | figures |", "|---|---:|---|---|"]
-    lines += [f"| {c['criterion']} | {c['latent_dim']} | {'yes' if c['holds'] else '**no**'} | {c['figures']} |"
-              for c in criteria]
+    lines = ["| criterion | D | verdict | fits converged | figures |", "|---|---:|---|---|---|"]
+    lines += [f"| {c['criterion']} | {c['latent_dim']} | {c['verdict'] if c['holds'] else '**' + c['verdict'] + '**'} "
+              f"| {c['fits_converged']} | {c['figures']} |" for c in criteria]
     return "\n".join(lines) + "\n"
 
 
