@@ -5,12 +5,12 @@ For N = 325, 650, 1300, 2600, 5200 (``--sizes``): built-in hand-grasp motions wi
 types until N is reached; the actual N is printed), a ``GPHDM(2)`` and a ``GPHDM(3)`` set up with
 seed 0, and for each:
 
-- the time of one training iteration (one objective + gradient, an L-BFGS evaluation; median of repeats,
+- the time of one training evaluation (one objective + gradient; an L-BFGS iteration is one or more; median of repeats,
   fewer at large N: a 5200 x 5200 float64 Cholesky alone is ~1.5 s here and its backward much more),
 - the model's linear-algebra floor at the same N (the training benchmark's: a Cholesky factorization, a
   solve and a Cholesky inverse per matrix the model factors, ``training.floor_fn``; not autograd's
   Cholesky backward, which the model does not use), interleaved with the iteration, and the ratio
-  iteration / floor,
+  evaluation / floor,
 - the peak memory of one iteration (its first, untimed call);
 
 then the exponent of time against N (least squares on log-log, over N >= 1300; target <= 3.2; taken
@@ -118,8 +118,8 @@ def run_exact(args) -> list[common.Report]:
                          common.fmt_x(res["ratio"]), common.fmt_s(res["it_cpu"]), common.fmt_s(res["chol_cpu"]),
                          common.fmt_x(res["ratio_cpu"]), f"{common.fmt_bytes(res['mem']['peak_bytes'])} "
                          f"(+{common.fmt_bytes(res['mem']['delta_bytes'])})", res["reps"]])
-    rep.table(["model", "N", "trajectories", "iteration (wall)", "linear-algebra floor (wall)", "ratio (wall)",
-               "iteration (CPU)", "linear-algebra floor (CPU)", "ratio (CPU)",
+    rep.table(["model", "N", "trajectories", "evaluation (wall)", "linear-algebra floor (wall)", "ratio (wall)",
+               "evaluation (CPU)", "linear-algebra floor (CPU)", "ratio (CPU)",
                f"peak memory of an iteration ({results[dims[0]][0]['mem']['kind']}; rise)", "repeats"], rows,
               caption="Iteration: one objective + gradient (an L-BFGS evaluation); floor: the model's factorizations alone "
                       "(Cholesky, solve and Cholesky inverse per matrix), interleaved with it. Medians; ratios are medians of paired "
@@ -136,14 +136,14 @@ def run_exact(args) -> list[common.Report]:
         ex_rows.append([f"H^{D}", f"{sel[0]['N'] if sel else '-'}..{sel[-1]['N'] if sel else '-'}", f"{e_itc:.3g}",
                         f"{e_chc:.3g}", f"{e_it:.3g}", f"{e_ch:.3g}"])
         ok = e_itc <= 3.2 if math.isfinite(e_itc) else None
-        rep.target(f"H^{D}: exponent of iteration time vs N <= 3.2 (N >= {fit_from}; CPU time, wall in the table)",
+        rep.target(f"H^{D}: exponent of evaluation time vs N <= 3.2 (N >= {fit_from}; CPU time, wall in the table)",
                    f"{e_itc:.3g} (wall {e_it:.3g})", ok)
         big = [r for r in results[D] if r["N"] >= fit_from * 0.97]
         worst = max((r["ratio"] for r in big), default=float("nan"))
-        rep.target(f"H^{D}: iteration / linear-algebra floor <= 1.5 for N >= {fit_from} (the training benchmark's target)",
+        rep.target(f"H^{D}: evaluation / linear-algebra floor <= 1.5 for N >= {fit_from} (the training benchmark's target)",
                    ", ".join(f"{r['N']}: {r['ratio']:.3g}x" for r in big), worst <= 1.5 if big else None)
-    rep.table(["model", "N range", "exponent: iteration (CPU)", "exponent: floor (CPU)",
-               "exponent: iteration (wall)", "exponent: floor (wall)"], ex_rows,
+    rep.table(["model", "N range", "exponent: evaluation (CPU)", "exponent: floor (CPU)",
+               "exponent: evaluation (wall)", "exponent: floor (wall)"], ex_rows,
               caption="Least-squares slope of log time against log N (the wall-time slopes also carry the changes "
                       "of the machine's load between sizes).")
     for D in dims:

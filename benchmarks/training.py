@@ -93,29 +93,39 @@ def iteration_report(args, device, dataset) -> common.Report:
     model.setup(dataset, seed=0)
     N = model.n_points
     ev = evaluation_fn(model)
-    t = common.interleaved({"iteration": ev, "floor": floor_fn(model, device), "cholesky": cholesky_fn(N, device)},
+    t = common.interleaved({"evaluation": ev, "floor": floor_fn(model, device), "cholesky": cholesky_fn(N, device)},
                            repeats=reps, warmup=1, device=device)
-    r_floor = common.paired_ratio(t["iteration"], t["floor"])
-    r_chol = common.paired_ratio(t["iteration"], t["cholesky"])
-    r_floor_cpu = common.paired_ratio(t["iteration"], t["floor"], key="cpu_all")
+    r_floor = common.paired_ratio(t["evaluation"], t["floor"])
+    r_chol = common.paired_ratio(t["evaluation"], t["cholesky"])
+    r_floor_cpu = common.paired_ratio(t["evaluation"], t["floor"], key="cpu_all")
+    # an L-BFGS iteration is one or more evaluations (its line search): their mean number over a short fit
+    probe = GPHDM(2, device=device)
+    probe.fit(dataset, max_iterations=5 if args.quick else 20, seed=0, progress=False, threads=args.threads)
+    per_iteration = probe.fit_info["evaluations"] / max(probe.fit_info["iterations"], 1)
     S = int(model.step_src.shape[0])
     rep = common.Report(f"Training: one GPHDM(2) objective + gradient on the built-in data (N = {N}) vs its "
                         "linear-algebra floor")
     row = lambda name, s: [name, common.fmt_s(s["median"]), common.fmt_s(s["min"]), common.fmt_s(s["max"])]
     rep.table(["measured", "median", "min", "max"],
-              [row("one objective + gradient (an L-BFGS evaluation)", t["iteration"]),
+              [row("one objective + gradient (an L-BFGS evaluation)", t["evaluation"]),
                row(f"linear-algebra floor: Cholesky + solve + inverse of {N} x {N}, and {model.latent_dim} x of "
                    f"{S} x {S}", t["floor"]),
                row(f"one plain Cholesky of {N} x {N}", t["cholesky"]),
-               ["ratio iteration / floor (median of paired ratios)", common.fmt_x(r_floor), "", ""],
-               ["ratio iteration / floor, process CPU time (with --threads 1: the work itself, less the "
+               ["ratio evaluation / floor (median of paired ratios)", common.fmt_x(r_floor), "", ""],
+               ["ratio evaluation / floor, process CPU time (with --threads 1: the work itself, less the "
                 "machine's load)", common.fmt_x(r_floor_cpu), "", ""],
-               ["ratio iteration / one Cholesky", common.fmt_x(r_chol), "", ""]],
+               ["ratio evaluation / one Cholesky", common.fmt_x(r_chol), "", ""],
+               [f"evaluations per L-BFGS iteration (mean over the first {probe.fit_info['iterations']} of a fit)",
+                f"{per_iteration:.2f}", "", ""],
+               ["ratio iteration / floor (evaluations per iteration x evaluation / floor)",
+                common.fmt_x(per_iteration * r_floor), "", ""]],
               caption=f"{len(dataset.trajectories)} trajectories, Dy = {model.Y.shape[1]}; median of {reps} "
                       "interleaved repeats after one warm-up.")
     headers, rows, _ = common.iteration_breakdown(ev, device)
     rep.table(headers, rows, caption="Where one evaluation goes (torch.profiler):")
-    rep.target("iteration / linear-algebra floor <= 1.5", common.fmt_x(r_floor), r_floor <= 1.5)
+    rep.target("evaluation / linear-algebra floor <= 1.5", common.fmt_x(r_floor), r_floor <= 1.5)
+    rep.target("iteration / linear-algebra floor <= 1.5 (the training issue's target)",
+               common.fmt_x(per_iteration * r_floor), per_iteration * r_floor <= 1.5)
     return rep
 
 
