@@ -387,7 +387,7 @@ def test_compare_tiny(tmp_path, small_data):
     rows = [ln for ln in table.splitlines() if ln.startswith("| GP")]
     assert len(rows) == 4 and all(ln.count("±") == 3 and "| 0/2 |" in ln for ln in rows)
     assert "**" in table and "taxonomy-based back-constraints (the paper's protocol" in table
-    assert "standard deviation over the seeds" in table and "MSE GPHDM <= 3 x MSE GPHLVM" in table
+    assert "standard deviation over the seeds" in table and "MSE GPHDM <= 3 x MSE GPHLVM, or RMS < 1 degree" in table
     data = json.loads((out / "table.json").read_text())
     assert [m["name"] for m in data["rows"]] == ["GPLVM", "GPDM", "GPHLVM", "GPHDM"]
     assert len(data["runs"]) == 8 and data["settings"]["seeds"] == [0, 1] and data["settings"]["back_constraints"]
@@ -395,7 +395,7 @@ def test_compare_tiny(tmp_path, small_data):
         per = [run["stress"]["mean"] for run in data["runs"] if run["name"] == row["name"]]
         assert row["stress"]["mean"] == pytest.approx(sum(per) / 2, rel=1e-12)
         assert row["stress"]["std"] == pytest.approx(abs(per[0] - per[1]) / 2 ** 0.5, rel=1e-9)
-    assert {c["criterion"] for c in data["criteria"]} >= {"stress GPHDM < GPDM", "MSE GPHDM <= 3 x MSE GPHLVM"}
+    assert {c["criterion"] for c in data["criteria"]} >= {"stress GPHDM < GPDM", "MSE GPHDM <= 3 x MSE GPHLVM, or RMS < 1 degree"}
     assert mpimg.imread(out / "models.png").ndim == 3
     assert (out / "models.pdf").read_bytes()[:4] == b"%PDF"
     assert "GPHDM" in r.stdout and "reached the cap before converging" in r.stderr

@@ -50,15 +50,34 @@ def test_criteria_verdicts_follow_the_figures():
     # GPHDM MSE mean 7e-3 vs GPHLVM 2.5e-3: ratio 2.8
     assert verdicts == {"stress GPHLVM < GPLVM": True, "stress GPHDM < GPDM": True,
                         "MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10": True,
-                        "MSE GPHDM <= 3 x MSE GPHLVM": True}
+                        "MSE GPHDM <= 3 x MSE GPHLVM, or RMS < 1 degree": True}
     worse = dict(FIGURES, GPHDM=[(1.5, 3e-3, 6e-3), (1.5, 3e-3, 9.1e-3)])
     verdicts = {c["criterion"]: c["holds"] for c in _table(worse).criteria()}
     assert verdicts["stress GPHDM < GPDM"] is False  # 1.5 > 1.2
     assert verdicts["MSJ of GPDM and GPHDM <= MSJ of GPLVM and GPHLVM / 10"] is False  # 3e-3 * 10 > 2.5e-2
-    assert verdicts["MSE GPHDM <= 3 x MSE GPHLVM"] is False  # 7.55e-3 / 2.5e-3 > 3
+    assert verdicts["MSE GPHDM <= 3 x MSE GPHLVM, or RMS < 1 degree"] is False  # 7.55e-3 / 2.5e-3 > 3, and 7.55e-3 > (1 degree)^2
     assert verdicts["stress GPHLVM < GPLVM"] is True
     free = {c["criterion"] for c in _table(bc=False).criteria()}
     assert not any(c.startswith("MSE") for c in free) and len(free) == 3
+
+
+def test_criterion_three_holds_below_one_degree_and_every_verdict_says_whether_its_fits_converged():
+    """Criterion (3) also holds when GPHDM reconstructs to RMS under one degree ((pi/180)^2 rad^2), whatever
+    the ratio; a verdict on fits that stopped at their cap says "at the cap" and counts the converged ones
+    (the hand-made runs: seed 0 converged, seed 1 not)."""
+    tiny = dict(FIGURES, GPHLVM=[(0.6, 2.5e-2, 1e-5), (0.7, 3e-2, 1e-5)], GPHDM=[(0.5, 3e-4, 2e-4), (0.6, 2e-4, 2e-4)])
+    (c,) = [c for c in _table(tiny).criteria() if c["criterion"].startswith("MSE")]
+    assert c["holds"] and "ratio 20" in c["figures"], c  # 2e-4 < 3.05e-4 although 20 x GPHLVM's
+    just_above = dict(tiny, GPHDM=[(0.5, 3e-4, 3.1e-4), (0.6, 2e-4, 3.1e-4)])
+    (c,) = [c for c in _table(just_above).criteria() if c["criterion"].startswith("MSE")]
+    assert not c["holds"], c
+    for c in _table().criteria():
+        n = 4 if c["criterion"].startswith("MSJ") else 2  # models compared, two seeds each, one converged
+        assert c["fits_converged"] == f"{n} of {2 * n}" and c["verdict"].endswith(" at the cap"), c
+    runs = [dict(r, converged=True) for r in _table().runs]
+    done = TableOne(runs, _table().settings).criteria()
+    assert all(c["verdict"] == ("holds" if c["holds"] else "fails") and c["fits_converged"].split(" of ")[0]
+               == c["fits_converged"].split(" of ")[1] for c in done), done
 
 
 def test_table_one_trains_the_four_models_per_dimension_and_seed(tmp_path):

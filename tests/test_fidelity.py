@@ -13,7 +13,6 @@ import pytest
 
 from gphdm.experiments import MODELS as PAPER_MODELS
 from gphdm.experiments import TableOne
-from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
 #: protocol: (back_constraints, back_constraint_kernel)
 PROTOCOLS = {"bc": (True, "data"), "tax": (True, "taxonomy"), "free": (False, "data")}
@@ -22,11 +21,10 @@ pytestmark = [pytest.mark.slow, pytest.mark.trained(*KEYS.values())]
 
 
 def _table(trained_models, protocol) -> TableOne:
-    table = TableOne.from_models({(name, 2, 0): trained_models[KEYS[(name, protocol)]] for name, _, _ in PAPER_MODELS},
-                                 max_iterations=DEFAULT_MAX_ITERATIONS)
+    table = TableOne.from_models({(name, 2, 0): trained_models[KEYS[(name, protocol)]] for name, _, _ in PAPER_MODELS})
     print(f"\n{table.markdown()}")
     for c in table.criteria():
-        print(f"  {c['criterion']}: {'holds' if c['holds'] else 'FAILS'} ({c['figures']})")
+        print(f"  {c['criterion']}: {c['verdict']} ({c['fits_converged']} fits converged; {c['figures']})")
     return table
 
 
@@ -41,6 +39,29 @@ def test_models_are_what_their_names_say(trained_models):
         assert (m.name.split(" ")[0], m.latent_dim, m.config["back_constraints"],
                 m.config["back_constraint_kernel"]) == (name, 2, *PROTOCOLS[protocol])
         assert m.config["dynamics_weight"] == "balanced" and m.fit_info["stop_reason"]
+        assert m.fit_info["max_iterations"] == 1000, (key, m.fit_info)  # fit()'s documented default cap
+
+
+@pytest.mark.parametrize("protocol", list(PROTOCOLS))
+def test_each_verdict_says_whether_the_fits_it_compares_converged(tables, protocol):
+    """A criterion's verdict is "holds"/"fails" only when every fit it compares converged, else "... at the
+    cap", and its count of converged fits is the models' own records'."""
+    table = tables[protocol]
+    for c in table.criteria():
+        names = [n for n, _, _ in PAPER_MODELS if n in c["criterion"] or c["criterion"].startswith("MSJ")]
+        k = sum(bool(table.models[(n, 2, 0)].fit_info["converged"]) for n in names)
+        assert c["fits_converged"] == f"{k} of {len(names)}", c
+        assert c["verdict"] == ("holds" if c["holds"] else "fails") + ("" if k == len(names) else " at the cap"), c
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "on the 278 CI samples 3 of the 12 Table I fits reach the stopping rule within fit()'s default cap "
+    "(GPDM with the taxonomy map, GPHDM free and with the taxonomy map; measured 2026-12-18): the models "
+    "without dynamics creep towards interpolating the data (docs/training.md), so their criteria hold 'at "
+    "the cap'"))
+def test_every_table_one_fit_converges_under_the_default_cap(trained_models):
+    unconverged = [key for key in KEYS.values() if not trained_models[key].fit_info["converged"]]
+    assert not unconverged, unconverged
 
 
 @pytest.mark.parametrize("protocol", list(PROTOCOLS))

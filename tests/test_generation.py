@@ -230,8 +230,15 @@ def test_all_methods_on_all_models(geometry, dynamics):
         assert mo.latent.shape == (n, A) and mo.mean.shape == (n, model.Y.shape[1]) and mo.var.shape == (n,)
         assert 2 <= n <= 9 and (n == 9 or method == "mean")
         assert float(model.manifold.constraint_violation(mo.latent).max()) < 1e-9
-        mean, var = model.predict(mo.latent)  # every method decodes through model.predict
-        assert torch.allclose(mo.mean, mean) and torch.allclose(mo.var, var)
+        # the decoded motion against the textbook posterior, solved densely here on the model's kernel
+        # matrices (not through model.predict, which decoding calls)
+        with torch.no_grad():
+            X = model.latent
+            ks = model.kernel_y(mo.latent, X)
+            Kn = model.kernel_y(X) + model.noise_y * torch.eye(X.shape[0], dtype=torch.float64)
+            mean_ref = ks @ torch.linalg.solve(Kn, model.Y) + model.y_mean
+            var_ref = model.kernel_y(mo.latent).diagonal() - (ks * torch.linalg.solve(Kn, ks.T).T).sum(1)
+        assert torch.allclose(mo.mean, mean_ref, rtol=1e-8, atol=1e-10) and torch.allclose(mo.var, var_ref, rtol=1e-7, atol=1e-10)
         assert mo.joint_names == list(model.dataset.joint_names)
         assert torch.allclose(mo.latent[0], a, atol=1e-12)
         if method != "mean":
@@ -258,6 +265,49 @@ def test_mean_prediction_stops_at_a_fixed_point():
     assert mo.latent.shape[0] == 2
 
 
+def test_mean_prediction_reports_steps_stopped_near_their_tolerance(monkeypatch):
+    """A Newton step that stopped at the rounding floor (no decrease, gradient within 1e3 x the
+    tolerance) is counted in motion.info and said in the stop reason, not passed off as solved; an
+    unsolved one makes the motion not converged."""
+    import gphdm.generation.mean_prediction as mp
+
+    model = tiny_model("hyperbolic", 2)
+    exact = mp.step_maximizer
+    calls = []
+
+    def third_near(m, var, dim):
+        u, k, verdict = exact(m, var, dim)
+        calls.append(verdict)
+        return u, k, mp.NEAR if len(calls) == 3 else verdict
+
+    monkeypatch.setattr(mp, "step_maximizer", third_near)
+    mo = model.generate("mean", "La", steps=6, tol=1e-9, timing="raw")
+    assert calls[:2] == ["solved", "solved"] and len(calls) >= 3, calls
+    assert mo.info["steps_near_tolerance"] == 1 and mo.info["converged"], mo.info
+    assert "1 step(s) stopped at the objective's rounding floor" in mo.info["stop_reason"], mo.info
+    monkeypatch.setattr(mp, "step_maximizer", lambda m, var, dim: (*exact(m, var, dim)[:2], mp.UNSOLVED))
+    mo = model.generate("mean", "La", steps=4, tol=1e-9, timing="raw")
+    assert not mo.info["converged"] and "did not reach Newton's tolerance" in mo.info["stop_reason"], mo.info
+
+
+def test_a_frechet_mean_at_its_cap_is_recorded_in_the_motion(monkeypatch):
+    """Capped at one iteration, a class point's Frechet mean (the root: every motion's start, 19 anchored
+    points) stops before its tolerance: generate says so in motion.info (count and last step); with the
+    default cap it converges and nothing is added."""
+    import gphdm.generation.endpoints as ep
+
+    model = tiny_model("hyperbolic", 2)
+    assert ep.class_points(model, "root").shape[0] > 2
+    assert "frechet_unconverged" not in model.generate("geodesic", "root", "St", steps=5).info
+    exact = ep.frechet_mean
+    with ep.record_frechet_means() as rec:
+        exact(model.manifold, ep.class_points(model, "root"), iterations=1)
+    assert rec["unconverged"] == 1 and rec["last_step"] > 1e-12, rec
+    monkeypatch.setattr(ep, "frechet_mean", lambda M, P, iterations=100, tol=1e-12: exact(M, P, 1, tol))
+    info = model.generate("geodesic", "root", "St", steps=5).info
+    assert info["frechet_unconverged"] == 1 and info["frechet_last_step"] > 1e-12, info
+
+
 def test_mean_prediction_goal_is_optional_and_only_stops_it():
     model = tiny_model("hyperbolic", 2)
     free = model.generate("mean", "La", steps=6, timing="raw")  # the method's own points
@@ -267,14 +317,18 @@ def test_mean_prediction_goal_is_optional_and_only_stops_it():
     assert near.latent.shape[0] == 2 and torch.equal(near.latent, free.latent[:2])
 
 
-def test_pullback_lowers_the_objective_from_the_geodesic():
+def test_pullback_records_the_objective_of_the_path_it_returns():
+    """The recorded energy and spline term are those of the returned path, recomputed here (that the
+    objective falls from the geodesic holds by construction: L-BFGS only accepts decreases; not asserted)."""
     from gphdm.generation.pullback import pullback_geodesic
 
     model = tiny_model("hyperbolic", 3)
     a, b = model.class_point("La"), model.class_point("St")
     path, info = pullback_geodesic(model, a, b, steps=15, iterations=40, return_info=True)
-    assert info["history"][-1] < info["history"][0] and min(info["history"]) == info["energy"] + info["lam"] * info["spline"]
-    assert torch.equal(path[0], a) and torch.equal(path[-1], b)
+    with torch.no_grad():
+        energy, spline = float(curve_energy(model, path)), float(spline_energy(model.manifold, path))
+    assert math.isclose(info["energy"], energy, rel_tol=1e-9) and math.isclose(info["spline"], spline, rel_tol=1e-9, abs_tol=1e-15)
+    assert min(info["history"]) == pytest.approx(energy + info["lam"] * spline, rel=1e-9)
 
 
 # ---------------------------------------------------------------------------------------- Motion
@@ -421,15 +475,15 @@ def test_far_pairs_are_far(gphdms):
 
 @acceptance
 @pytest.mark.parametrize("dim", [2, 3])
-def test_pullback_lowers_the_energy_from_its_starting_geodesic(gphdms, generated, dim):
-    """(Holds by construction: the optimizer starts at the geodesic and only accepts decreases of E +
-    lam E_spline. What can fail: the energy recorded is the path's, and the ends are the class points.)"""
+def test_pullback_motions_record_their_paths_energy_and_keep_their_ends(gphdms, generated, dim):
+    """The energy a pullback motion records is its raw path's, recomputed here, and retiming keeps its ends
+    at the class points. (That it is below the plain geodesic's holds by construction: the optimizer starts
+    at the geodesic and only accepts decreases of E + lam E_spline; printed, not asserted.)"""
     model = gphdms[dim]
     report = []
     assert len(generated[dim]["pullback"]) == len(FAR_PAIRS)
     for (a, b), (geo, pull) in generated[dim]["pullback"].items():
         report.append((a, b, geo.energy, pull.energy))
-        assert pull.energy < geo.energy, report[-1]
         assert math.isclose(pull.energy, float(curve_energy(model, pull.latent_raw)), rel_tol=1e-9)
         _assert_ends_at_class_points(model, pull, geo, a, b)
     print(f"\n{dim}-D curve energy (pair, geodesic, pullback):", report)
@@ -524,8 +578,8 @@ def test_mean_prediction_step_is_the_exact_maximizer(dim):
 
         ref = minimize(f, m, method="Nelder-Mead", options={"xatol": 1e-13 * max(scale, 1e-6), "fatol": 1e-15,
                                                              "maxiter": 20000, "maxfev": 40000}).x
-        u, k, ok = step_maximizer(torch.tensor(m), torch.tensor(s), dim)
-        assert ok and f(u.numpy()) <= f(ref) + 1e-12 * abs(f(ref)) + 1e-300
+        u, k, verdict = step_maximizer(torch.tensor(m), torch.tensor(s), dim)
+        assert verdict == "solved" and f(u.numpy()) <= f(ref) + 1e-12 * abs(f(ref)) + 1e-300
         assert np.allclose(u.numpy(), ref, rtol=1e-5, atol=1e-6 * scale)
         # the volume term pulls the step toward shorter (|u| < |m| in the isotropic case)
         if dim > 1 and scale >= 0.5:

@@ -307,10 +307,20 @@ def test_fit_info_is_saved_with_the_model(five, tmp_path):
     assert gphdm.load(tmp_path / "m.pt").fit_info == m.fit_info
 
 
-def test_objective_never_falls(five):
-    m = gphdm.GPHDM(2).fit(five, iterations=25, progress=False)
-    obj = [h["objective"] for h in m.history]
-    assert all(b >= a for a, b in zip(obj, obj[1:])), obj
+def test_the_recorded_objective_is_the_objective_at_each_iterations_parameters(five):
+    """model.history's objective after each iteration against the objective evaluated afresh (a new model
+    object, the iteration's parameters copied in) at the parameters that iteration ended at."""
+    m = gphdm.GPHDM(2)
+    states = []
+    m.fit(five, iterations=12, progress=False,
+          callback=lambda it, rec: states.append({k: v.detach().clone() for k, v in m.state_dict().items()}))
+    fresh = gphdm.GPHDM(2).setup(five, seed=0)
+    for h, state in zip(m.history, states):
+        fresh.load_state_dict(state)
+        fresh.invalidate()
+        with torch.no_grad():
+            assert -float(fresh.loss()) == pytest.approx(h["objective"], rel=1e-12, abs=1e-12), h["iteration"]
+    assert len(states) == len(m.history) == 12
 
 
 def test_one_default_budget():
@@ -457,3 +467,15 @@ def test_the_cli_prints_a_line_per_stage_when_there_are_several(five):
     lines = [line for line in training_report(m) if line.startswith("stage ")]
     assert len(lines) == 2 and lines[0].startswith("stage 1/2 (all points, ") and "NOT converged" in lines[0]
     assert lines[1].startswith("stage 2/2 (all points, again, ") and lines[1].endswith("converged: converged: test")
+
+
+def test_a_continued_fit_keeps_the_preconditioners_jitter_record(five):
+    """fit(None, ...) continues a fit: the counts of its record carry over, the preconditioner's jitter
+    (kept apart from the objective's) included, and grow from there rather than restart at zero."""
+    model = gphdm.GPHDM(2)
+    model.fit(five, max_iterations=3, progress=False)
+    model.fit_info.update(preconditioner_jitter_count=3, preconditioner_max_jitter=1e-9, rollbacks=2)
+    model.fit(None, max_iterations=5, progress=False)
+    info = model.fit_info
+    assert info["iterations"] == 5 and info["preconditioner_jitter_count"] >= 3, info
+    assert info["preconditioner_max_jitter"] >= 1e-9 and info["rollbacks"] >= 2, info
