@@ -479,3 +479,16 @@ def test_a_continued_fit_keeps_the_preconditioners_jitter_record(five):
     info = model.fit_info
     assert info["iterations"] == 5 and info["preconditioner_jitter_count"] >= 3, info
     assert info["preconditioner_max_jitter"] >= 1e-9 and info["rollbacks"] >= 2, info
+
+
+def test_a_step_accepted_without_the_curvature_condition_is_counted():
+    """A line search whose budget ends after one trial that decreases enough but is too short for the strong
+    Wolfe curvature condition accepts it and counts it (wolfe_curvature_unmet); with a budget, none."""
+    quad = lambda x: (float(0.5 * x @ x), x.clone(), None)
+    x0 = torch.ones(100, dtype=F64)  # first trial step 1 / |g|_1 = 0.01: x -> 0.99 x, |g.d| 99 > 0.9 x 100
+    for budget, unmet in ((1, 1), (25, 0)):
+        opt = LBFGS(history=3)
+        opt.max_ls = budget
+        opt.initialize(x0, *quad(x0)[:2])
+        assert opt.step(quad).ok
+        assert opt.state.get("wolfe_curvature_unmet", 0) == unmet, (budget, opt.state.get("wolfe_curvature_unmet"))

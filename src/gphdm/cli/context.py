@@ -202,6 +202,9 @@ def training_report(model) -> list[str]:
     if info.get("nondescent_restarts"):
         lines.append(f"note: {info['nondescent_restarts']} quasi-Newton direction(s) were not descent directions; the "
                      "optimizer discarded its curvature memory and stepped along the gradient instead")
+    if info.get("wolfe_curvature_unmet"):
+        lines.append(f"note: {info['wolfe_curvature_unmet']} accepted step(s) met the sufficient decrease but not the "
+                     "line search's curvature condition within its budget")
     if info.get("pairs_skipped"):
         lines.append(f"note: {info['pairs_skipped']} step(s) had no positive curvature; their curvature pairs were not kept")
     if info.get("preconditioner_jitter_count"):

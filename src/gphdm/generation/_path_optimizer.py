@@ -80,7 +80,9 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
     counted. Returns (path, info) with info: iterations, evaluations, converged, stop_reason,
     returned_start, preconditioner_failures (with a curvature), nonfinite_trials (trial steps shortened because
     the objective was not finite there, or a covariance failed to factor), restarts and nondescent_restarts
-    (the optimizer's curvature memory discarded), history (the objective after each iteration).
+    (the optimizer's curvature memory discarded), pairs_skipped (steps without positive curvature, their pair
+    not kept), wolfe_curvature_unmet (steps accepted on sufficient decrease alone), history (the objective
+    after each iteration).
     """
     B = base[free_idx].detach()
     V = manifold.basis(B)  # [F, A, D]
@@ -146,6 +148,8 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
     info["nonfinite_trials"] = int(opt.state["nonfinite_trials"])  # trial steps shortened: not finite there
     info["restarts"] = int(opt.state["restarts"])  # failed line searches restarted along the steepest descent
     info["nondescent_restarts"] = int(opt.state.get("nondescent_restarts", 0))
+    info["pairs_skipped"] = int(opt.state.get("pairs_skipped", 0))
+    info["wolfe_curvature_unmet"] = int(opt.state.get("wolfe_curvature_unmet", 0))
     info["stop_reason"] = stop
     info["returned_start"] = info["iterations"] == 0
     with torch.no_grad():

@@ -207,6 +207,8 @@ class LBFGS:
         if found is None:
             return StepResult(False, self._ls_evals, "the line search found no point with sufficient decrease")
         t, f, g, extra = found
+        if abs(float(g.dot(d))) > -C2 * gtd:  # sufficient decrease only (a budget-limited search): counted
+            st["wolfe_curvature_unmet"] = st.get("wolfe_curvature_unmet", 0) + 1
         s = d * t
         y = g - st["g"]
         ys = float(y.dot(s))

@@ -348,6 +348,7 @@ def _update_record(record, model, optimizer, jitter, seconds_before, started, co
                   seconds=seconds_before + (time.perf_counter() - started), evaluations=int(st["evaluations"]),
                   rollbacks=int(st["restarts"]), lr_cuts=int(st["nonfinite_trials"]),
                   pairs_skipped=int(st.get("pairs_skipped", 0)), nondescent_restarts=int(st.get("nondescent_restarts", 0)),
+                  wolfe_curvature_unmet=int(st.get("wolfe_curvature_unmet", 0)),
                   gram=_gram_path(model), gp=model.gp_y.describe(),
                   final_objective=-float(st["f"]), gradient_max=float(st["g"].abs().max()) if st["g"].numel() else 0.0,
                   optimizer=f"L-BFGS (history {optimizer.history}, strong Wolfe line search)")
