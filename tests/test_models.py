@@ -433,3 +433,23 @@ def test_geometry_is_named_once_whatever_name_it_was_given(small):
     assert m.geometry == "hyperbolic" and m.latent_matrix().shape[1] == 3
     with pytest.raises(gphdm.GPHDMError, match="geometry must be 'hyperbolic'.*got 'poincare'"):
         gphdm.GPHDM(2, geometry="poincare")
+
+
+def test_variances_clamped_at_zero_are_counted(small):
+    """A posterior variance that rounding puts below 0 is clamped to 0 and counted in an open record_jitter
+    block (generate puts the count in motion.info); variances at or above 0 are left and not counted."""
+    from gphdm.models.gp import note_clamped_variances, record_jitter
+
+    raw = torch.tensor([[0.5], [-1e-15], [0.0], [-3e-16]], dtype=F64)
+    with record_jitter() as rec:
+        out = note_clamped_variances(raw)
+    assert torch.equal(out, torch.tensor([[0.5], [0.0], [0.0], [0.0]], dtype=F64))
+    assert rec.clamped == 2 and rec.most_negative == -1e-15
+    # the posterior's variance goes through it: with its prior variance replaced by 0, every entry is below 0
+    m = gphdm.GPHDM(2).fit(small, iterations=3, progress=False)
+    post = m.posterior()
+    X = m.latent[:5]
+    post.kernel = type("ZeroPrior", (), {"diag": staticmethod(lambda P: torch.zeros(P.shape[0], dtype=F64))})()
+    with record_jitter() as rec:
+        var = post.variance(X, cross=m.kernel_y(X, post.inputs))
+    assert bool((var == 0).all()) and rec.clamped == var.numel() and rec.most_negative < 0

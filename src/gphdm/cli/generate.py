@@ -114,6 +114,9 @@ def cmd_generate(args, signals) -> int:
         log(f"note: {motion.info.get('stop_reason')}")
     if model.prediction_jitter:
         log(f"note: the model's kernel matrices needed Cholesky jitter {model.prediction_jitter:.2g} for prediction")
+    if motion.info.get("variances_clamped"):
+        log(f"note: {motion.info['variances_clamped']} posterior variance(s) came out below 0 by rounding (lowest "
+            f"{motion.info['most_negative_variance']:.2g}) and were set to 0")
     if motion.info.get("frechet_unconverged"):
         log(f"note: {motion.info['frechet_unconverged']} class point(s) (Frechet means) stopped at their iteration cap, "
             f"last step {motion.info['frechet_last_step']:.2g}")

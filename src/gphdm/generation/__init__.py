@@ -111,6 +111,8 @@ def generate(model, method: str, start, goal=None, steps: int = 50, timing: str 
         motion = _generate(model, method, start, goal, steps, kwargs, timing)
     if jitter.count:
         motion.info.update(jitter_count=jitter.count, max_jitter=jitter.max)
+    if jitter.clamped:
+        motion.info.update(variances_clamped=jitter.clamped, most_negative_variance=jitter.most_negative)
     if means["unconverged"]:
         motion.info.update(frechet_unconverged=means["unconverged"], frechet_last_step=means["last_step"])
     return motion

@@ -21,17 +21,36 @@ JITTERS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2)
 
 
 class JitterRecord:
-    """What :func:`cholesky_with_jitter` had to add while a :func:`record_jitter` block was open."""
+    """What :func:`cholesky_with_jitter` had to add while a :func:`record_jitter` block was open, and the
+    posterior variances that came out below 0 by rounding and were clamped to 0 (``clamped``, and the most
+    negative value, ``most_negative``)."""
 
     def __init__(self):
         self.count = 0
         self.max = 0.0
         self.where: set[str] = set()
+        self.clamped = 0
+        self.most_negative = 0.0
 
     def note(self, jitter: float, what: str) -> None:
         self.count += 1
         self.max = max(self.max, float(jitter))
         self.where.add(what)
+
+    def note_clamp(self, count: int, most_negative: float) -> None:
+        self.clamped += int(count)
+        self.most_negative = min(self.most_negative, float(most_negative))
+
+
+def note_clamped_variances(raw: torch.Tensor) -> torch.Tensor:
+    """``raw`` (posterior variances) clamped at 0, the clamped entries counted in every open
+    :func:`record_jitter` block."""
+    negative = raw < 0
+    if _RECORDS and bool(negative.any()):
+        count, low = int(negative.sum()), float(raw.detach().min())
+        for rec in _RECORDS:
+            rec.note_clamp(count, low)
+    return raw.clamp_min(0.0)
 
 
 _RECORDS: list[JitterRecord] = []

@@ -29,7 +29,7 @@ import torch
 from torch import nn
 
 from gphdm.errors import GPHDMError
-from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood, with_noise
+from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood, note_clamped_variances, with_noise
 
 
 class Posterior(abc.ABC):
@@ -86,10 +86,10 @@ class Posterior(abc.ABC):
 
     def variance(self, X: torch.Tensor, cross: torch.Tensor | None = None) -> torch.Tensor:
         """Posterior variance of the latent function (no noise) [M, groups] at X [M, A] (rounding below 0
-        clamped to 0)."""
+        clamped to 0, and counted in an open :func:`gphdm.models.gp.record_jitter` block)."""
         ks = self.cross(X) if cross is None else cross
         prior = self.kernel.diag(X)
-        return torch.stack([(prior - self.reduction_diagonal(ks, g)).clamp_min(0.0) for g in range(self.n_groups)], -1)
+        return note_clamped_variances(torch.stack([prior - self.reduction_diagonal(ks, g) for g in range(self.n_groups)], -1))
 
     def covariance(self, X: torch.Tensor, prior: torch.Tensor, cross: torch.Tensor) -> list[torch.Tensor]:
         """Joint posterior covariance [M, M] of the function at X, one per group, from the prior
