@@ -6,8 +6,12 @@ import torch
 
 import trained
 
+# the one place for the paths of what lies beside the checkout (CI has it; a user's clone does not)
 SHARED = pathlib.Path(__file__).resolve().parents[2] / "shared"
 HAND_GRASPS = SHARED / "data" / "hand_grasps"
+GRASP_POSES_NPZ = HAND_GRASPS / "grasp_dataset.npz"
+GRASP_CLOSURE_CSV = HAND_GRASPS / "hand_grasps_closure.csv"
+PAPER_TEX = SHARED / "paper" / "gphdm-paper.tex"
 
 
 @pytest.fixture(autouse=True)
@@ -15,11 +19,47 @@ def _seed():
     torch.manual_seed(0)
 
 
+# one fixture per missing thing, used only by the tests that need it; each skip names what is missing
+# (and under CI is a failure: pytest_runtest_makereport below)
 @pytest.fixture
 def hand_grasps_dir():
     if not HAND_GRASPS.exists():  # a user's clone: the recorded poses are fetched on request, not shipped
         pytest.skip(f"shared data folder not beside the checkout: {HAND_GRASPS}")
     return HAND_GRASPS
+
+
+@pytest.fixture
+def grasp_poses_npz():
+    """The 94 recorded poses (the shared data's npz)."""
+    if not GRASP_POSES_NPZ.is_file():
+        pytest.skip(f"the recorded poses are not beside the checkout: {GRASP_POSES_NPZ}")
+    return GRASP_POSES_NPZ
+
+
+@pytest.fixture
+def grasp_closure_csv():
+    """The grasp taxonomy's closure table (the shared data's csv)."""
+    if not GRASP_CLOSURE_CSV.is_file():
+        pytest.skip(f"the grasp taxonomy table is not beside the checkout: {GRASP_CLOSURE_CSV}")
+    return GRASP_CLOSURE_CSV
+
+
+@pytest.fixture
+def paper_tex():
+    """The paper's LaTeX source."""
+    if not PAPER_TEX.is_file():
+        pytest.skip(f"the paper's source is not beside the checkout: {PAPER_TEX}")
+    return PAPER_TEX
+
+
+@pytest.fixture
+def fused_loops():
+    """The fused CPU loops (gphdm.kernels._fused), which need numba."""
+    from gphdm.kernels import _fused
+
+    if not _fused.AVAILABLE:
+        pytest.skip("numba is not installed: only the torch path of the Gram matrices exists")
+    return _fused
 
 
 def pytest_configure(config):

@@ -17,9 +17,6 @@ from gphdm.datasets.hand_grasps import GRASP_CODES, JOINT_LOWER, JOINT_NAMES, JO
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import Taxonomy
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hand_grasps"
-NPZ, CLOSURE = DATA / "grasp_dataset.npz", DATA / "hand_grasps_closure.csv"
-needs_data = pytest.mark.skipif(not NPZ.is_file(), reason="shared hand-grasp data not beside the checkout")
 
 TAX = Taxonomy.from_edges([("r", "a"), ("r", "b"), ("a", "a1")])
 JOINTS = ["j0", "j1", "j2"]
@@ -203,10 +200,9 @@ def test_builtin_bad_arguments(kw, culprit):
 
 
 # ---------------------------------------------------------------------- real poses
-@needs_data
-def test_from_grasp_poses():
-    ds = from_grasp_poses(NPZ, CLOSURE)
-    with np.load(NPZ, allow_pickle=False) as f:
+def test_from_grasp_poses(grasp_poses_npz, grasp_closure_csv):
+    ds = from_grasp_poses(grasp_poses_npz, grasp_closure_csv)
+    with np.load(grasp_poses_npz, allow_pickle=False) as f:
         recorded, names, joints = f["joint_data"], list(f["grasp_names"]), list(f["joint_names"])
     assert len(ds) == 38 and 1200 <= ds.n_points <= 1400
     assert ds.joint_names == joints
@@ -215,14 +211,13 @@ def test_from_grasp_poses():
     for t, code in zip(ds.trajectories, ds.end_nodes):  # every motion ends at a recorded pose of its grasp
         rows = recorded[[GRASP_CODES[n] == code for n in names]]
         assert np.abs(rows - t[-1].numpy()).max(axis=1).min() < 0.01
-    assert_same(from_grasp_poses(NPZ, CLOSURE), ds)
-    assert len(from_grasp_poses(NPZ, CLOSURE, per_grasp=5, seed=3)) == 95
+    assert_same(from_grasp_poses(grasp_poses_npz, grasp_closure_csv), ds)
+    assert len(from_grasp_poses(grasp_poses_npz, grasp_closure_csv, per_grasp=5, seed=3)) == 95
 
 
-@needs_data
-def test_static_poses():
-    ds = static_poses(NPZ, CLOSURE)
-    with np.load(NPZ, allow_pickle=False) as f:
+def test_static_poses(grasp_poses_npz, grasp_closure_csv):
+    ds = static_poses(grasp_poses_npz, grasp_closure_csv)
+    with np.load(grasp_poses_npz, allow_pickle=False) as f:
         recorded, names = f["joint_data"], list(f["grasp_names"])
     assert len(ds) == 94 and ds.lengths == [1] * 94 and ds.min_length == 1
     assert ds.start_nodes == ds.end_nodes == [GRASP_CODES[n] for n in names]
@@ -234,7 +229,6 @@ def write_pose_npz(path, **arrays):
     return path
 
 
-@needs_data
 @pytest.mark.parametrize("change, culprit", [
     ({"joint_data": None}, r"missing key\(s\) joint_data"),
     ({"grasp_names": np.array(["Lateral", "Nope"])}, r"key 'grasp_names' row 1: unknown taxonomy node 'Nope'"),
@@ -243,24 +237,23 @@ def write_pose_npz(path, **arrays):
     ({"grasp_names": np.array([1, 2])}, "key 'grasp_names' must be a 1-D unicode"),
     ({"grasp_names": np.array(["Lateral"])}, "key 'grasp_names' has 1 entries, expected 2"),
 ])
-def test_pose_file_errors(tmp_path, change, culprit):
+def test_pose_file_errors(tmp_path, change, culprit, grasp_closure_csv):
     arrays = {"joint_data": np.zeros((2, 2)), "grasp_names": np.array(["Lateral", "Ring"]),
               "joint_names": np.array(["RWx_joint", "RWy_joint"])}
     arrays.update(change)
     path = write_pose_npz(tmp_path / "poses.npz", **{k: v for k, v in arrays.items() if v is not None})
     with pytest.raises(GPHDMError, match=culprit) as info:
-        from_grasp_poses(path, CLOSURE)
+        from_grasp_poses(path, grasp_closure_csv)
     assert "poses.npz" in str(info.value)
 
 
-@needs_data
-def test_pose_file_small_and_missing(tmp_path):
+def test_pose_file_small_and_missing(tmp_path, grasp_closure_csv):
     path = write_pose_npz(tmp_path / "p.npz", joint_data=np.array([[0.1, 0.5], [0.2, 0.9]]),
                           grasp_names=np.array(["Lateral", "Ri"]), joint_names=np.array(["RWx_joint", "other"]))
-    ds = from_grasp_poses(path, CLOSURE, per_grasp=3)
+    ds = from_grasp_poses(path, grasp_closure_csv, per_grasp=3)
     assert ds.end_nodes == ["La"] * 3 + ["Ri"] * 3 and ds.joint_names == ["RWx_joint", "other"]
     with pytest.raises(GPHDMError, match=r"missing\.npz: no such file"):
-        from_grasp_poses(tmp_path / "missing.npz", CLOSURE)
+        from_grasp_poses(tmp_path / "missing.npz", grasp_closure_csv)
     with pytest.raises(GPHDMError, match=r"nope\.csv: no such file"):
         static_poses(path, tmp_path / "nope.csv")
 
@@ -457,7 +450,6 @@ def test_resolve_source(tmp_path, builtin):
             resolve_source(bad)
 
 
-@needs_data
-def test_resolve_source_poses():
-    ds = resolve_source(f"poses:{NPZ},{CLOSURE}")
+def test_resolve_source_poses(grasp_poses_npz, grasp_closure_csv):
+    ds = resolve_source(f"poses:{grasp_poses_npz},{grasp_closure_csv}")
     assert len(ds) == 38 and ds.joint_names[0] == "RWx_joint"

@@ -126,16 +126,13 @@ def test_table_one_with_taxonomy_back_constraints_says_so():
         table_one(data, latent_dims=(2,), back_constraints=False, back_constraint_kernel="taxonomy")
 
 
-def test_the_papers_table_is_the_papers():
+def test_the_papers_table_is_the_papers(paper_tex):
     """PAPER_TABLE_ONE against Table I of the paper's source, when it lies beside the checkout."""
-    import pathlib
     import re
 
     from gphdm.experiments import PAPER_TABLE_ONE
 
-    tex = pathlib.Path(__file__).resolve().parents[2] / "shared" / "paper" / "gphdm-paper.tex"
-    if not tex.exists():
-        pytest.skip(f"the paper's source is not at {tex}")
+    tex = paper_tex
     found = {}
     for name, space, D, cells in re.findall(r"\\ac\{(gp\w+)\} \$\\(euclideanspace|lorentz)\{?\^?\{?(\d)\}?\$ (&.*?)\\\\",
                                             tex.read_text(encoding="utf-8")):

@@ -181,9 +181,7 @@ def _browser():
         from selenium import webdriver
     except ImportError:
         missing.append("selenium")
-    if missing:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI must install {', '.join(missing)} (.ci/run)")
+    if missing:  # a skip naming what is missing (under CI a failure: conftest's rule; .ci/run installs them)
         pytest.skip(f"no {', '.join(missing)} on this machine")
     from selenium.webdriver.chrome.options import Options
     from selenium.webdriver.chrome.service import Service

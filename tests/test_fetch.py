@@ -1,7 +1,6 @@
 """fetch_grasp_poses against a local file:// mirror (no network in CI): download, checksum, cache, errors."""
 
 import shutil
-from pathlib import Path
 
 import pytest
 
@@ -9,22 +8,18 @@ from gphdm.datasets import fetch_grasp_poses, from_grasp_poses, resolve_source
 from gphdm.datasets import fetch as fetch_module
 from gphdm.errors import GPHDMError
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data" / "hand_grasps"
-needs_data = pytest.mark.skipif(not (SHARED / "grasp_dataset.npz").is_file(),
-                                reason="shared hand-grasp data not beside the checkout")
-
-
 @pytest.fixture
-def mirror(tmp_path):
-    """A file:// folder holding the two files (copied from ../shared at test time, never into the project)."""
+def mirror(tmp_path, grasp_poses_npz, grasp_closure_csv):
+    """A file:// folder holding the two files (copied from ../shared at test time, never into the project;
+    without them the tests that use it skip, naming what is missing: conftest's fixtures)."""
     folder = tmp_path / "mirror"
     folder.mkdir()
-    for name in fetch_module.FILES:
-        shutil.copy(SHARED / name, folder / name)
+    for source in (grasp_poses_npz, grasp_closure_csv):
+        shutil.copy(source, folder / source.name)
+    assert sorted(p.name for p in folder.iterdir()) == sorted(fetch_module.FILES)
     return folder
 
 
-@needs_data
 def test_fetch_downloads_checks_and_caches(mirror, tmp_path):
     home = tmp_path / "cache"
     files = fetch_grasp_poses(home, base_url=mirror.as_uri())
@@ -37,7 +32,6 @@ def test_fetch_downloads_checks_and_caches(mirror, tmp_path):
     assert again == files
 
 
-@needs_data
 def test_fetch_refuses_a_file_with_the_wrong_checksum(mirror, tmp_path):
     (mirror / "hand_grasps_closure.csv").write_text("parent,child\nroot,La\n")
     with pytest.raises(GPHDMError, match="SHA-256 does not match"):
@@ -59,9 +53,8 @@ def test_cache_folder_follows_the_environment(tmp_path, monkeypatch):
     assert fetch_module.cache_folder() == tmp_path / "x" / "gphdm"
 
 
-@needs_data
-def test_data_source_poses_uses_the_fetched_files(mirror, tmp_path, monkeypatch):
+def test_data_source_poses_uses_the_fetched_files(mirror, tmp_path, monkeypatch, grasp_poses_npz, grasp_closure_csv):
     monkeypatch.setenv("GPHDM_DATA", str(tmp_path / "cache"))
     monkeypatch.setenv("GPHDM_GRASP_POSES_URL", mirror.as_uri())
     ds = resolve_source("poses")
-    assert len(ds) == len(from_grasp_poses(SHARED / "grasp_dataset.npz", SHARED / "hand_grasps_closure.csv"))
+    assert len(ds) == len(from_grasp_poses(grasp_poses_npz, grasp_closure_csv))

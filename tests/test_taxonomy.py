@@ -10,9 +10,6 @@ from gphdm.datasets.hand_grasps import hand_grasp_taxonomy
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import Taxonomy
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "hand_grasps"
-CLOSURE = DATA / "hand_grasps_closure.csv"
-needs_data = pytest.mark.skipif(not CLOSURE.is_file(), reason="shared hand-grasp data not beside the checkout")
 
 SMALL = [("r", "a"), ("r", "b"), ("a", "a1"), ("a", "a2"), ("b", "b1")]
 
@@ -75,10 +72,9 @@ def test_hand_grasp_tree():
     assert tax.max_distance == tax.distances(tax.nodes).max()
 
 
-@needs_data
-def test_hand_grasp_table_is_the_closure_file():
+def test_hand_grasp_table_is_the_closure_file(grasp_closure_csv):
     """The project's own edge table encodes the same tree as hand_grasps_closure.csv (id1,id2,weight)."""
-    from_file = Taxonomy.from_csv(CLOSURE)
+    from_file = Taxonomy.from_csv(grasp_closure_csv)
     builtin = hand_grasp_taxonomy()
     assert from_file == builtin
     assert set(from_file.nodes) == set(builtin.nodes) and from_file.root == "root"

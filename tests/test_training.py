@@ -350,9 +350,8 @@ def _points(kernel, n, scale, seed):
                                     HeatKernel(4, 0.9), HeatKernel(5, 0.7), RBFKernel(2, 0.5, 2.0)],
                          ids=["H1", "H2", "H3", "H4", "H5", "R2"])
 @pytest.mark.parametrize("symmetric", [True, False])
-def test_fused_gram_matches_the_torch_reference(kernel, symmetric, monkeypatch):
-    if not stationary.use_fused(torch.zeros(1, dtype=F64)):
-        pytest.skip("numba not available: only the torch path exists")
+def test_fused_gram_matches_the_torch_reference(kernel, symmetric, monkeypatch, fused_loops):
+    assert stationary.use_fused(torch.zeros(1, dtype=F64))
     X = _points(kernel, 150, 1.5, 0)
     Z = X if symmetric else _points(kernel, 90, 3.0, 1)
     G = torch.randn(X.shape[0], Z.shape[0], dtype=F64)
@@ -375,14 +374,11 @@ def test_fused_gram_matches_the_torch_reference(kernel, symmetric, monkeypatch):
         assert torch.allclose(a, b, rtol=1e-10, atol=1e-11 * float(a.abs().max())), float((a - b).abs().max())
 
 
-def test_vectorized_exp_and_log_match_libm():
+def test_vectorized_exp_and_log_match_libm(fused_loops):
     """The fused forward's polynomial exp and log against numpy's, over their whole range and edges."""
     import numpy as np
 
-    from gphdm.kernels import _fused
-
-    if not _fused.AVAILABLE:
-        pytest.skip("numba not available")
+    _fused = fused_loops
     rng = np.random.default_rng(0)
     t = np.concatenate([rng.uniform(-708, 709, 20000), rng.uniform(-1e-6, 1e-6, 1000),
                         [0.0, -0.0, 1e-300, -707.9, 708.9, np.log(2.0) / 2, -np.log(2.0) / 2]])
