@@ -142,19 +142,27 @@ FIT_MODELS = {
                          {"back_constraints": True, "back_constraint_kernel": "taxonomy"}),
 }
 #: The fits compared: the shipped one (fit()'s default, the direct fit with the dynamics preconditioner) first,
-#: then the two-level option.
-FITS = {"shipped (dynamics preconditioner)": "dynamics", "two-level option": "two-level"}
+#: then the options: the two-level preconditioner, and a coarse stage on every 3rd frame first.
+FITS = {"shipped (dynamics preconditioner)": {"precondition": "dynamics"},
+        "two-level option": {"precondition": "two-level"},
+        "coarse-to-fine option (every 3rd frame first)": {"precondition": "dynamics", "coarse": 3}}
 
 
-def timed_fit(start, precondition: str, cap):
-    """(model, [(seconds, objective)] per iteration) of ``fit`` from a copy of the set-up model ``start``."""
+def timed_fit(start, spec: dict, cap, dataset=None):
+    """(model, [(seconds, objective)] per iteration on all points) of ``fit`` from a copy of the set-up model
+    ``start``; with ``spec["coarse"]`` a new fit of the same model on ``dataset`` (the same seed, so the same
+    start), its clock running from the coarse stage's beginning."""
     import copy
 
-    model = copy.deepcopy(start)
     trace = []
     t0 = time.perf_counter()
-    model.fit(None, max_iterations=cap, progress=False, precondition=precondition,
-              callback=lambda it, rec: trace.append((time.perf_counter() - t0, rec["objective"])))
+    record = lambda it, rec: trace.append((time.perf_counter() - t0, rec["objective"]))  # noqa: E731
+    if spec.get("coarse"):
+        model = type(start)(**start.config, device=start.device)
+        model.fit(dataset, max_iterations=cap, seed=0, progress=False, callback=record, **spec)
+    else:
+        model = copy.deepcopy(start)
+        model.fit(None, max_iterations=cap, progress=False, callback=record, **spec)
     return model, trace
 
 
@@ -175,8 +183,8 @@ def fit_report(args, device, dataset) -> list[common.Report]:
         label, D, dyn, kw = FIT_MODELS[key]
         start = GPHDM(D, dynamics=dyn, device=device, **kw)
         start.setup(dataset, seed=0)
-        fits = {name: timed_fit(start, pre, args.max_iterations) for name, pre in FITS.items()} if dyn else \
-            {"shipped (no dynamics: no preconditioner)": timed_fit(start, "none", args.max_iterations)}
+        fits = {name: timed_fit(start, spec, args.max_iterations, dataset) for name, spec in FITS.items()} if dyn else \
+            {"shipped (no dynamics: no preconditioner)": timed_fit(start, {"precondition": "none"}, args.max_iterations)}
         ref = reference.get(key)
         ref_note = (f"the long run's objective {ref['objective']:.6g} ({ref['note']})" if ref else
                     "the best objective of the fits below (no --reference given for this model)")

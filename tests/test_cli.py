@@ -682,3 +682,15 @@ def test_generate_says_in_one_line_where_a_mean_rollout_came_to_rest(tiny_model,
     lines = [ln for ln in err.splitlines() if "came to rest" in ln]
     assert len(lines) == 1 and "warning: mean prediction came to rest after 2 points" in lines[0]
     assert "from class " in lines[0]
+
+
+def test_train_with_a_coarse_stage_prints_one_line_per_stage(tmp_path, small_data):
+    out = tmp_path / "m.pt"
+    r = cli("train", "--data", small_data, "--iterations", "4", "--coarse", "3", "--out", out)
+    lines = [ln for ln in r.stderr.splitlines() if "stage " in ln and " points): " in ln]
+    assert len(lines) == 2 and "stage 1/2 (coarse: every 3rd frame" in lines[0] and "stage 2/2 (all points" in lines[1], r.stderr
+    stages = gphdm.load(out).fit_info["stages"]
+    assert [st["stage"] for st in stages] == ["coarse: every 3rd frame", "all points"] and stages[1]["iterations"] == 4
+    bad = cli("train", "--data", small_data, "--coarse", "1", "--out", tmp_path / "b.pt", check=False)
+    err = [ln for ln in bad.stderr.splitlines() if ln.strip()]
+    assert bad.returncode == 2 and len(err) == 1 and "--coarse" in err[0], bad.stderr

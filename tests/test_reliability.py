@@ -354,3 +354,47 @@ def test_a_kernel_lengthscale_out_of_range_is_a_numerical_error_not_a_crash(raw)
     X = gphdm.manifolds.Lorentz(2).from_coordinates(torch.randn(6, 2, dtype=torch.float64))
     with pytest.raises(NumericalError, match="out of range"):
         k(X, X)
+
+
+def test_a_coarse_stage_is_recorded_carried_over_and_resumable(small, tmp_path):
+    """fit(coarse=3): the twin fitted on every 3rd frame (and each last) is one stage of the record, its
+    latents pass through the coarse frames of the model on all points (the spline's knots), its
+    hyperparameters are copied (the dynamics outputscale / 9, the dynamics noise setup's), and a fit
+    interrupted in the stage on all points resumes bitwise equal to an uninterrupted one, both stages in
+    its record."""
+    from gphdm.training.coarse import coarse_dataset, coarse_frames, transfer
+
+    frames = coarse_frames(small, 3)
+    assert all(i[0] == 0 and i[-1] == len(t) - 1 and (np.diff(i) <= 3).all() for t, i in zip(small.trajectories, frames))
+    twin = gphdm.GPHDM(2).fit(coarse_dataset(small, 3), iterations=6, seed=1, progress=False)
+    full = gphdm.GPHDM(2).setup(small, seed=1)
+    noise_x = full.raw_noise_x.detach().clone()
+    transfer(twin, full, small, 3)
+    at = torch.as_tensor(np.concatenate([i + o for i, o in zip(frames, np.cumsum([0] + small.lengths[:-1]))]))
+    assert torch.allclose(full.latent_matrix().detach()[at], twin.latent_matrix().detach(), rtol=0, atol=1e-10)
+    assert torch.equal(full.kernel_y.raw_lengthscale, twin.kernel_y.raw_lengthscale) and torch.equal(full.raw_noise_y, twin.raw_noise_y)
+    assert float(full.kernel_x.outputscale.detach()) == pytest.approx(float(twin.kernel_x.outputscale.detach()) / 9, rel=1e-12)
+    assert torch.equal(full.raw_noise_x.detach(), noise_x)
+
+    ckpt = tmp_path / "run.ckpt"
+
+    def stop(it, record):
+        if it == 4:
+            raise KeyboardInterrupt
+
+    kw = dict(iterations=8, seed=1, progress=False, coarse=3, coarse_iterations=6)
+    with pytest.raises(KeyboardInterrupt):
+        gphdm.GPHDM(2).fit(small, checkpoint_path=ckpt, checkpoint_every=2, callback=stop, **kw)
+    resumed = gphdm.GPHDM(2)
+    resumed.fit(iterations=8, seed=1, progress=False, checkpoint_path=ckpt, resume=True)
+    straight = gphdm.GPHDM(2).fit(small, **kw)
+    for (n, p), (_, q) in zip(resumed.named_parameters(), straight.named_parameters()):
+        assert torch.equal(p, q), n
+    stages = straight.fit_info["stages"]
+    assert [st["stage"] for st in stages] == ["coarse: every 3rd frame", "all points"]
+    assert stages[0]["points"] == sum(len(i) for i in frames) and stages[0]["iterations"] == 6
+    assert stages[0]["objective"] == twin.fit_info["final_objective"]  # the same twin, the same seed
+    assert stages[1]["points"] == small.n_points and stages[1]["iterations"] == 8
+    assert straight.fit_info["seconds"] == pytest.approx(sum(st["seconds"] for st in stages), rel=1e-9)
+    strip = lambda stages: [{k: v for k, v in st.items() if k != "seconds"} for st in stages]
+    assert strip(resumed.fit_info["stages"]) == strip(stages)

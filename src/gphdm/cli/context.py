@@ -18,7 +18,7 @@ from pathlib import Path
 from gphdm._files import atomic_write_text  # noqa: F401  (re-exported for compare)
 from gphdm.errors import GPHDMError
 from gphdm.generation.methods import METHOD_TITLES, METHODS  # noqa: F401  (the registry, re-exported for the commands)
-from gphdm.training.fit import DEFAULT_MAX_ITERATIONS  # noqa: F401  (re-exported for main and demo)
+from gphdm.training.fit import COARSE_ITERATIONS, DEFAULT_MAX_ITERATIONS  # noqa: F401  (re-exported for main and demo)
 
 #: Every command trains to convergence, capped by the one default of fit(); --quick caps lower.
 DEMO_QUICK_ITERATIONS = 60
@@ -153,7 +153,7 @@ def load_model(path):
 
 
 def fit_model(model, dataset, iterations, seed, log, signals=None, checkpoint_path=None,
-              checkpoint_every=None, resume=False):
+              checkpoint_every=None, resume=False, coarse=None):
     """``model.fit`` to convergence (capped by ``iterations``), with a tqdm bar when stderr is a terminal,
     else a log line every 25 iterations; then one line saying how training ended (and one per event
     that changed the course of the optimizer, if any).
@@ -170,8 +170,10 @@ def fit_model(model, dataset, iterations, seed, log, signals=None, checkpoint_pa
         if signals is not None:
             signals.poll()
 
+    if coarse:
+        log(f"coarse stage: every {coarse}-th frame first (at most {COARSE_ITERATIONS} iterations), then all points")
     model.fit(dataset, max_iterations=iterations, seed=seed, progress=tty, callback=callback, threads=THREADS_GIVEN,
-              checkpoint_path=checkpoint_path, checkpoint_every=checkpoint_every, resume=resume)
+              checkpoint_path=checkpoint_path, checkpoint_every=checkpoint_every, resume=resume, coarse=coarse)
     for line in training_report(model):
         log(line)
     return model

@@ -77,6 +77,10 @@ def nonnegative_int(text: str) -> int:
     return _int(text, 0, "a non-negative integer")
 
 
+def coarse_int(text: str) -> int:
+    return _int(text, 2, "an integer >= 2 (every K-th frame)")
+
+
 def steps_int(text: str) -> int:
     return _int(text, 2, "an integer >= 2", " (a path has a start and a goal)")
 
@@ -254,6 +258,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write MODEL.ckpt every K iterations (default 50; 0: only at the end and on interrupt)")
     t.add_argument("--resume", action="store_true",
                    help="continue from MODEL.ckpt (its data and model options; options given here must agree)")
+    t.add_argument("--coarse", type=coarse_int, default=None, metavar="K",
+                   help="first fit on every K-th frame of each trajectory (K >= 2; at most 300 iterations), carry "
+                        "it over to all frames, then fit all points (docs/training.md, 'Coarse to fine'); "
+                        "default: all points from the start")
     _debug_option(p, top=False)
 
     # evaluate ------------------------------------------------------------------------------------

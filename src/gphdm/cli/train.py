@@ -88,7 +88,8 @@ def cmd_train(args, signals) -> int:
     signals.defer = True
     try:
         fit_model(model, dataset, args.iterations, args.seed, log, signals=signals, checkpoint_path=ckpt,
-                  checkpoint_every=args.checkpoint_every or None, resume=args.resume)
+                  checkpoint_every=args.checkpoint_every or None, resume=args.resume,
+                  coarse=None if args.resume else args.coarse)
     except KeyboardInterrupt:
         signals.defer = False
         if ckpt.exists() and _stamp(ckpt) != before:

@@ -63,6 +63,8 @@ GTOL = 1e-6
 HISTORY = 20
 #: fit(precondition=...): the choices (see fit's docstring).
 PRECONDITIONERS = ("dynamics", "two-level", "none")
+#: fit(coarse=k): the coarse stage's cap (docs/training.md, "Coarse to fine").
+COARSE_ITERATIONS = 300
 #: The dynamics preconditioner (gphdm.models.curvature) is rebuilt every this many iterations.
 PRECONDITIONER_REFRESH = 25
 
@@ -154,7 +156,8 @@ def make_closure(model):
 def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *, iterations: int | None = None,
         ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, progress: bool | None = None,
         checkpoint_path=None, checkpoint_every: int | None = None, resume: bool = False, callback=None,
-        threads: int | None = None, precondition: bool | str = True):
+        threads: int | None = None, precondition: bool | str = True, coarse: int | None = None,
+        coarse_iterations: int | None = None):
     """Fit ``model`` to ``dataset`` by maximizing its MAP objective until convergence.
 
     Parameters
@@ -175,6 +178,12 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
         True, the default) with one scale for the latent block, "two-level" with each trajectory's coarse
         moves scaled apart (docs/training.md: ahead on 669 points, a draw on 1,346 and on small data, so not
         the default), "none" (or False) the scalar L-BFGS scaling. ``fit_info["preconditioner"]`` says which.
+    coarse : k >= 2: a new fit (``dataset`` given) first fits the same model on every k-th frame of each
+        trajectory (and its last) for at most ``coarse_iterations`` (default ``COARSE_ITERATIONS``) iterations,
+        carries it over to all frames (:mod:`gphdm.training.coarse`) and then fits all points as usual
+        (``max_iterations`` caps that stage). ``fit_info["stages"]`` has both stages. No checkpoint is written
+        during the coarse stage (it is short and deterministic: a fit interrupted there is rerun); resume works
+        in the stage on all points. ``callback`` sees the stage on all points only.
     """
     from gphdm.training.checkpoints import load_checkpoint, save_checkpoint
 
@@ -196,7 +205,8 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     optimizer = LBFGS(history=HISTORY)
     record = {"converged": False, "iterations": 0, "stop_reason": "", "seconds": 0.0, "evaluations": 0,
               "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0, "threads": 0,
-              "preconditioner_failures": 0, "preconditioner_jitter_count": 0, "preconditioner_max_jitter": 0.0}
+              "preconditioner_failures": 0, "preconditioner_jitter_count": 0, "preconditioner_max_jitter": 0.0,
+              "coarse_stages": []}
     if resume:
         if checkpoint_path is None:
             raise GPHDMError("resume=True needs a checkpoint_path")
@@ -204,7 +214,12 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
         optimizer.load_state_dict(opt_state)
         record.update(saved_record)
     elif dataset is not None:
-        model.setup(dataset, seed=seed)
+        if coarse is not None:
+            stage = _coarse_stage(model, dataset, coarse, coarse_iterations, seed, ftol, gtol, window, progress,
+                                  threads, precondition)
+            record.update(seconds=stage["seconds"], coarse_stages=[stage])
+        else:
+            model.setup(dataset, seed=seed)
         model.fitted_iterations = 0
         model.history = []
     elif model.dataset is None:
@@ -227,6 +242,29 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     finally:
         if torch.get_num_threads() != before_threads:
             torch.set_num_threads(before_threads)
+
+
+def _coarse_stage(model, dataset, k, iterations, seed, ftol, gtol, window, progress, threads, precondition) -> dict:
+    """Fit ``model``'s twin on every k-th frame, set ``model`` up on ``dataset`` and carry the twin over
+    (:mod:`gphdm.training.coarse`); the stage's record."""
+    from gphdm.training.coarse import coarse_dataset, transfer
+
+    started = time.perf_counter()
+    iterations = COARSE_ITERATIONS if iterations is None else integer(iterations, "coarse_iterations", 1)
+    small = coarse_dataset(dataset, k)
+    if threads is None:  # the threads the stage on all points will use
+        threads = 1 if dataset.n_points < SMALL_PROBLEM else torch.get_num_threads()
+    twin = type(model)(**model.config, device=model.device)
+    twin.fit(small, max_iterations=iterations, seed=seed, ftol=ftol, gtol=gtol, window=window, progress=progress,
+             threads=threads, precondition=precondition)
+    model.setup(dataset, seed=seed)
+    transfer(twin, model, dataset, k)
+    info = twin.fit_info
+    nth = {1: "st", 2: "nd", 3: "rd"}.get(k % 10 if k % 100 not in (11, 12, 13) else 0, "th")
+    return {"stage": f"coarse: every {k}{nth} frame", "points": int(twin.n_points), "iterations": info["iterations"],
+            "seconds": time.perf_counter() - started, "objective": info["final_objective"],
+            "converged": info["converged"], "stop_reason": info["stop_reason"],
+            "preconditioner": info.get("preconditioner", "")}
 
 
 def _refresh_preconditioner(model, optimizer, record, kind, anchor=None, count=True) -> None:
@@ -355,9 +393,10 @@ def _update_record(record, model, optimizer, jitter, seconds_before, started, co
     record["max_jitter"] = max(float(record.get("max_jitter", 0.0)), jitter.max)
     record["jitter_count"] = int(record.get("jitter_count", 0)) + jitter.count
     jitter.count, jitter.max = 0, 0.0  # counted into the record once
-    # the fit is one stage: every iteration on all the points (a continued or resumed fit goes on in it)
-    record["stages"] = [{"stage": "all points", "points": int(model.n_points), "iterations": record["iterations"],
-                         "seconds": record["seconds"], "objective": record["final_objective"],
-                         "converged": record["converged"], "stop_reason": stop,
-                         "preconditioner": record.get("preconditioner", "")}]
+    # the stage on all the points (a continued or resumed fit goes on in it), after the coarse one if any
+    earlier = list(record.get("coarse_stages", []))
+    record["stages"] = earlier + [{"stage": "all points", "points": int(model.n_points), "iterations": record["iterations"],
+                                   "seconds": record["seconds"] - sum(st["seconds"] for st in earlier),
+                                   "objective": record["final_objective"], "converged": record["converged"],
+                                   "stop_reason": stop, "preconditioner": record.get("preconditioner", "")}]
     model.fit_info = dict(record)
