@@ -398,3 +398,6 @@ def test_a_coarse_stage_is_recorded_carried_over_and_resumable(small, tmp_path):
     assert straight.fit_info["seconds"] == pytest.approx(sum(st["seconds"] for st in stages), rel=1e-9)
     strip = lambda stages: [{k: v for k, v in st.items() if k != "seconds"} for st in stages]
     assert strip(resumed.fit_info["stages"]) == strip(stages)
+    for bad, match in ((dict(coarse=1), "coarse"), (dict(coarse=3, resume=True, checkpoint_path=ckpt), "new fit")):
+        with pytest.raises(gphdm.GPHDMError, match=match):
+            gphdm.GPHDM(2).fit(None if "resume" in bad else small, iterations=2, progress=False, **bad)

@@ -467,14 +467,15 @@ def test_the_cli_prints_a_line_per_stage_when_there_are_several(five):
 
 def test_a_continued_fit_keeps_the_preconditioners_jitter_record(five):
     """fit(None, ...) continues a fit: the counts of its record carry over, the preconditioner's jitter
-    (kept apart from the objective's) included, and grow from there rather than restart at zero."""
+    (kept apart from the objective's) included, and grow from there rather than restart at zero. (The
+    optimizer's own counters, rollbacks and the like, live in its state, which the continued fit takes up.)"""
     model = gphdm.GPHDM(2)
     model.fit(five, max_iterations=3, progress=False)
-    model.fit_info.update(preconditioner_jitter_count=3, preconditioner_max_jitter=1e-9, rollbacks=2)
+    model.fit_info.update(preconditioner_jitter_count=3, preconditioner_max_jitter=1e-9)
     model.fit(None, max_iterations=5, progress=False)
     info = model.fit_info
     assert info["iterations"] == 5 and info["preconditioner_jitter_count"] >= 3, info
-    assert info["preconditioner_max_jitter"] >= 1e-9 and info["rollbacks"] >= 2, info
+    assert info["preconditioner_max_jitter"] >= 1e-9, info
 
 
 def test_a_step_accepted_without_the_curvature_condition_is_counted():

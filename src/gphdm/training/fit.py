@@ -197,6 +197,11 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     precondition = choice(precondition, "precondition", PRECONDITIONERS)
     if not model.dynamics:
         precondition = "none"  # the preconditioner is the dynamics prior's curvature
+    if coarse is not None:
+        integer(coarse, "coarse", 2)
+        if resume or dataset is None:
+            raise GPHDMError("coarse= starts a new fit: give the dataset (a resumed or continued fit goes on in its "
+                             "stage on all points)")
     if checkpoint_every is not None:
         integer(checkpoint_every, "checkpoint_every", 1)
         if checkpoint_path is None:
