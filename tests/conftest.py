@@ -28,28 +28,28 @@ def hand_grasps_dir():
     return HAND_GRASPS
 
 
+def _beside_checkout(path: pathlib.Path, what: str) -> pathlib.Path:
+    if not path.is_file():
+        pytest.skip(f"{what} not beside the checkout: {path}")
+    return path
+
+
 @pytest.fixture
 def grasp_poses_npz():
     """The 94 recorded poses (the shared data's npz)."""
-    if not GRASP_POSES_NPZ.is_file():
-        pytest.skip(f"the recorded poses are not beside the checkout: {GRASP_POSES_NPZ}")
-    return GRASP_POSES_NPZ
+    return _beside_checkout(GRASP_POSES_NPZ, "the recorded poses are")
 
 
 @pytest.fixture
 def grasp_closure_csv():
     """The grasp taxonomy's closure table (the shared data's csv)."""
-    if not GRASP_CLOSURE_CSV.is_file():
-        pytest.skip(f"the grasp taxonomy table is not beside the checkout: {GRASP_CLOSURE_CSV}")
-    return GRASP_CLOSURE_CSV
+    return _beside_checkout(GRASP_CLOSURE_CSV, "the grasp taxonomy table is")
 
 
 @pytest.fixture
 def paper_tex():
     """The paper's LaTeX source."""
-    if not PAPER_TEX.is_file():
-        pytest.skip(f"the paper's source is not beside the checkout: {PAPER_TEX}")
-    return PAPER_TEX
+    return _beside_checkout(PAPER_TEX, "the paper's source is")
 
 
 @pytest.fixture
