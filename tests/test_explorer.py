@@ -175,6 +175,13 @@ def test_explore_motion_errors(tiny, tmp_path, capsys):
 
 
 # ---------------------------------------------------------------------------------------- the browser
+def _opened(driver, page) -> dict:
+    """Load ``page``, assert it raised no script error, and return the data the page holds."""
+    driver.get(page.as_uri())
+    assert _errors(driver) == []
+    return driver.execute_script("return window.gphdmExplorer.data")
+
+
 def _browser():
     missing = [n for n, p in (("chromium", CHROMIUM), ("chromedriver", CHROMEDRIVER)) if p is None]
     try:
@@ -246,9 +253,7 @@ def test_explorer_in_chromium_2d(trained_paths, trained_models, tmp_path):
                  "--methods", "geodesic,mean", "--save-motions", str(motions), "--grid", "31"]) == 0
     driver = _browser()
     try:
-        driver.get(page.as_uri())
-        assert _errors(driver) == []
-        data = driver.execute_script("return window.gphdmExplorer.data")
+        data = _opened(driver, page)
         assert data["std"] == "exact"
         radius, Dy = data["radius"], len(model.dataset.joint_names)
         # the pose under the pointer at three latent points: where the pointer is, and what the model decodes
@@ -311,9 +316,7 @@ def test_explorer_in_chromium_3d_grid_std(trained_paths, trained_models, tmp_pat
                  "--methods", "geodesic", "--std", "grid", "--grid", "41"]) == 0
     driver = _browser()
     try:
-        driver.get(page.as_uri())
-        assert _errors(driver) == []
-        data = driver.execute_script("return window.gphdmExplorer.data")
+        data = _opened(driver, page)
         assert data["std"] == "grid" and len(data["grid"]["panels"]) == 3
         bound = data["grid"]["std_error"]
         Dy = len(model.dataset.joint_names)
@@ -373,9 +376,7 @@ def test_explorer_in_chromium_3d_ball_and_embedded_motion(trained_models, tmp_pa
     centres, radii = np.array(band["centres"]), np.array(band["radii"])
     driver = _browser()
     try:
-        driver.get(page.as_uri())
-        assert _errors(driver) == []
-        data = driver.execute_script("return window.gphdmExplorer.data")
+        data = _opened(driver, page)
         assert data["std"] == "exact"
         ball = driver.find_element(By.ID, "ball")
         size, w = int(ball.get_attribute("width")), data["ball"]["half_width"]
