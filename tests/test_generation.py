@@ -803,3 +803,88 @@ def test_dynamics_curvature_of_a_path_is_gauss_newton_of_the_step_residuals(geom
     expected = J.T @ (J / var[:, None])
     got = dynamics_curvature_of_path(m, X)
     assert torch.allclose(got, expected, rtol=1e-9, atol=1e-9 * float(expected.abs().max()))
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+def test_chart_jacobians_match_finite_differences(geometry):
+    """d w / d u' of w = V_x^T G Log_x(Exp_b(V_b u')) at u' = u, against central differences of that map
+    (no autograd), for points moved well away from their base (where it is not the identity) and at the
+    base itself (where it is)."""
+    from gphdm.generation._path_optimizer import chart_jacobians
+
+    M = tiny_model(geometry, 2).manifold
+    g = torch.Generator().manual_seed(3)
+    B = M.exp(M.origin(4, dtype=torch.float64), M.from_local(M.origin(4, dtype=torch.float64),
+                                                               torch.randn(4, 2, generator=g, dtype=torch.float64)))
+    V = M.basis(B)
+    u = 0.8 * torch.randn(4, 2, generator=g, dtype=torch.float64)
+    X = M.exp(B, torch.einsum("fad,fd->fa", V, u))
+
+    def w(v):
+        return M.to_local(X, M.log(X, M.exp(B, torch.einsum("fad,fd->fa", V, v))))
+
+    h = 1e-6
+    expected = torch.stack([(w(u + h * e) - w(u - h * e)) / (2 * h)
+                            for e in torch.eye(2, dtype=torch.float64).expand(4, 2, 2).unbind(1)], -1)
+    got = chart_jacobians(M, B, V, u)
+    assert torch.allclose(got, expected, atol=1e-7), (got, expected)
+    if geometry == "hyperbolic":
+        assert float((expected - torch.eye(2, dtype=torch.float64)).abs().max()) > 0.05  # not the identity here
+    torch.testing.assert_close(chart_jacobians(M, B, V, torch.zeros(4, 2, dtype=torch.float64)),
+                               torch.eye(2, dtype=torch.float64).expand(4, 2, 2), atol=1e-12, rtol=0)
+
+
+def test_observation_curvature_blocks_are_the_hessian_diagonal_blocks():
+    """The blocks by colored forward differences against the Hessian of the observation term by central
+    differences of its gradient, one point and one direction at a time (its exact diagonal blocks, up to
+    the differences' error), projected onto the PSD cone the same way; at a path off the geodesic."""
+    from gphdm.generation.conditional import observation_curvature_blocks, observation_log_prob
+
+    m = tiny_model("hyperbolic", 2)
+    M = m.manifold
+    X = m.generate("geodesic", m.end_nodes[0], goal=m.end_nodes[3], steps=9, timing="raw").latent
+    X = M.exp(X, M.from_local(X, 0.05 * torch.randn(9, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64)))
+    free = torch.arange(1, 8)
+    V = M.basis(X[free])
+
+    def grad(delta):
+        d = delta.clone().requires_grad_(True)
+        P = X.index_put((free,), M.exp(X[free], torch.einsum("fad,fd->fa", V, d)))
+        return torch.autograd.grad(-observation_log_prob(m, P), [d])[0]
+
+    h = 1e-5
+    exact = torch.zeros(7, 2, 2, dtype=torch.float64)
+    for i in range(7):
+        for d in range(2):
+            e = torch.zeros(7, 2, dtype=torch.float64)
+            e[i, d] = h
+            exact[i, :, d] = ((grad(e) - grad(-e)) / (2 * h))[i]
+    exact = 0.5 * (exact + exact.transpose(1, 2))
+    w, Q = torch.linalg.eigh(exact)
+    expected = Q @ torch.diag_embed(w.clamp_min(0)) @ Q.transpose(1, 2)
+    got = observation_curvature_blocks(m, X, free)
+    scale = float(expected.abs().max())
+    assert scale > 0
+    assert float((got - expected).abs().max()) <= 0.05 * scale, (got, expected)
+    assert bool((torch.linalg.eigvalsh(got) >= -1e-9 * scale).all())
+
+
+@pytest.fixture(scope="module")
+def small_reversed_gphdm():
+    """A 2-D GPHDM on 12 motions of hand_grasps(per_grasp=1, reverse=True), 150 iterations (about 8 s)."""
+    m = gphdm.GPHDM(2)
+    m.fit(gphdm.datasets.hand_grasps(per_grasp=1, reverse=True).subset(range(12)), max_iterations=150, seed=0,
+          progress=False)
+    return m
+
+
+def test_conditional_converges_by_its_rule_and_says_how(small_reversed_gphdm):
+    """A 30-point conditional path between two grasps of a small model reaches the objective-change rule (not
+    the cap, not the precision floor) with the default budget, and its record says from which iteration the
+    preconditioner had the observation term's curvature."""
+    mo = small_reversed_gphdm.generate("conditional", "La", goal="Qu", steps=30)
+    info = mo.info
+    assert info["converged"] and info["stop_reason"].startswith("converged: the objective changed by"), info
+    assert info["iterations"] < 200, info
+    assert isinstance(info["observation_curvature_from"], int) and 10 <= info["observation_curvature_from"] <= info["iterations"], info
+    assert "observation term's diagonal blocks" in info["preconditioner"], info

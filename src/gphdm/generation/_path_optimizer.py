@@ -67,15 +67,31 @@ def _path_preconditioner(H: torch.Tensor) -> BlockPreconditioner | None:
     return BlockPreconditioner([(H.shape[0], lambda q: torch.cholesky_solve(q[:, None], L)[:, 0])])
 
 
+def chart_jacobians(manifold, B: torch.Tensor, V: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """J_i = d w_i / d u_i [F, D, D]: how the local coordinates w_i = V_{x_i}^T G Log_{x_i}(Exp_{b_i}(V_{b_i} u'_i))
+    at the current points x_i = Exp_{b_i}(V_{b_i} u_i) move with the optimizer's coordinates u'_i near u_i (the
+    identity at x_i = b_i). A curvature given in the points' own charts, H, is J^T H J in the optimizer's."""
+    F, D = u.shape
+    with torch.enable_grad():
+        v = u.detach().clone().requires_grad_(True)
+        X = manifold.exp(B, torch.einsum("fad,fd->fa", V, v)).detach()
+        w = manifold.to_local(X, manifold.log(X, manifold.exp(B, torch.einsum("fad,fd->fa", V, v))))
+        rows = [torch.autograd.grad(w[:, d].sum(), [v], retain_graph=d < D - 1)[0] for d in range(D)]
+    return torch.stack(rows, 1).detach()  # [F, D (w), D (u)]
+
+
 def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objective, iterations: int,
                   ftol: float = FTOL, gtol: float = GTOL, window: int = WINDOW, prepare=None,
                   curvature=None, refresh: int = REFRESH):
     """Minimize ``objective(path) -> 0-d tensor`` over the points ``free_idx`` of ``base`` [M, A].
 
     ``prepare(path)`` (optional) is called with the detached path before each evaluation (e.g. to
-    extend a spline that must cover it). ``curvature(path) -> [F D, F D]`` (optional) is an SPD
-    approximation of the objective's Hessian in the free points' chart coordinates (point-major); its
-    inverse is L-BFGS's initial inverse Hessian, rebuilt every ``refresh`` iterations; a build that
+    extend a spline that must cover it). ``curvature(path, history) -> [F D, F D]`` (optional; ``history``
+    the objective after each iteration so far) is an SPD
+    approximation of the objective's Hessian in the free points' local charts at ``path`` (point-major,
+    V_x^T G Log_x); it is carried into the optimizer's coordinates (charts at the starting points,
+    :func:`chart_jacobians`: J^T H J) and its inverse is L-BFGS's initial inverse Hessian, rebuilt every
+    ``refresh`` iterations; a build that
     fails (not finite, not positive definite) falls back to the scalar scaling until the next and is
     counted. Returns (path, info) with info: iterations, evaluations, converged, stop_reason,
     returned_start, preconditioner_failures (with a curvature), nonfinite_trials (trial steps shortened because
@@ -125,7 +141,9 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
             return
         with torch.no_grad():
             try:
-                pre = _path_preconditioner(curvature(assemble(opt.state["x"]).detach()))
+                u = opt.state["x"].reshape(F, D)
+                J = torch.block_diag(*chart_jacobians(manifold, B, V, u))
+                pre = _path_preconditioner(J.T @ curvature(assemble(opt.state["x"]).detach(), history) @ J)
             except (RuntimeError, ArithmeticError):  # a failed factorization inside the curvature
                 pre = None
         opt.preconditioner = pre

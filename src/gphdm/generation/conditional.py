@@ -24,7 +24,9 @@ import math
 
 import torch
 
-from gphdm.generation._path_optimizer import FTOL, REFRESH, minimize_path
+import contextlib
+
+from gphdm.generation._path_optimizer import FTOL, WINDOW, minimize_path
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
@@ -32,8 +34,13 @@ from gphdm.models.gp import cholesky_with_jitter
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "initial_path", "DEFAULT_ITERATIONS"]
 
-#: The cap on L-BFGS iterations (the demo's 40-point paths converge in fewer).
+#: The cap on L-BFGS iterations (the benchmark's 40-point paths on the 1,338-point models converge in 95-200).
 DEFAULT_ITERATIONS = 200
+#: The preconditioner is rebuilt at the current path every this many iterations.
+CONDITIONAL_REFRESH = 5
+#: The observation term's curvature joins the preconditioner once the objective's relative change over
+#: the last 10 iterations is at most this (the path has come onto the data; see :func:`conditional_path`).
+OBSERVATION_CURVATURE_AFTER = 1e-3
 
 
 def _gaussian_logpdf(y: torch.Tensor, mean: torch.Tensor, cov: torch.Tensor, what: str) -> torch.Tensor:
@@ -103,15 +110,61 @@ def dynamics_curvature_of_path(model, X: torch.Tensor) -> torch.Tensor:
     return Jr.T @ (w * Jr)
 
 
-def conditional_objective(model, X: torch.Tensor, parts: bool = False):
-    """log p(Y* | X*, Y, X) + log p(X* | X) (up to constants of X*) for a path X [M, A]."""
+def observation_log_prob(model, X: torch.Tensor) -> torch.Tensor:
+    """The first term of Eq. (25) at Y* = the posterior mean: -Dy/2 log|Sigma_Y(X*)| for a path X [M, A]
+    (Sigma_Y the joint predictive covariance of its M outputs, noise included). Differentiable in X."""
     post_y = model.posterior()
     Dy = model.Y.shape[1]
-    eye = lambda n: torch.eye(n, dtype=X.dtype, device=X.device)  # noqa: E731
-    # the observation term at Y* = posterior mean: -Dy/2 log|Sigma_Y(X*)|
     Kyy, ks = _gram_pair(model.kernel_y, X, post_y.inputs)
-    Sy = post_y.covariance(X, Kyy, ks)[0] + post_y.noise * eye(X.shape[0])
-    obs = -0.5 * Dy * _logdet(0.5 * (Sy + Sy.T), "predictive covariance of the path")
+    Sy = post_y.covariance(X, Kyy, ks)[0] + post_y.noise * torch.eye(X.shape[0], dtype=X.dtype, device=X.device)
+    return -0.5 * Dy * _logdet(0.5 * (Sy + Sy.T), "predictive covariance of the path")
+
+
+#: Points perturbed together in :func:`observation_curvature_blocks` are this many apart along the path.
+COLORS = 3
+
+
+def observation_curvature_blocks(model, X: torch.Tensor, free_idx: torch.Tensor, colors: int = COLORS,
+                                 h: float = 1e-6) -> torch.Tensor:
+    """The D x D diagonal blocks [F, D, D] of the negated observation term's Hessian at the free points of a
+    path X [M, A], in their local charts, each projected onto the positive semi-definite cone (eigenvalues
+    below 0 set to 0).
+
+    By forward differences of the term's gradient: the points ``colors`` apart along the path are moved
+    together (one direction at a time), so 1 + colors x D gradients give every block; a block also picks
+    up its coupling to the points ``colors``, 2 ``colors``, ... away, which the joint covariance makes
+    small next to its own curvature. The term is what makes the path's Hessian stiff (a point moved off the
+    data, or onto its neighbour, changes log|Sigma_Y| by orders of magnitude more than the dynamics term),
+    and not a sum of per-point terms: the points' marginal variances miss it.
+    """
+    M = model.manifold
+    F, D = free_idx.numel(), model.latent_dim
+    B = X[free_idx].detach()
+    V = M.basis(B)
+
+    def gradient(delta):
+        d = delta.detach().clone().requires_grad_(True)
+        with torch.enable_grad():
+            P = X.detach().index_put((free_idx,), M.exp(B, torch.einsum("fad,fd->fa", V, d)))
+            (g,) = torch.autograd.grad(-observation_log_prob(model, P), [d])
+        return g
+
+    zero = torch.zeros(F, D, dtype=X.dtype, device=X.device)
+    g0 = gradient(zero)
+    blocks = torch.zeros(F, D, D, dtype=X.dtype, device=X.device)
+    for c in range(min(int(colors), F)):
+        for d in range(D):
+            step = zero.clone()
+            step[c::colors, d] = h
+            blocks[c::colors, :, d] = ((gradient(step) - g0) / h)[c::colors]
+    blocks = 0.5 * (blocks + blocks.transpose(1, 2))
+    w, Q = torch.linalg.eigh(blocks)
+    return Q @ torch.diag_embed(w.clamp_min(0.0)) @ Q.transpose(1, 2)
+
+
+def conditional_objective(model, X: torch.Tensor, parts: bool = False):
+    """log p(Y* | X*, Y, X) + log p(X* | X) (up to constants of X*) for a path X [M, A]."""
+    obs = observation_log_prob(model, X)
     dyn, vol = conditional_dynamics_log_prob(model, X)
     total = obs + dyn + vol
     if parts:
@@ -162,14 +215,25 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
     kept fixed. The indices are of this path; ``model.generate`` then retimes it (its default timing), after
     which a via point lies on the motion's path but not necessarily at its index (``motion.latent_raw`` keeps
-    this path; ``timing="raw"`` keeps the indices). The free points start on the geodesics through the fixed ones and are optimized with
-    L-BFGS in their local charts (:mod:`gphdm.generation._path_optimizer`): at most ``iterations``
-    iterations, converged once the objective changes by less than ``ftol`` (relative) over 10
-    iterations. ``precondition`` (default True): L-BFGS's initial inverse Hessian is the inverse of the
-    dynamics term's Gauss-Newton curvature on the free points (:func:`dynamics_curvature_of_path`: its steps
-    are the stiff directions, variance ~ the dynamics noise), rebuilt every 10 iterations; False: the scalar
+    this path; ``timing="raw"`` keeps the indices). The free points start on the geodesics through the
+    fixed ones and are optimized with L-BFGS in their local charts (:mod:`gphdm.generation._path_optimizer`):
+    at most ``iterations`` iterations, converged once the objective changes by less than ``ftol``
+    (relative) over 10 iterations.
+
+    ``precondition`` (default True): L-BFGS's initial inverse Hessian is the inverse of a curvature of the
+    objective on the free points, rebuilt every 5 iterations, in two stages. First the dynamics term's
+    Gauss-Newton curvature (:func:`dynamics_curvature_of_path`: its steps are the soft directions along
+    the path, variance ~ the dynamics noise); once the objective's relative change over 10 iterations is
+    at most ``OBSERVATION_CURVATURE_AFTER`` (1e-3), also the observation term's diagonal blocks
+    (:func:`observation_curvature_blocks`), the stiff directions off the data and onto a neighbour, which
+    the dynamics curvature lacks and L-BFGS's memory learns only slowly. Measured on the generation
+    benchmark's 2-D reversed model (10 far pairs, 40 points): the dynamics curvature alone reached the rule
+    on 0 of 10 pairs within 200 iterations (~450 on one pair that was let run); both from the start, on
+    10 of 10 but at lower objectives (the points snap onto the data before the dynamics have ordered
+    them: 5,490 on average against 5,604); in two stages, 10 of 10 at the higher ones. False: the scalar
     scaling. With ``return_info``, also a dict of the objective's terms, the iterations run, whether it
-    converged and why it stopped, and the preconditioner.
+    converged and why it stopped, the preconditioner and the iteration from which it had both terms
+    (``observation_curvature_from``; None if never).
     """
     if not model.dynamics:
         raise GPHDMError(
@@ -189,17 +253,32 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
                 "returned_start": True, "stop_reason": "no free points" if free_idx.numel() == 0 else
                 "iterations=0: the starting path", **parts}
         return (X0, info) if return_info else X0
-    def curvature(P):  # the dynamics' Gauss-Newton curvature on the free points (the observation term's is left to L-BFGS)
+    stage = {"from": None}
+
+    def curvature(P, history):
         D = model.latent_dim
         cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1).to(P.device)
         with torch.no_grad():
-            H = dynamics_curvature_of_path(model, P)
-        return H[cols][:, cols]
+            H = dynamics_curvature_of_path(model, P)[cols][:, cols]
+        if stage["from"] is None and len(history) > WINDOW and (
+                abs(history[-1] - history[-1 - WINDOW]) <= OBSERVATION_CURVATURE_AFTER * abs(history[-1])):
+            stage["from"] = len(history) - 1
+        if stage["from"] is None:
+            return H
+        return H + torch.block_diag(*observation_curvature_blocks(model, P, free_idx.to(P.device)))
 
-    X, info = minimize_path(model.manifold, X0, free_idx, lambda P: -conditional_objective(model, P), iterations,
-                            ftol=ftol, curvature=curvature if precondition else None)
-    info["preconditioner"] = (f"the dynamics' Gauss-Newton curvature, rebuilt every {REFRESH} iterations" if precondition
-                              else "none (scalar L-BFGS scaling)")
+    with contextlib.ExitStack() as frozen:  # the kernels' splines built once per call, not per evaluation
+        for kernel in (model.kernel_y, model.kernel_x):
+            frozen.enter_context(kernel.fixed_hyperparameters())
+        X, info = minimize_path(model.manifold, X0, free_idx, lambda P: -conditional_objective(model, P), iterations,
+                                ftol=ftol, curvature=curvature if precondition else None, refresh=CONDITIONAL_REFRESH)
+    if precondition:
+        info["preconditioner"] = (f"the dynamics' Gauss-Newton curvature, then also the observation term's diagonal "
+                                  f"blocks (from a relative change of {OBSERVATION_CURVATURE_AFTER:g} over {WINDOW} "
+                                  f"iterations), rebuilt every {CONDITIONAL_REFRESH} iterations")
+        info["observation_curvature_from"] = stage["from"]
+    else:
+        info["preconditioner"] = "none (scalar L-BFGS scaling)"
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
         info.pop("history")

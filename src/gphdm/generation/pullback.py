@@ -240,7 +240,7 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
 
     first, second = difference_operators(steps, free_idx, model.latent_dim, path0.dtype, path0.device)
 
-    def curvature(path):
+    def curvature(path, history):
         return path_curvature(expected_metric(model, path[:-1], state["coeffs"]), lam, first, second)
 
     path, info = minimize_path(M, path0, free_idx, objective, iterations, ftol=ftol, prepare=prepare,

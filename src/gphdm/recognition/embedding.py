@@ -254,7 +254,7 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
                                  f"got shape {tuple(X0.shape)}")
         T = X0.shape[0]
         X, info = minimize_path(model.manifold, X0, torch.arange(T, device=X0.device), objective, iterations, ftol=ftol,
-                                curvature=(lambda P: embedding_curvature(model, P, obs, dynamics_weight)) if precondition else None)
+                                curvature=(lambda P, history: embedding_curvature(model, P, obs, dynamics_weight)) if precondition else None)
         info.pop("history", None)
         cov = std = None
         if uncertainty:
