@@ -104,6 +104,16 @@ def test_pullback_decoded_jerk_below_the_geodesic(figures):
     assert all(v < g for _, _, g, v in rows), rows
 
 
+def test_conditional_reaches_its_rule(figures):
+    """Every conditional path of the claims stops because the objective's change met the rule, within the
+    default 200-iteration cap (with the dynamics curvature alone as the preconditioner, before 2026-12-19,
+    the benchmark's 40-point paths on the 1,338-point 2-D reversed model reached it on 0 of 10 pairs)."""
+    rows = [(a, b, info["iterations"], info["stop_reason"]) for (m, a, b), (_, _, info, _) in figures.items()
+            if m == "conditional"]
+    print("\nconditional: (pair, iterations, stop reason):", rows)
+    assert rows and all(stop.startswith("converged") for *_, stop in rows), rows
+
+
 def test_conditional_follows_the_dynamics_better_than_the_geodesic(figures):
     """Both motions retimed alike (timing='data'), so the conditional path's own spacing, which its optimizer
     chose for this density, is given up: not a claim that holds by construction. It failed on 2 of 5 with
