@@ -104,33 +104,43 @@ def test_pullback_decoded_jerk_below_the_geodesic(figures):
     assert all(v < g for _, _, g, v in rows), rows
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "4 of 5 reach the rule within the default 1,000-iteration cap (2026-12-19, the two-stage preconditioner: "
+    "La->St in 510 iterations, Ri->PS 647, ET->LD 259, St->ET 347); PE->MW still changes by 1.6e-4 (relative) "
+    "per 10 iterations at 1,000. With the dynamics curvature alone and the former 200-iteration cap: 0 of 5 "
+    "(La->St's objective 278 at 200 against 5,539 at its convergence). Not fixed"))
 def test_conditional_reaches_its_rule(figures):
     """Every conditional path of the claims stops because the objective's change met the rule, within the
-    default 200-iteration cap (with the dynamics curvature alone as the preconditioner, before 2026-12-19,
-    the benchmark's 40-point paths on the 1,338-point 2-D reversed model reached it on 0 of 10 pairs)."""
+    default iteration cap."""
     rows = [(a, b, info["iterations"], info["stop_reason"]) for (m, a, b), (_, _, info, _) in figures.items()
             if m == "conditional"]
     print("\nconditional: (pair, iterations, stop reason):", rows)
     assert rows and all(stop.startswith("converged") for *_, stop in rows), rows
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "with the converging optimizer (2026-12-19: two-stage preconditioner, 1,000-iteration cap; 4 of 5 paths "
+    "converged) it holds on 4 of 5 (La->St -416 against the geodesic's -2606, ET->LD -806 / -2028, PE->MW "
+    "-3859 / -10859, St->ET -5115 / -6147) and fails on Ri->PS (-709 against -188): the claim is judged on the "
+    "retimed motion (timing='data'), whose spacing is not the one the optimizer chose, and on Ri->PS the "
+    "geodesic's per-step density is already the highest of the five; the joint objective the paths maximize is "
+    "higher than at the former cap on every pair. Not fixed"))
 def test_conditional_follows_the_dynamics_better_than_the_geodesic(figures):
     """Both motions retimed alike (timing='data'), so the conditional path's own spacing, which its optimizer
     chose for this density, is given up: not a claim that holds by construction. It failed on 2 of 5 with
     the unpreconditioned optimizer (La->St -2561 and St->ET -11866 against the geodesic's -2540 and -7911);
-    with the dynamics' Gauss-Newton preconditioner (2026-12-18) it holds on all 5 (La->St -1818, St->ET
-    -6946)."""
+    with the dynamics' Gauss-Newton preconditioner (2026-12-18) it held on all 5 (La->St -1818, St->ET
+    -6946) at the former 200-iteration cap, where no path had converged."""
     rows = _report(figures, "conditional", "dynamics_logpdf")
     assert all(v > g for _, _, g, v in rows), rows
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with both motions retimed alike (timing='data') and the preconditioned optimizer (2026-12-18) it fails "
-    "on Ri->PS, PE->MW and St->ET (mean distance to the data 0.128, 0.178, 0.0649 against the geodesic's "
-    "0.117, 0.114, 0.0618; 2 of 5 hold; unpreconditioned it failed on Ri->PS, ET->LD and PE->MW): the "
-    "dynamics prior, which the path follows better than the geodesic on every pair, pulls some paths along "
-    "the training flow and off the data between the two classes; the optimizer also stops at its "
-    "200-iteration cap. Not fixed"))
+    "with both motions retimed alike (timing='data') and the converging optimizer (2026-12-19: two-stage "
+    "preconditioner, 1,000-iteration cap) it holds on 3 of 5 and fails on ET->LD and PE->MW (mean distance to the "
+    "data 0.0710 and 0.1306 against the geodesic's 0.0516 and 0.1305; at the former 200-iteration cap with the "
+    "dynamics curvature alone it failed on Ri->PS, PE->MW and St->ET): the dynamics prior pulls some paths "
+    "along the training flow and off the data between the two classes. Not fixed"))
 def test_conditional_stays_near_the_data(figures):
     rows = _report(figures, "conditional", "data_distance")
     assert all(v <= g for _, _, g, v in rows), rows

@@ -91,7 +91,7 @@ def test_failed_preconditioner_builds_are_counted():
     def objective(P):
         return ((P[1:] - P[:-1]) ** 2).sum()
 
-    bad = lambda P: -torch.eye(8, dtype=torch.float64)  # noqa: E731 - negative definite
+    bad = lambda P, history: -torch.eye(8, dtype=torch.float64)  # noqa: E731 - negative definite
     path, info = minimize_path(M, base, free_idx, objective, 50, curvature=bad, refresh=5)
     assert info["preconditioner_failures"] >= 2
     assert float(objective(path)) < float(objective(base)) and info["converged"]

@@ -34,8 +34,11 @@ from gphdm.models.gp import cholesky_with_jitter
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "initial_path", "DEFAULT_ITERATIONS"]
 
-#: The cap on L-BFGS iterations (the benchmark's 40-point paths on the 1,338-point models converge in 95-200).
-DEFAULT_ITERATIONS = 200
+#: The cap on L-BFGS iterations. Measured 2026-12-19 (40-point paths, far class pairs): on the generation
+#: benchmark's 2-D model with reversed motions (1,338 points) 10 of 10 reach the rule in 108-187 iterations;
+#: on the claims model of the tests (556 points) 4 of 5 in 259-647; on the benchmark's 3-D one 3 of 4 in 336-803.
+#: With the former cap of 200, most of these paths stopped far from it (an objective of 278 against 5,539).
+DEFAULT_ITERATIONS = 1000
 #: The preconditioner is rebuilt at the current path every this many iterations.
 CONDITIONAL_REFRESH = 5
 #: The observation term's curvature joins the preconditioner once the objective's relative change over
