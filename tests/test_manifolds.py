@@ -162,3 +162,27 @@ def test_check_points_errors():
     assert M.constraint_violation(y).max() < 1e-14
     with pytest.raises(GPHDMError, match="latent dimension"):
         Lorentz(0)
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "lorentz", "euclidean"])
+def test_point_from_values_reads_display_and_ambient_coordinates(geometry):
+    """D display coordinates give the point whose to_poincare they are; ambient ones are checked on the
+    manifold; a wrong count or a display point outside the ball is a GPHDMError naming the argument."""
+    from gphdm.manifolds import make_manifold
+
+    M = make_manifold(geometry, 2)
+    p = torch.tensor([0.3, -0.4], dtype=torch.float64)
+    x = M.point_from_values(p, "--start")
+    torch.testing.assert_close(M.to_poincare(x), p, rtol=0, atol=1e-14)
+    torch.testing.assert_close(M.point_from_values(x.clone(), "--start"), x, rtol=0, atol=1e-14)
+    with pytest.raises(GPHDMError, match="--start: a latent point here needs"):
+        M.point_from_values(torch.zeros(M.ambient_dim + 1, dtype=torch.float64), "--start")
+    assert M.bounded_display == (geometry != "euclidean")
+    if M.bounded_display:
+        with pytest.raises(GPHDMError, match="--start: 2 numbers are read as Poincare-ball coordinates"):
+            M.point_from_values(torch.tensor([0.8, 0.7], dtype=torch.float64), "--start")
+        with pytest.raises(GPHDMError, match="off the hyperbolic manifold"):
+            M.point_from_values(torch.tensor([1.0, 0.5, 0.5], dtype=torch.float64), "--start")
+    else:
+        far = torch.tensor([30.0, -40.0], dtype=torch.float64)
+        torch.testing.assert_close(M.point_from_values(far, "--start"), far)

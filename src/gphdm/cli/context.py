@@ -227,8 +227,7 @@ def training_report(model) -> list[str]:
 
 def model_label(model) -> str:
     """``GPHDM L^2``: the paper's notation for the latent space (L^D Lorentz, R^D Euclidean), as in compare."""
-    sym = "L" if model.geometry == "hyperbolic" else "R"
-    return f"{model.name} {sym}^{model.latent_dim}"
+    return f"{model.name} {model.manifold.symbol}^{model.latent_dim}"
 
 
 def parse_endpoint(model, text, option: str):
@@ -250,23 +249,10 @@ def parse_endpoint(model, text, option: str):
     except ValueError:
         values = None
     if values is not None:
-        D = model.latent_dim
         t = torch.tensor(values, dtype=torch.float64)
         if not bool(torch.isfinite(t).all()):
             raise GPHDMError(f"{option} {text!r}: non-finite coordinates")
-        if model.geometry == "hyperbolic" and len(values) == D:
-            if float(t.norm()) >= 1.0:
-                raise GPHDMError(f"{option} {text!r}: {D} numbers are read as Poincare-ball coordinates, which need "
-                                 f"norm < 1 (got {float(t.norm()):.4g}); the x0..x{D} columns of a motion file are "
-                                 f"Lorentz coordinates: give all {D + 1}")
-            return model.manifold.from_poincare(t)
-        if model.geometry == "hyperbolic" and len(values) == D + 1:
-            return model.check_latent_points(t, option)
-        if model.geometry == "euclidean" and len(values) == D:
-            return t
-        want = f"{D} Poincare-ball or {D + 1} Lorentz" if model.geometry == "hyperbolic" else f"{D}"
-        raise GPHDMError(f"{option} {text!r}: a latent point of this {model.name} needs {want} coordinates, "
-                         f"got {len(values)}")
+        return model.manifold.point_from_values(t, f"{option} {text!r} ({model.name})").to(device=model.device)
     shown = ", ".join(classes)
     if text in model.dataset.taxonomy:
         raise GPHDMError(f"{option} {text!r}: taxonomy node without training data in this model "

@@ -73,7 +73,7 @@ def _from_display(model, P: np.ndarray) -> torch.Tensor:
 def _view_radius(model, P: np.ndarray) -> float:
     """Half-width of every panel in display coordinates."""
     r = float(np.linalg.norm(P, axis=1).max()) if P.size else 0.0
-    if model.geometry == "hyperbolic":
+    if model.manifold.bounded_display:  # the Poincare ball: a margin in geodesic distance
         d = 2.0 * math.atanh(min(r, 1 - 1e-12)) + VIEW_MARGIN  # geodesic distance from the origin
         return math.tanh(d / 2.0)
     return 1.15 * max(r, 1e-6)
@@ -115,7 +115,7 @@ def ball_view(model, radius: float) -> dict:
     coordinates: the boundary sphere and a margin (hyperbolic), the panels' radius (Euclidean)."""
     R = rotation_x(math.radians(BALL_ELEVATION)) @ rotation_y(math.radians(BALL_AZIMUTH))
     return {"rotation": R.tolist(), "turn": BALL_DRAG_TURN,
-            "half_width": 1.04 if model.geometry == "hyperbolic" else radius}
+            "half_width": 1.04 * model.manifold.display_radius if model.manifold.bounded_display else radius}
 
 
 def std_balls(model, latent: torch.Tensor, radius: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
@@ -125,7 +125,7 @@ def std_balls(model, latent: torch.Tensor, radius: torch.Tensor) -> tuple[np.nda
     distances 2 atanh|p| +- r from the origin along p / |p|; in R^D the ball is itself."""
     P = _display(model, latent)
     r = radius.detach().cpu().numpy()
-    if model.geometry == "euclidean":
+    if not model.manifold.bounded_display:
         return P, r
     rho = np.linalg.norm(P, axis=1)
     d0 = 2.0 * np.arctanh(rho)
@@ -161,7 +161,8 @@ def std_grids(model, radius: float, grid: int) -> tuple[list[dict], float]:
     D = model.latent_dim
     ticks = np.linspace(-radius, radius, grid)
     mids = 0.5 * (ticks[1:] + ticks[:-1])
-    inside = (lambda P: (P * P).sum(1) < radius * radius) if model.geometry == "hyperbolic" else (lambda P: np.ones(len(P), bool))
+    bounded = model.manifold.bounded_display
+    inside = (lambda P: (P * P).sum(1) < radius * radius) if bounded else (lambda P: np.ones(len(P), bool))
     panels, worst = [], 0.0
     for a, b in _planes(D):
         def plane(u, v):
@@ -174,9 +175,9 @@ def std_grids(model, radius: float, grid: int) -> tuple[list[dict], float]:
         # every node the page's shading may touch: the view disk and a ring of cells around it; a node on
         # or beyond the ball's boundary (infinitely far from the data) has the prior std, its limit there
         r2 = (P * P).sum(1)
-        ok = inside(P) if model.geometry == "euclidean" else r2 < (radius + 2.0 * (ticks[1] - ticks[0])) ** 2
+        ok = r2 < (radius + 2.0 * (ticks[1] - ticks[0])) ** 2 if bounded else inside(P)
         std = np.full(P.shape[0], np.nan)
-        finite = ok & (r2 < 1.0 - 1e-9) if model.geometry == "hyperbolic" else ok
+        finite = ok & (r2 < model.manifold.display_radius ** 2 - 1e-9) if bounded else ok
         std[finite] = _std_at(model, P[finite])
         std[ok & ~finite] = math.sqrt(float(model.kernel_y.outputscale.detach()))
         S = std.reshape(grid, grid)  # [row = v index, column = u index]

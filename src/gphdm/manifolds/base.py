@@ -9,6 +9,7 @@ orthonormal D-dimensional parametrization.
 from __future__ import annotations
 
 import abc
+import math
 
 import torch
 
@@ -19,6 +20,19 @@ class Manifold(abc.ABC):
     """A D-dimensional Riemannian latent space embedded in R^{ambient_dim}."""
 
     name: str = "manifold"
+    #: The space in the paper's notation (L^D Lorentz, R^D Euclidean), for labels.
+    symbol: str = "M"
+    #: What :meth:`to_poincare`'s display coordinates are called in messages, and the ambient ones.
+    display_chart: str = "display"
+    ambient_chart: str = "ambient"
+    #: The display coordinates fill the open ball of this radius (the Poincare ball: 1; R^D: infinite).
+    display_radius: float = math.inf
+
+    @property
+    def bounded_display(self) -> bool:
+        """Whether the display coordinates lie in a bounded ball (:attr:`display_radius`), as the Poincare
+        ball's do: views are drawn to its boundary, and a point on it is infinitely far from the data."""
+        return math.isfinite(self.display_radius)
 
     def __init__(self, dim: int):
         if isinstance(dim, bool) or not isinstance(dim, int) or dim < 1:
@@ -198,6 +212,22 @@ class Manifold(abc.ABC):
     def from_poincare(self, p: torch.Tensor) -> torch.Tensor:
         """Inverse of :meth:`to_poincare`."""
         return p
+
+    def point_from_values(self, t: torch.Tensor, what: str) -> torch.Tensor:
+        """A point from a user's coordinates ``t`` [n] (finite): ``dim`` display coordinates (inside
+        :attr:`display_radius`) or ``ambient_dim`` ambient ones (on the manifold); a :class:`GPHDMError` naming
+        ``what`` otherwise."""
+        D, n = self.dim, int(t.numel())
+        if n == D:
+            if float(t.norm()) >= self.display_radius:
+                raise GPHDMError(f"{what}: {D} numbers are read as {self.display_chart} coordinates, which need norm < "
+                                 f"{self.display_radius:g} (got {float(t.norm()):.4g}); the x0..x{D} columns of a motion "
+                                 f"file are {self.ambient_chart} coordinates: give all {self.ambient_dim}")
+            return self.from_poincare(t)
+        if n == self.ambient_dim:
+            return self.check_points(t, what)
+        want = f"{D}" if self.ambient_dim == D else f"{D} {self.display_chart} or {self.ambient_dim} {self.ambient_chart}"
+        raise GPHDMError(f"{what}: a latent point here needs {want} coordinates, got {n}")
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.dim})"

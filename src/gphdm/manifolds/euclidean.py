@@ -16,6 +16,9 @@ class Euclidean(Manifold):
     """R^dim with the standard metric."""
 
     name = "euclidean"
+    symbol = "R"
+    display_chart = "Euclidean"
+    ambient_chart = "Euclidean"
 
     @property
     def ambient_dim(self) -> int:

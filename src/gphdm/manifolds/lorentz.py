@@ -18,6 +18,10 @@ class Lorentz(Manifold):
     """Hyperbolic space H^dim in Lorentz (hyperboloid) coordinates, points of size dim + 1."""
 
     name = "hyperbolic"
+    symbol = "L"
+    display_chart = "Poincare-ball"
+    ambient_chart = "Lorentz"
+    display_radius = 1.0
 
     @property
     def ambient_dim(self) -> int:
