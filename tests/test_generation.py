@@ -395,7 +395,9 @@ def test_generated_motion_saves(tmp_path):
 # geodesic's for 3 of 10 pairs and a 3-D class point fell into a data gap.
 PULLBACK_STEPS = 50
 CONDITIONAL_STEPS = 30
-CONDITIONAL_PAIRS = FAR_PAIRS
+# three of the far pairs: at the default cap of 1,000 iterations the 3-D model's paths take 190-549
+# iterations each (2026-12-19), the longest part of the suite's generation; the claims tests cover five
+CONDITIONAL_PAIRS = FAR_PAIRS[:3]
 
 # Generates the motions that the acceptance tests check, for one trained model, with the package's
 # defaults; one process per model, so that the work runs on both cores at once. ``parts`` chooses
@@ -539,6 +541,18 @@ def test_conditional_keeps_its_ends_at_the_class_points(reversed_gphdms, generat
     assert len(generated[("reversed", dim)]["conditional"]) == len(CONDITIONAL_PAIRS)
     for (a, b), (geo, cond) in generated[("reversed", dim)]["conditional"].items():
         _assert_ends_at_class_points(model, cond, geo, a, b)
+
+
+@acceptance
+@pytest.mark.parametrize("dim", [2, 3])
+def test_conditional_paths_reach_their_rule_under_the_default_cap(generated, dim):
+    """The acceptance tests' conditional paths stop because the objective met the rule, not at the cap
+    (2026-12-19, on these models: 2-D 62-76 iterations; 3-D 190-549; with the former cap of 200 and the dynamics
+    curvature alone the 3-D ones stopped at it)."""
+    rows = [(a, b, cond.info["iterations"], cond.info["stop_reason"])
+            for (a, b), (_, cond) in generated[("reversed", dim)]["conditional"].items()]
+    print(f"\n{dim}-D conditional paths (pair, iterations, stop):", rows)
+    assert rows and all(stop.startswith("converged") for *_, stop in rows), rows
 
 
 def test_motion_info_says_how_it_was_made_and_round_trips(tmp_path):
