@@ -286,13 +286,27 @@ def test_two_level_option_ends_higher_than_the_shipped_fit_on_669_points():
     two-level preconditioner against the shipped one with one scale for the latent block (measured
     2026-12-17: 206.2 against 203.8). The claim docs/training.md makes for the option, on the one size where
     it was measured ahead (on 1,346 points it ends 0.1 lower after 1,000 iterations; on five motions a draw)."""
-    data = hand_grasps(per_grasp=1)
-    two_level = gphdm.GPHDM(2).fit(data, max_iterations=300, progress=False, threads=1, precondition="two-level")
-    shipped = gphdm.GPHDM(2).fit(data, max_iterations=300, progress=False, threads=1)
-    assert two_level.fit_info["preconditioner"].startswith("two-level")
-    assert shipped.fit_info["preconditioner"].startswith("dynamics")
-    assert two_level.fit_info["final_objective"] > shipped.fit_info["final_objective"], (
-        two_level.fit_info["final_objective"], shipped.fit_info["final_objective"])
+    import json
+    import subprocess
+    import sys
+
+    # the two fits at once, one core each (each process fits exactly as in-process with threads=1)
+    code = ("import json, sys, gphdm\nfrom gphdm.datasets import hand_grasps\n"
+            "kw = {} if sys.argv[1] == 'shipped' else {'precondition': sys.argv[1]}\n"
+            "m = gphdm.GPHDM(2).fit(hand_grasps(per_grasp=1), max_iterations=300, progress=False, threads=1, **kw)\n"
+            "print(json.dumps({k: m.fit_info[k] for k in ('preconditioner', 'final_objective')}))")
+    procs = {k: subprocess.Popen([sys.executable, "-c", code, k], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for k in ("two-level", "shipped")}
+    info = {}
+    for k, p in procs.items():
+        out, err = p.communicate()
+        assert p.returncode == 0, err.decode(errors="replace")[-3000:]
+        info[k] = json.loads(out.decode().strip().splitlines()[-1])
+    two_level, shipped = info["two-level"], info["shipped"]
+    assert two_level["preconditioner"].startswith("two-level")
+    assert shipped["preconditioner"].startswith("dynamics")
+    assert two_level["final_objective"] > shipped["final_objective"], (
+        two_level["final_objective"], shipped["final_objective"])
 
 
 def test_capped_fit_is_not_converged_and_says_so(five):
