@@ -9,8 +9,6 @@ with the other test models, and cached across sessions unless the training code 
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -22,6 +20,8 @@ from gphdm.errors import GPHDMError
 from gphdm.generation import Motion, curve_energy, expected_metric
 from gphdm.generation.endpoints import class_point, class_points, resolve_point
 from gphdm.generation.pullback import jacobian_moments, spline_energy
+
+from processes import run_parallel
 
 # pairs of grasp classes far apart in the taxonomy tree (graph distance 6 to 10)
 FAR_PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("Qu", "TP")]
@@ -62,16 +62,6 @@ def gphdms(trained_models):
 def reversed_gphdms(trained_models):
     """{2: model, 3: model}: GPHDMs trained on hand_grasps(per_grasp=1, reverse=True) (tests/trained.py)."""
     return {D: trained_models[n] for D, n in REVERSED.items()}
-
-
-def _run_parallel(jobs: dict, what: str) -> None:
-    """Run ``python -c CODE ARGS...`` for every job at once (one core each) and wait for all."""
-    procs = {k: subprocess.Popen([sys.executable, "-c", *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-             for k, args in jobs.items()}
-    for k, p in procs.items():
-        out, _ = p.communicate()
-        if p.returncode != 0:
-            pytest.fail(f"{what.format(k)} failed:\n{out.decode(errors='replace')[-3000:]}")
 
 
 # ------------------------------------------------------------------------------- expected metric
@@ -429,7 +419,7 @@ def _generate_all(jobs: dict, tmp_path_factory) -> dict:
     outs = {k: tmp_path_factory.mktemp(f"motions-{k}") for k in jobs}
     pairs = ",".join(f"{a}-{b}" for a, b in FAR_PAIRS)
     cond = ",".join(f"{a}-{b}" for a, b in CONDITIONAL_PAIRS)
-    _run_parallel({k: [_GENERATE, str(path), str(outs[k]), parts, pairs, cond, str(PULLBACK_STEPS),
+    run_parallel({k: [_GENERATE, str(path), str(outs[k]), parts, pairs, cond, str(PULLBACK_STEPS),
                        str(CONDITIONAL_STEPS)] for k, (path, parts) in jobs.items()}, "generating the {} test motions")
     result = {}
     for k, out in outs.items():

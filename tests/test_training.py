@@ -287,21 +287,16 @@ def test_two_level_option_ends_higher_than_the_shipped_fit_on_669_points():
     2026-12-17: 206.2 against 203.8). The claim docs/training.md makes for the option, on the one size where
     it was measured ahead (on 1,346 points it ends 0.1 lower after 1,000 iterations; on five motions a draw)."""
     import json
-    import subprocess
-    import sys
+
+    from processes import run_parallel
 
     # the two fits at once, one core each (each process fits exactly as in-process with threads=1)
     code = ("import json, sys, gphdm\nfrom gphdm.datasets import hand_grasps\n"
             "kw = {} if sys.argv[1] == 'shipped' else {'precondition': sys.argv[1]}\n"
             "m = gphdm.GPHDM(2).fit(hand_grasps(per_grasp=1), max_iterations=300, progress=False, threads=1, **kw)\n"
             "print(json.dumps({k: m.fit_info[k] for k in ('preconditioner', 'final_objective')}))")
-    procs = {k: subprocess.Popen([sys.executable, "-c", code, k], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-             for k in ("two-level", "shipped")}
-    info = {}
-    for k, p in procs.items():
-        out, err = p.communicate()
-        assert p.returncode == 0, err.decode(errors="replace")[-3000:]
-        info[k] = json.loads(out.decode().strip().splitlines()[-1])
+    outputs = run_parallel({k: [code, k] for k in ("two-level", "shipped")}, "the {} fit")
+    info = {k: json.loads([line for line in out.splitlines() if line.startswith("{")][-1]) for k, out in outputs.items()}
     two_level, shipped = info["two-level"], info["shipped"]
     assert two_level["preconditioner"].startswith("two-level")
     assert shipped["preconditioner"].startswith("dynamics")

@@ -67,15 +67,21 @@ def _path_preconditioner(H: torch.Tensor) -> BlockPreconditioner | None:
     return BlockPreconditioner([(H.shape[0], lambda q: torch.cholesky_solve(q[:, None], L)[:, 0])])
 
 
+def chart_points(manifold, B: torch.Tensor, V: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """Exp_{b_i}(V_{b_i} u_i) [F, A]: the points at chart coordinates u [F, D] about b_i = B [F, A] with
+    bases V [F, A, D] (the optimizer's parametrization of the free points)."""
+    return manifold.exp(B, torch.einsum("fad,fd->fa", V, u.reshape(B.shape[0], V.shape[-1])))
+
+
 def chart_jacobians(manifold, B: torch.Tensor, V: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
     """J_i = d w_i / d u_i [F, D, D]: how the local coordinates w_i = V_{x_i}^T G Log_{x_i}(Exp_{b_i}(V_{b_i} u'_i))
     at the current points x_i = Exp_{b_i}(V_{b_i} u_i) move with the optimizer's coordinates u'_i near u_i (the
     identity at x_i = b_i). A curvature given in the points' own charts, H, is J^T H J in the optimizer's."""
     F, D = u.shape
+    X = chart_points(manifold, B, V, u.detach()).detach()
     with torch.enable_grad():
         v = u.detach().clone().requires_grad_(True)
-        X = manifold.exp(B, torch.einsum("fad,fd->fa", V, v)).detach()
-        w = manifold.to_local(X, manifold.log(X, manifold.exp(B, torch.einsum("fad,fd->fa", V, v))))
+        w = manifold.to_local(X, manifold.log(X, chart_points(manifold, B, V, v)))
         rows = [torch.autograd.grad(w[:, d].sum(), [v], retain_graph=d < D - 1)[0] for d in range(D)]
     return torch.stack(rows, 1).detach()  # [F, D (w), D (u)]
 
@@ -105,8 +111,7 @@ def minimize_path(manifold, base: torch.Tensor, free_idx: torch.Tensor, objectiv
     F, D = B.shape[0], V.shape[-1]
 
     def assemble(u):
-        pts = manifold.exp(B, torch.einsum("fad,fd->fa", V, u.reshape(F, D)))
-        return base.index_put((free_idx,), pts)
+        return base.index_put((free_idx,), chart_points(manifold, B, V, u))
 
     def closure(flat):
         u = flat.detach().clone().requires_grad_(True)

@@ -20,17 +20,17 @@ through the fixed points and is optimized with L-BFGS in the points' local chart
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import torch
 
-import contextlib
-
-from gphdm.generation._path_optimizer import FTOL, WINDOW, minimize_path
+from gphdm.generation._path_optimizer import FTOL, WINDOW, chart_points, minimize_path
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
 from gphdm.models.gp import cholesky_with_jitter
+from gphdm.optim.driver import StoppingRule
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "initial_path", "DEFAULT_ITERATIONS"]
 
@@ -148,7 +148,7 @@ def observation_curvature_blocks(model, X: torch.Tensor, free_idx: torch.Tensor,
     def gradient(delta):
         d = delta.detach().clone().requires_grad_(True)
         with torch.enable_grad():
-            P = X.detach().index_put((free_idx,), M.exp(B, torch.einsum("fad,fd->fa", V, d)))
+            P = X.detach().index_put((free_idx,), chart_points(M, B, V, d))
             (g,) = torch.autograd.grad(-observation_log_prob(model, P), [d])
         return g
 
@@ -257,14 +257,14 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
                 "iterations=0: the starting path", **parts}
         return (X0, info) if return_info else X0
     stage = {"from": None}
+    settled = StoppingRule(ftol=OBSERVATION_CURVATURE_AFTER, gtol=0.0, window=WINDOW, scale=1e-300)
 
     def curvature(P, history):
         D = model.latent_dim
         cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1).to(P.device)
         with torch.no_grad():
             H = dynamics_curvature_of_path(model, P)[cols][:, cols]
-        if stage["from"] is None and len(history) > WINDOW and (
-                abs(history[-1] - history[-1 - WINDOW]) <= OBSERVATION_CURVATURE_AFTER * abs(history[-1])):
+        if stage["from"] is None and settled.converged(history, math.inf) is not None:
             stage["from"] = len(history) - 1
         if stage["from"] is None:
             return H
