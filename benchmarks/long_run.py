@@ -11,6 +11,7 @@ draws the objective and its terms against the iteration from such a file (``--fr
     python benchmarks/long_run.py --cap 8000 --out long-run.json [--bc taxonomy] [--threads 1]
     python benchmarks/long_run.py --from long-run.json --plot docs/images/long-run.png
     python benchmarks/long_run.py --cap 1500 --noise-floors 1e-4,1e-4 --out F.json   # GPyTorch's floors
+    python benchmarks/long_run.py --cap 3000 --coarse 3 --out F.json   # coarse to fine, then all points
 
 ``--noise-floors Y,X`` replaces the noise floors (sigma^2 = floor + exp(raw); gphdm's are 1e-4 of each GP's
 target variance, gphdm.models.gphdm.NOISE_FLOOR) by these absolute ones for the likelihood (Y) and the
@@ -56,7 +57,7 @@ def set_noise_floors(model, floor_y: float, floor_x: float | None) -> None:
     model.invalidate()
 
 
-def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, floors=None) -> dict:
+def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, floors=None, coarse=None) -> dict:
     import torch
 
     import gphdm
@@ -86,7 +87,7 @@ def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, flo
             Path(out).write_text(json.dumps({"model": model.name, "rows": rows}))
 
     if floors is None:
-        model.fit(dataset, seed=0, max_iterations=cap, callback=record, threads=threads)
+        model.fit(dataset, seed=0, max_iterations=cap, callback=record, threads=threads, coarse=coarse)
     else:  # the same start, the floors moved, then the same fit
         model.setup(dataset, seed=0)
         model.fitted_iterations, model.history = 0, []
@@ -133,7 +134,7 @@ def run(args) -> list[common.Report]:
 
         data = hand_grasps(per_grasp=1).subset(range(3)) if args.quick else hand_grasps(seed=0)
         result = long_run(data, args.bc, 20 if args.quick else args.cap, 5 if args.quick else args.every,
-                          args.out, args.threads, args.noise_floors)
+                          args.out, args.threads, args.noise_floors, args.coarse)
     if args.plot:
         plot(result, args.plot)
     rows = result["rows"]
@@ -175,11 +176,17 @@ def parser():
     p.add_argument("--plot", default=None, help="draw the curve into this PNG")
     p.add_argument("--noise-floors", default=None, type=floors, metavar="Y,X",
                    help="absolute noise-variance floors of the likelihood and the dynamics prior (X may be -; default: gphdm's)")
+    p.add_argument("--coarse", type=int, default=None, metavar="K",
+                   help="fit(coarse=K): a coarse stage on every K-th frame first (its seconds counted; the rows "
+                        "are the stage on all points)")
     return p
 
 
 def main(argv=None):
-    args = parser().parse_args(argv)
+    p = parser()
+    args = p.parse_args(argv)
+    if args.coarse is not None and args.noise_floors is not None:
+        p.error("--coarse and --noise-floors do not combine (the floors are moved on a set-up model)")
     common.emit(run(args), "cpu")
 
 

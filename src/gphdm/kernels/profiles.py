@@ -127,11 +127,14 @@ class Profile(abc.ABC):
 
     ``closed_form``: r needs no coefficients (``coefficients`` returns None). ``residual_kind``: the name of r
     in the fused CPU loops ("zero", "h3", "spline"), or None for a residual they do not know, which then
-    runs through torch (:func:`gphdm.kernels.stationary.use_fused`).
+    runs through torch (:func:`gphdm.kernels.stationary.use_fused`). ``residual_uses_lengthscale``: r
+    depends on l directly, not only through its coefficients (the heat kernels' residuals do not); the
+    torch path then also differentiates r in l.
     """
 
     closed_form: bool = True
     residual_kind: str | None = None
+    residual_uses_lengthscale: bool = False
     n_coefficients: int = 0
 
     @abc.abstractmethod

@@ -75,12 +75,24 @@ class _Gram(torch.autograd.Function):
             gq = gK * dlogk
             g_logsigma = gK.sum()
             g_l = (gK * rho * rho).sum() / l**3  # d/dl of -rho^2 / (2 l^2)
+            if kernel.profile.residual_uses_lengthscale:
+                g_l = g_l + _residual_lengthscale_grad(kernel, gK, rho, l)
             if ctx.has_coeffs:
                 g_coeffs = _spline_coefficient_grad(kernel.profile, gK, rho, ctx.n_coeffs)
         gX, gZ = kernel.manifold.half_chordal_sq_vjp(gq, X, Z)
         if not ctx.has_coeffs:
             g_coeffs = None
         return gX, gZ, g_logsigma, g_l, g_coeffs, None
+
+
+def _residual_lengthscale_grad(kernel, gK, rho, l):
+    """d/dl of sum(gK * r(rho; l)) for a residual that depends on l directly (by autograd, torch path)."""
+    with torch.enable_grad():
+        lg = l.detach().requires_grad_()
+        _, w = radial(kernel.manifold, kernel.manifold.q_of_dist(rho))
+        r, _ = kernel.profile.residual(rho, w, lg, None)
+        (g,) = torch.autograd.grad((gK * r).sum(), lg)
+    return g
 
 
 def _spline_coefficient_grad(profile, gK, rho, n):
@@ -324,9 +336,3 @@ class RBFKernel(StationaryKernel):
 
     def __init__(self, dim: int, lengthscale: float = 1.0, outputscale: float = 1.0):
         super().__init__(Euclidean(dim), RBFProfile(dim), lengthscale, outputscale)
-
-
-def make_kernel(manifold: Manifold, lengthscale: float = 1.0, outputscale: float = 1.0) -> StationaryKernel:
-    """The squared-exponential kernel of a geometry: heat kernel on H^D, RBF on R^D."""
-    cls = HeatKernel if isinstance(manifold, Lorentz) else RBFKernel
-    return cls(manifold.dim, lengthscale=lengthscale, outputscale=outputscale)

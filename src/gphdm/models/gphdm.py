@@ -24,7 +24,7 @@ from torch import nn
 
 from gphdm._validate import choice, integer, number
 from gphdm.errors import GPHDMError
-from gphdm.kernels import make_kernel
+from gphdm.kernels import DEFAULT_KERNEL, kernel_names, make_kernel
 from gphdm.kernels.graph import graph_matern_kernel
 from gphdm.manifolds import make_manifold
 from gphdm.manifolds.select import geometry_name
@@ -83,6 +83,10 @@ class GPHDM(nn.Module):
     inducing : int or None
         The sparse GP's number of inducing points per GP (default 256; at most the number of inputs).
         Only with ``gp="sparse"``.
+    kernel : str
+        The covariance of both GPs by name (:mod:`gphdm.kernels.registry`): "heat" (the default), the
+        squared exponential of the geometry, the exact heat kernel of H^D (Sec. III-A) or the RBF on R^D;
+        a kernel of your own after ``gphdm.kernels.register_kernel``.
     device : torch device for every tensor of the model (default cpu).
     """
 
@@ -90,7 +94,7 @@ class GPHDM(nn.Module):
                  back_constraints: bool = False, likelihood_weight: float = 1.0, dynamics_weight="balanced",
                  stress_weight: float | None = None, graph_radius: float | None = 5.0,
                  back_constraint_lengthscale: float | None = None, back_constraint_kernel: str = "data",
-                 gp: str = "exact", inducing: int | None = None, device="cpu"):
+                 gp: str = "exact", inducing: int | None = None, kernel: str = DEFAULT_KERNEL, device="cpu"):
         super().__init__()
         latent_dim = integer(latent_dim, "latent_dim", 1)
         self.config = {
@@ -106,16 +110,17 @@ class GPHDM(nn.Module):
             "back_constraint_kernel": choice(back_constraint_kernel, "back_constraint_kernel", BACK_CONSTRAINT_KERNELS),
             "gp": str(gp).strip().lower(),
             "inducing": None if inducing is None else integer(inducing, "inducing", 1),
+            "kernel": choice(kernel, "kernel", kernel_names()),
         }
         if self.config["back_constraint_kernel"] != "data" and not self.config["back_constraints"]:
             raise GPHDMError(f"back_constraint_kernel={self.config['back_constraint_kernel']!r} needs "
                              "back_constraints=True (free latents have no kernel map)")
         self.manifold = make_manifold(geometry, int(latent_dim))
         self.device = torch.device(device)
-        self.kernel_y = make_kernel(self.manifold)
+        self.kernel_y = make_kernel(self.manifold, self.config["kernel"])
         self.raw_noise_y = nn.Parameter(torch.tensor(math.log(1e-2), dtype=torch.float64))
         if dynamics:
-            self.kernel_x = make_kernel(self.manifold)
+            self.kernel_x = make_kernel(self.manifold, self.config["kernel"])
             self.raw_noise_x = nn.Parameter(torch.full((int(latent_dim),), math.log(1e-2), dtype=torch.float64))
         # the likelihood's GP and the dynamics prior's: modules of the model (a sparse GP's inducing points)
         self.gp_y = make_gaussian_process(self.config["gp"], self.config["inducing"])

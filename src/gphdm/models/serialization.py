@@ -16,6 +16,7 @@ import torch
 
 from gphdm._files import atomic_write_bytes
 from gphdm.errors import GPHDMError, ModelFileError
+from gphdm.kernels import DEFAULT_KERNEL, kernel_names
 
 FORMAT = "gphdm-model"
 CHECKPOINT = "gphdm-checkpoint"
@@ -104,6 +105,15 @@ def _read(path, kinds) -> dict:
     return payload
 
 
+def _check_kernel(cfg: dict, path) -> None:
+    """A model file names its kernel (older files: the default); one registered by its user must be
+    registered again before the file loads."""
+    name = cfg.get("kernel", DEFAULT_KERNEL)
+    if name not in kernel_names():
+        raise ModelFileError(f"{path}: the model's kernel {name!r} is not registered in this session (known: "
+                             f"{', '.join(kernel_names())}); register it with gphdm.kernels.register_kernel before loading")
+
+
 def _build(payload, path, cls):
     from gphdm.datasets import Dataset
     from gphdm.taxonomy import Taxonomy
@@ -112,6 +122,7 @@ def _build(payload, path, cls):
     version = payload["version"]
     try:
         cfg = meta["config"]
+        _check_kernel(cfg, path)
         model = cls(**cfg)
         taxonomy = Taxonomy.from_edges([tuple(e) for e in meta["taxonomy_edges"]], source=str(path))
         data = payload["data"]
