@@ -1,6 +1,7 @@
 """The four models: every log-density term against an independent dense computation, gradients,
 training invariants, prediction, files and metrics."""
 
+import json
 import math
 
 import numpy as np
@@ -359,6 +360,26 @@ def test_back_constrained_model_file_of_format_2_loads_with_its_points(small, tm
     assert torch.allclose(gphdm.load(tmp_path / "again.pt").latent_matrix().detach(), expected, atol=1e-10, rtol=0)
 
 
+def test_older_model_file_without_a_kernel_name_and_with_old_record_names_loads(small, tmp_path):
+    """Files written before kernels had names (no "kernel" in the configuration) and before the record took
+    the optimizer's names (``rollbacks``, ``lr_cuts``) load as the default kernel, under today's names."""
+    m = gphdm.GPHDM(2).fit(small, iterations=3, progress=False)
+    m.save(tmp_path / "m.pt")
+    payload = torch.load(tmp_path / "m.pt", weights_only=True)
+    meta = json.loads(payload["meta"]) if isinstance(payload["meta"], str) else payload["meta"]
+    del meta["config"]["kernel"]
+    info = meta["fit_info"]
+    info["rollbacks"], info["lr_cuts"] = info.pop("restarts") + 4, info.pop("nonfinite_trials") + 7
+    payload["meta"] = json.dumps(meta) if isinstance(payload["meta"], str) else meta
+    torch.save(payload, tmp_path / "old.pt")
+    old = gphdm.load(tmp_path / "old.pt")
+    assert old.config["kernel"] == "heat" and type(old.kernel_y).__name__ == "HeatKernel"
+    assert (old.fit_info["restarts"], old.fit_info["nonfinite_trials"]) == (m.fit_info["restarts"] + 4, m.fit_info["nonfinite_trials"] + 7)
+    assert "rollbacks" not in old.fit_info and "lr_cuts" not in old.fit_info
+    X = m.latent_matrix().detach()[:6]
+    assert torch.allclose(old.predict(X)[0], m.predict(X)[0], rtol=0, atol=1e-13)
+
+
 @pytest.mark.parametrize("dynamics", [False, True])
 def test_back_constrained_training_needs_no_step_cut_or_restart(dynamics):
     """The back-constraint map in its orthonormal eigenbasis: its first iterations are finite and L-BFGS
@@ -370,7 +391,7 @@ def test_back_constrained_training_needs_no_step_cut_or_restart(dynamics):
     objectives = [h["objective"] for h in m.history]
     assert m.fitted_iterations == 12 and len(objectives) == 12
     assert all(math.isfinite(v) for v in objectives)
-    assert m.fit_info["lr_cuts"] == 0 and m.fit_info["rollbacks"] == 0
+    assert m.fit_info["nonfinite_trials"] == 0 and m.fit_info["restarts"] == 0
 
 
 def test_static_poses_need_dynamics_off(small):

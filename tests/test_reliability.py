@@ -223,7 +223,7 @@ def test_nonfinite_trial_steps_are_halved_and_recorded(small, monkeypatch):
     assert m.fitted_iterations == 5 and len(m.history) == 5
     assert all(math.isfinite(h["objective"]) for h in m.history)
     assert all(torch.isfinite(p).all() for p in m.parameters())
-    assert m.fit_info["lr_cuts"] == 2 and m.fit_info["converged"] is False
+    assert m.fit_info["nonfinite_trials"] == 2 and m.fit_info["converged"] is False
     notes = [line for line in training_report(m) if "non-finite" in line]
     assert len(notes) == 1 and "2 trial step(s)" in notes[0]
 
@@ -288,7 +288,7 @@ def test_nonfinite_objective_after_the_start_stops_the_fit_and_says_why(small, m
     m = gphdm.GPHDM(2).fit(small, iterations=10, progress=False)
     info = m.fit_info
     assert info["converged"] is False and "line search" in info["stop_reason"]
-    assert info["rollbacks"] >= 1 and info["lr_cuts"] > 0
+    assert info["restarts"] >= 1 and info["nonfinite_trials"] > 0
     assert all(torch.isfinite(p).all() for p in m.parameters())
     assert m.fitted_iterations == len(m.history) < 10
 
@@ -338,7 +338,7 @@ def test_ten_seeds_never_nan(D):
         m = gphdm.GPHDM(D).fit(data, iterations=12, seed=seed, progress=False)
         info = m.fit_info
         assert m.fitted_iterations == 12 and "max_iterations 12" in info["stop_reason"], (seed, info["stop_reason"])
-        assert (info["lr_cuts"], info["rollbacks"], info["nondescent_restarts"], info["jitter_count"]) == (0, 0, 0, 0), (seed, info)
+        assert (info["nonfinite_trials"], info["restarts"], info["nondescent_restarts"], info["jitter_count"]) == (0, 0, 0, 0), (seed, info)
 
 
 @pytest.mark.parametrize("raw", [-400.0, 400.0], ids=["lengthscale-underflow", "lengthscale-overflow"])

@@ -308,7 +308,7 @@ def test_capped_fit_is_not_converged_and_says_so(five):
     m = gphdm.GPHDM(2).fit(five, max_iterations=7, progress=False)
     info = m.fit_info
     assert info["converged"] is False and info["iterations"] == 7 and "max_iterations 7" in info["stop_reason"]
-    assert set(info) >= {"converged", "iterations", "stop_reason", "seconds", "rollbacks", "lr_cuts", "max_jitter"}
+    assert set(info) >= {"converged", "iterations", "stop_reason", "seconds", "restarts", "nonfinite_trials", "max_jitter"}
     (stage,) = info["stages"]
     assert stage["points"] == m.n_points and stage["iterations"] == 7 and stage["converged"] is False
     assert stage["stop_reason"] == info["stop_reason"] and stage["objective"] == info["final_objective"]
@@ -427,7 +427,7 @@ def test_fused_and_reference_fits_agree(five, monkeypatch):
 
 def test_a_non_descent_direction_is_counted_apart_from_failed_line_searches():
     """A preconditioner that points uphill: the optimizer steps along the gradient instead and counts it in
-    nondescent_restarts; restarts (failed line searches, fit_info's rollbacks) stays 0."""
+    nondescent_restarts; restarts (failed line searches, fit_info's too) stays 0."""
 
     class Uphill:
         def apply(self, q, s, y):
@@ -482,7 +482,7 @@ def test_the_cli_prints_a_line_per_stage_when_there_are_several(five):
 def test_a_continued_fit_keeps_the_preconditioners_jitter_record(five):
     """fit(None, ...) continues a fit: the counts of its record carry over, the preconditioner's jitter
     (kept apart from the objective's) included, and grow from there rather than restart at zero. (The
-    optimizer's own counters, rollbacks and the like, live in its state, which the continued fit takes up.)"""
+    optimizer's own counters, restarts and the like, live in its state, which the continued fit takes up.)"""
     model = gphdm.GPHDM(2)
     model.fit(five, max_iterations=3, progress=False)
     model.fit_info.update(preconditioner_jitter_count=3, preconditioner_max_jitter=1e-9)

@@ -198,8 +198,8 @@ def training_report(model) -> list[str]:
             lines.append(f"stage {i}/{len(stages)} ({st['stage']}, {st['points']} points): {st['iterations']} iterations, "
                          f"{st['seconds']:.1f} s, objective {st['objective']:.6g}, "
                          f"{'converged' if st['converged'] else 'NOT converged'}: {st['stop_reason']}")
-    if info.get("rollbacks"):
-        lines.append(f"note: the line search failed {info['rollbacks']} time(s); the optimizer discarded its curvature "
+    if info.get("restarts"):
+        lines.append(f"note: the line search failed {info['restarts']} time(s); the optimizer discarded its curvature "
                      "memory and restarted along the gradient")
     if info.get("nondescent_restarts"):
         lines.append(f"note: {info['nondescent_restarts']} quasi-Newton direction(s) were not descent directions; the "
@@ -214,8 +214,8 @@ def training_report(model) -> list[str]:
                      f"time(s) (largest {info['preconditioner_max_jitter']:.2g}); it changes the path, not the objective")
     if info.get("gram", "").startswith("torch reference"):
         lines.append(f"note: the Gram matrices were computed by the {info['gram']}: slower, the same values")
-    if info.get("lr_cuts"):
-        lines.append(f"note: {info['lr_cuts']} trial step(s) had a non-finite objective and were halved")
+    if info.get("nonfinite_trials"):
+        lines.append(f"note: {info['nonfinite_trials']} trial step(s) had a non-finite objective and were halved")
     if info.get("preconditioner_failures"):
         lines.append(f"note: the dynamics preconditioner could not be built {info['preconditioner_failures']} time(s); "
                      "the optimizer used its scalar scaling until the next rebuild")

@@ -12,8 +12,15 @@ from gphdm import __version__
 from gphdm.errors import GPHDMError
 
 from gphdm.generation.methods import METHODS
+from gphdm.models.gp_registry import GP_NAMES
+from gphdm.models.gphdm import BACK_CONSTRAINT_KERNELS, model_defaults
 
 PROG = "gphdm"
+
+#: The model's defaults (GPHDM's constructor), which the model options show and use.
+MODEL = model_defaults()
+#: The command line's latent dimension when none is given (the model's constructor requires one).
+LATENT_DIM = 2
 
 
 class UsageError(GPHDMError):
@@ -137,7 +144,7 @@ folder (taxonomy.csv, labels.csv, one CSV per trajectory) or .npz bundle. Wrong 
 
 def _gp_options(g, d=lambda v: v):
     """--gp and --inducing (train and compare)."""
-    g.add_argument("--gp", choices=("exact", "sparse"), default=d("exact"),
+    g.add_argument("--gp", choices=GP_NAMES, default=d(MODEL["gp"]),
                    help="exact GP (the default, the reference at the paper's scale) or sparse: Titsias' "
                         "inducing-point bound, O(N M^2) per evaluation, for tens of thousands of samples")
     g.add_argument("--inducing", type=positive_int, default=None, metavar="M",
@@ -148,31 +155,31 @@ def _model_options(p, fresh_defaults: bool):
     """Options that define a model (train: defaults None so that --resume can tell what was given)."""
     g = p.add_argument_group("model")
     d = (lambda v: v) if fresh_defaults else (lambda v: None)
-    g.add_argument("--geometry", choices=("hyperbolic", "euclidean"), default=d("hyperbolic"),
+    g.add_argument("--geometry", choices=("hyperbolic", "euclidean"), default=d(MODEL["geometry"]),
                    help="latent geometry: hyperbolic (Lorentz model, GPHLVM/GPHDM) or euclidean (GPLVM/GPDM); "
-                        "default hyperbolic")
-    g.add_argument("--latent-dim", type=positive_int, default=d(2), metavar="D",
-                   help="latent dimension D (hyperbolic points have D+1 Lorentz coordinates); default 2")
+                        f"default {MODEL['geometry']}")
+    g.add_argument("--latent-dim", type=positive_int, default=d(LATENT_DIM), metavar="D",
+                   help=f"latent dimension D (hyperbolic points have D+1 Lorentz coordinates); default {LATENT_DIM}")
     g.add_argument("--no-dynamics", action="store_true", default=d(False) if fresh_defaults else None,
                    help="no dynamics prior: a GPLVM/GPHLVM with an i.i.d. latent prior (default: dynamics on, "
                         "GPDM/GPHDM)")
     g.add_argument("--back-constraints", action="store_true", default=d(False) if fresh_defaults else None,
                    help="back-constrained latents: x = Exp_mu0(kernel map of the data); optimizes the map's "
                         "weights instead of the points (default off)")
-    g.add_argument("--back-constraint-kernel", choices=("data", "taxonomy"), default=d("data"),
+    g.add_argument("--back-constraint-kernel", choices=BACK_CONSTRAINT_KERNELS, default=d(MODEL["back_constraint_kernel"]),
                    help="the back-constraint map's kernel: data (an RBF of the joint angles, the default) or "
                         "taxonomy (that RBF times a graph Matern kernel of each sample's taxonomy class, the "
                         "GPHLVM authors' taxonomy-based back-constraints); needs --back-constraints")
     g.add_argument("--stress-weight", type=nonnegative_float, default=None, metavar="W",
                    help="beta3, weight of the taxonomy stress loss (default 60 x number of samples: the ratio "
                         "5500 / 94 of the GPHLVM authors' experiment, per sample)")
-    g.add_argument("--graph-radius", type=radius, default=d(5.0), metavar="R",
+    g.add_argument("--graph-radius", type=radius, default=d(MODEL["graph_radius"]), metavar="R",
                    help="rescale the taxonomy's graph distances so that the largest equals R; 'none' keeps "
-                        "them (default 5, the latent radius of the GPHLVM authors' experiments)")
-    g.add_argument("--likelihood-weight", type=nonnegative_float, default=d(1.0), metavar="B1",
-                   help="beta1, weight of the GP likelihood (default 1)")
+                        f"them (default {MODEL['graph_radius']:g}, the latent radius of the GPHLVM authors' experiments)")
+    g.add_argument("--likelihood-weight", type=nonnegative_float, default=d(MODEL["likelihood_weight"]), metavar="B1",
+                   help=f"beta1, weight of the GP likelihood (default {MODEL['likelihood_weight']:g})")
     _gp_options(g, d)
-    g.add_argument("--dynamics-weight", type=weight_or_balanced, default=d("balanced"), metavar="B2",
+    g.add_argument("--dynamics-weight", type=weight_or_balanced, default=d(MODEL["dynamics_weight"]), metavar="B2",
                    help="beta2, weight of the latent prior / dynamics prior: 'balanced' (the default) is Dy/D "
                         "(joint columns over latent dimensions) with dynamics and 1 without; 1 is the paper's "
                         "literal weight")

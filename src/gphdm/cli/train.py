@@ -13,6 +13,7 @@ from pathlib import Path
 
 from gphdm.cli import context
 from gphdm.cli.context import Interrupted, Log, check_writable, fit_model, output_file, save_model_or_fallback
+from gphdm.cli.parser import LATENT_DIM
 from gphdm.errors import GPHDMError
 
 
@@ -33,7 +34,7 @@ def cmd_train(args, signals) -> int:
     check_writable(out)
     ckpt = Path(str(out) + ".ckpt")
     radius_given = args.graph_radius
-    graph_radius = 5.0 if radius_given is None else (None if radius_given == "none" else radius_given)
+    graph_radius = None if radius_given in (None, "none") else radius_given
     given = {"geometry": args.geometry, "latent_dim": args.latent_dim,
              "dynamics": (False if args.no_dynamics else None),
              "back_constraints": (True if args.back_constraints else None),
@@ -72,13 +73,11 @@ def cmd_train(args, signals) -> int:
         del saved
     else:
         dataset = resolve_source(args.data if args.data is not None else "builtin")
-        model = gphdm.GPHDM(
-            latent_dim=args.latent_dim or 2, geometry=args.geometry or "hyperbolic",
-            dynamics=not args.no_dynamics, back_constraints=bool(args.back_constraints),
-            back_constraint_kernel=args.back_constraint_kernel or "data",
-            likelihood_weight=1.0 if args.likelihood_weight is None else args.likelihood_weight,
-            dynamics_weight="balanced" if args.dynamics_weight is None else args.dynamics_weight,
-            stress_weight=args.stress_weight, graph_radius=graph_radius, gp=args.gp or "exact", inducing=args.inducing)
+        # what was given; the rest: the model's own defaults
+        options = {"latent_dim": LATENT_DIM, **{k: v for k, v in given.items() if v is not None}}
+        if radius_given is not None:
+            options["graph_radius"] = graph_radius
+        model = gphdm.GPHDM(**options)
         log(f"data {dataset.name}: {len(dataset)} trajectories, {dataset.n_points} samples of {dataset.dim} joints")
         log(f"training {model.name} ({model.geometry}, D={model.latent_dim}) to convergence (at most "
             f"{args.iterations} iterations), seed {args.seed}; checkpoint {ckpt}")

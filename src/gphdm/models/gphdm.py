@@ -50,6 +50,15 @@ BACK_CONSTRAINT_KERNELS = ("data", "taxonomy")
 #: iterations on the built-in data, the objective still rising) and the MAP objective has no maximum.
 NOISE_FLOOR = 1e-4
 
+def model_defaults() -> dict:
+    """{option: default} of :class:`GPHDM`'s constructor: the one definition of the model's defaults, which
+    the command line's options read."""
+    import inspect
+
+    return {n: q.default for n, q in inspect.signature(GPHDM.__init__).parameters.items()
+            if q.default is not inspect.Parameter.empty}
+
+
 class GPHDM(nn.Module):
     """A Gaussian-process latent variable model with optional dynamics on a hyperbolic or flat latent space.
 

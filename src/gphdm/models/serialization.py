@@ -105,6 +105,17 @@ def _read(path, kinds) -> dict:
     return payload
 
 
+#: Training-record keys of older files, by their present names (the optimizer's own: one name per fact).
+LEGACY_RECORD_KEYS = {"rollbacks": "restarts", "lr_cuts": "nonfinite_trials"}
+
+
+def current_record(record: dict | None) -> dict | None:
+    """A training record with older key names replaced by the present ones."""
+    if record is None:
+        return None
+    return {LEGACY_RECORD_KEYS.get(k, k): v for k, v in record.items()}
+
+
 def _check_kernel(cfg: dict, path) -> None:
     """A model file names its kernel (older files: the default); one registered by its user must be
     registered again before the file loads."""
@@ -152,7 +163,7 @@ def _build(payload, path, cls):
             model.latent_map.match(v)
             state.update({f"latent_map.{k}": t for k, t in model.latent_map.state_dict().items()})
         model.load_state_dict(state, strict=True)
-        model.fit_info = meta.get("fit_info")
+        model.fit_info = current_record(meta.get("fit_info"))
         model.fitted_iterations = int(meta["fitted_iterations"])
         model.history = json.loads(payload.get("history", "[]"))
     except ModelFileError:

@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from gphdm.errors import GPHDMError, ModelFileError
-from gphdm.models.serialization import read_payload, save_payload
+from gphdm.models.serialization import current_record, read_payload, save_payload
 
 
 def save_checkpoint(model, path, optimizer_state: dict, record: dict) -> Path:
@@ -34,4 +34,4 @@ def load_checkpoint(model, path):
     model.load_state_dict(loaded.state_dict(), strict=True)
     model.fitted_iterations = loaded.fitted_iterations
     model.history = loaded.history
-    return payload["optimizer"], dict(payload["fit_record"])
+    return payload["optimizer"], current_record(payload["fit_record"])

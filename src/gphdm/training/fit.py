@@ -18,9 +18,10 @@ says which one ended the fit):
   not smooth at the current point).
 
 Nothing is silent. ``model.fit_info`` records ``converged``, ``iterations``, ``stop_reason``,
-``seconds`` (wall time, resumed runs added), ``evaluations``, ``rollbacks`` (times the curvature
+``seconds`` (wall time, resumed runs added), ``evaluations``, ``restarts`` (times the curvature
 memory was discarded and the search restarted along the gradient after a failed line search),
-``lr_cuts`` (trial steps halved because the objective was not finite there), ``max_jitter`` and
+``nonfinite_trials`` (trial steps halved because the objective was not finite there; the same names
+as the optimizer's state and a generated path's ``motion.info``), ``max_jitter`` and
 ``jitter_count`` (Cholesky jitter added to any kernel matrix), and ``stages``: one entry per stage of the
 fit (``stage``, ``points``, ``iterations``, ``seconds``, ``objective``, ``converged``, ``stop_reason``); the
 fit is one stage on all the points. Ctrl-C (KeyboardInterrupt) writes the
@@ -209,7 +210,7 @@ def fit(model, dataset=None, max_iterations: int | None = None, seed: int = 0, *
     torch.manual_seed(int(seed))
     optimizer = LBFGS(history=HISTORY)
     record = {"converged": False, "iterations": 0, "stop_reason": "", "seconds": 0.0, "evaluations": 0,
-              "rollbacks": 0, "lr_cuts": 0, "max_jitter": 0.0, "jitter_count": 0, "threads": 0,
+              "restarts": 0, "nonfinite_trials": 0, "max_jitter": 0.0, "jitter_count": 0, "threads": 0,
               "preconditioner_failures": 0, "preconditioner_jitter_count": 0, "preconditioner_max_jitter": 0.0,
               "coarse_stages": []}
     if resume:
@@ -389,7 +390,7 @@ def _update_record(record, model, optimizer, jitter, seconds_before, started, co
     st = optimizer.state
     record.update(converged=bool(converged), iterations=int(model.fitted_iterations), stop_reason=stop,
                   seconds=seconds_before + (time.perf_counter() - started), evaluations=int(st["evaluations"]),
-                  rollbacks=int(st["restarts"]), lr_cuts=int(st["nonfinite_trials"]),
+                  restarts=int(st["restarts"]), nonfinite_trials=int(st["nonfinite_trials"]),
                   pairs_skipped=int(st.get("pairs_skipped", 0)), nondescent_restarts=int(st.get("nondescent_restarts", 0)),
                   wolfe_curvature_unmet=int(st.get("wolfe_curvature_unmet", 0)),
                   gram=_gram_path(model), gp=model.gp_y.describe(),
