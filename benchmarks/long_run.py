@@ -41,19 +41,11 @@ def set_noise_floors(model, floor_y: float, floor_x: float | None) -> None:
     """Absolute noise floors for a model that ``setup`` has initialized (see the module docstring): the
     floor moved, the initial noise variance (and the noise prior's location, which is the initial raw
     noise) kept, or raised to twice the floor."""
-    import math
-
-    import torch
-
-    locs = model.prior_locs
-    for name, floor in (("y", floor_y), ("x", floor_x)):
-        if floor is None or f"noise_floor_{name}" not in locs:
+    for noise, floor in ((model.likelihood_noise, floor_y), (getattr(model, "dynamics_noise", None), floor_x)):
+        if floor is None or noise is None:
             continue
-        raw = getattr(model, f"raw_noise_{name}")
-        variance = max(locs[f"noise_floor_{name}"] + float(raw.detach().exp().max()), 2.0 * floor)
-        with torch.no_grad():
-            raw.fill_(math.log(variance - floor))
-        locs[f"noise_floor_{name}"], locs[f"noise_{name}"] = floor, math.log(variance - floor)
+        variance = max(float(noise.variance.detach().max()), 2.0 * floor)
+        noise.initialize(variance, floor)
     model.invalidate()
 
 
@@ -94,7 +86,7 @@ def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, flo
         set_noise_floors(model, *floors)
         model.fit(None, max_iterations=cap, callback=record, threads=threads)
     result = {"model": model.name, "points": model.n_points, "fit_info": model.fit_info, "rows": rows,
-              "noise_floors": {k: model.prior_locs.get(f"noise_floor_{k}") for k in ("y", "x")},
+              "noise_floors": {k: float(getattr(model, n).floor) for k, n in (("y", "likelihood_noise"), ("x", "dynamics_noise"))},
               "machine": common.machine_line("cpu")}
     if out:
         Path(out).write_text(json.dumps(result))

@@ -16,6 +16,8 @@ from gphdm.errors import GPHDMError, NumericalError
 from gphdm.metrics import evaluate, mean_squared_jerk
 from gphdm.models.gp import cholesky_with_jitter, gaussian_log_likelihood
 
+from old_formats import as_format_3
+
 F64 = torch.float64
 
 
@@ -342,7 +344,7 @@ def test_back_constrained_model_file_of_format_2_loads_with_its_points(small, tm
     """Format 2 kept the map's (row-sum scaled) matrix and weights; they are matched exactly in the eigenbasis."""
     m = gphdm.GPHDM(2, back_constraints=True).fit(small, iterations=3, progress=False)
     m.save(tmp_path / "m.pt")
-    payload = torch.load(tmp_path / "m.pt", weights_only=True)
+    payload = as_format_3(torch.load(tmp_path / "m.pt", weights_only=True))
     K = torch.exp(-torch.cdist(m.Y, m.Y) ** 2 / (2 * m.latent_map.lengthscale ** 2))
     K = K / K.sum(1).mean()
     W = 0.3 * torch.randn(m.n_points, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
@@ -360,22 +362,27 @@ def test_back_constrained_model_file_of_format_2_loads_with_its_points(small, tm
     assert torch.allclose(gphdm.load(tmp_path / "again.pt").latent_matrix().detach(), expected, atol=1e-10, rtol=0)
 
 
-def test_older_model_file_without_a_kernel_name_and_with_old_record_names_loads(small, tmp_path):
-    """Files written before kernels had names (no "kernel" in the configuration) and before the record took
-    the optimizer's names (``rollbacks``, ``lr_cuts``) load as the default kernel, under today's names."""
+def test_model_file_of_format_3_loads_with_its_priors_kernel_and_record_names(small, tmp_path):
+    """Format 3 (before kernels had names and the noises owned their floors and priors) kept the noise
+    floors and prior locations in the metadata and the record under older names (``rollbacks``,
+    ``lr_cuts``): it loads as the default kernel, with the same objective, under today's names."""
     m = gphdm.GPHDM(2).fit(small, iterations=3, progress=False)
     m.save(tmp_path / "m.pt")
-    payload = torch.load(tmp_path / "m.pt", weights_only=True)
-    meta = json.loads(payload["meta"]) if isinstance(payload["meta"], str) else payload["meta"]
+    payload = as_format_3(torch.load(tmp_path / "m.pt", weights_only=True))
+    meta = json.loads(payload["meta"])
     del meta["config"]["kernel"]
     info = meta["fit_info"]
     info["rollbacks"], info["lr_cuts"] = info.pop("restarts") + 4, info.pop("nonfinite_trials") + 7
-    payload["meta"] = json.dumps(meta) if isinstance(payload["meta"], str) else meta
+    payload["meta"] = json.dumps(meta)
     torch.save(payload, tmp_path / "old.pt")
     old = gphdm.load(tmp_path / "old.pt")
     assert old.config["kernel"] == "heat" and type(old.kernel_y).__name__ == "HeatKernel"
     assert (old.fit_info["restarts"], old.fit_info["nonfinite_trials"]) == (m.fit_info["restarts"] + 4, m.fit_info["nonfinite_trials"] + 7)
     assert "rollbacks" not in old.fit_info and "lr_cuts" not in old.fit_info
+    for a, b in ((old.likelihood_noise, m.likelihood_noise), (old.dynamics_noise, m.dynamics_noise)):
+        assert float(a.floor) == float(b.floor) > 0 and float(a.prior_loc) == float(b.prior_loc)
+    assert old.kernel_x.outputscale_prior == m.kernel_x.outputscale_prior is not None
+    assert float(old.objective_terms()["objective"].detach()) == float(m.objective_terms()["objective"].detach())
     X = m.latent_matrix().detach()[:6]
     assert torch.allclose(old.predict(X)[0], m.predict(X)[0], rtol=0, atol=1e-13)
 

@@ -13,6 +13,8 @@ from gphdm.errors import GPHDMError, ModelFileError, NumericalError
 from gphdm.kernels import HeatKernel
 from gphdm.taxonomy import Taxonomy
 
+from old_formats import as_format_3
+
 F64 = torch.float64
 
 
@@ -175,7 +177,7 @@ def test_version_1_files_still_load(trained, tmp_path):
     """Version 1 stored the free latent points themselves; they are converted to the chart coordinates."""
     path = tmp_path / "model.pt"
     trained.save(path)
-    payload = torch.load(path, weights_only=True)
+    payload = as_format_3(torch.load(path, weights_only=True))
     state = dict(payload["state"])
     X = trained.latent_matrix().detach()
     del state["latent_map.coords"]
@@ -368,13 +370,13 @@ def test_a_coarse_stage_is_recorded_carried_over_and_resumable(small, tmp_path):
     assert all(i[0] == 0 and i[-1] == len(t) - 1 and (np.diff(i) <= 3).all() for t, i in zip(small.trajectories, frames))
     twin = gphdm.GPHDM(2).fit(coarse_dataset(small, 3), iterations=6, seed=1, progress=False)
     full = gphdm.GPHDM(2).setup(small, seed=1)
-    noise_x = full.raw_noise_x.detach().clone()
+    noise_x = full.dynamics_noise.raw.detach().clone()
     transfer(twin, full, small, 3)
     at = torch.as_tensor(np.concatenate([i + o for i, o in zip(frames, np.cumsum([0] + small.lengths[:-1]))]))
     assert torch.allclose(full.latent_matrix().detach()[at], twin.latent_matrix().detach(), rtol=0, atol=1e-10)
-    assert torch.equal(full.kernel_y.raw_lengthscale, twin.kernel_y.raw_lengthscale) and torch.equal(full.raw_noise_y, twin.raw_noise_y)
+    assert torch.equal(full.kernel_y.raw_lengthscale, twin.kernel_y.raw_lengthscale) and torch.equal(full.likelihood_noise.raw, twin.likelihood_noise.raw)
     assert float(full.kernel_x.outputscale.detach()) == pytest.approx(float(twin.kernel_x.outputscale.detach()) / 9, rel=1e-12)
-    assert torch.equal(full.raw_noise_x.detach(), noise_x)
+    assert torch.equal(full.dynamics_noise.raw.detach(), noise_x)
 
     ckpt = tmp_path / "run.ckpt"
 

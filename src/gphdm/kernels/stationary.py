@@ -194,9 +194,22 @@ class StationaryKernel(nn.Module):
         self.raw_outputscale = nn.Parameter(torch.tensor(math.log(number(outputscale, "outputscale", allow_zero=False)), dtype=torch.float64))
         self._last_coeff_count = 0
         #: Log-normal priors on log(lengthscale) and log(outputscale) (None: flat); a model sets the
-        #: outputscale's from its data's scale.
+        #: outputscale's from its data's scale. The outputscale prior's location and scale are buffers
+        #: (saved with the kernel; nan: flat).
         self.lengthscale_prior = priors.LENGTHSCALE
-        self.outputscale_prior = None
+        self.register_buffer("outputscale_prior_loc", torch.full((), math.nan, dtype=torch.float64))
+        self.register_buffer("outputscale_prior_scale", torch.full((), math.nan, dtype=torch.float64))
+
+    @property
+    def outputscale_prior(self) -> priors.LogNormalPrior | None:
+        loc, scale = float(self.outputscale_prior_loc), float(self.outputscale_prior_scale)
+        return None if math.isnan(loc) else priors.LogNormalPrior(loc, scale)
+
+    @outputscale_prior.setter
+    def outputscale_prior(self, prior: priors.LogNormalPrior | None) -> None:
+        with torch.no_grad():
+            self.outputscale_prior_loc.fill_(math.nan if prior is None else prior.loc)
+            self.outputscale_prior_scale.fill_(math.nan if prior is None else prior.scale)
 
     def log_prior(self) -> torch.Tensor:
         """log p(lengthscale) + log p(outputscale), in the log-parameters the optimizer sees."""

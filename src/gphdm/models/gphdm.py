@@ -32,6 +32,7 @@ from gphdm.models import priors
 from gphdm.models.dynamics import local_steps, step_indices
 from gphdm.models.gp import record_jitter
 from gphdm.models.latents import BackConstrainedLatents, FreeLatents, sample_classes
+from gphdm.models.noise import GaussianNoise
 from gphdm.models.objective import map_objective_terms
 from gphdm.models.gp_registry import make_gaussian_process
 from gphdm.models.stress import anchors, graph_distance_matrix
@@ -126,11 +127,14 @@ class GPHDM(nn.Module):
                              "back_constraints=True (free latents have no kernel map)")
         self.manifold = make_manifold(geometry, int(latent_dim))
         self.device = torch.device(device)
+        # the noises first: the optimizer's parameter order (and older checkpoints' L-BFGS state) is
+        # the likelihood's noise, the dynamics noise, then the kernels, the GPs and the latents
+        self.likelihood_noise = GaussianNoise()
+        if dynamics:
+            self.dynamics_noise = GaussianNoise(int(latent_dim))
         self.kernel_y = make_kernel(self.manifold, self.config["kernel"])
-        self.raw_noise_y = nn.Parameter(torch.tensor(math.log(1e-2), dtype=torch.float64))
         if dynamics:
             self.kernel_x = make_kernel(self.manifold, self.config["kernel"])
-            self.raw_noise_x = nn.Parameter(torch.full((int(latent_dim),), math.log(1e-2), dtype=torch.float64))
         # the likelihood's GP and the dynamics prior's: modules of the model (a sparse GP's inducing points)
         self.gp_y = make_gaussian_process(self.config["gp"], self.config["inducing"])
         if dynamics:
@@ -138,7 +142,6 @@ class GPHDM(nn.Module):
         self.dataset = None
         self.fitted_iterations = 0
         self.history: list[dict] = []
-        self._prior_locs: dict = {}
         self.prediction_jitter = 0.0
         self.fit_info: dict | None = None  # the training record of the last fit (gphdm.training.fit)
         self.optimizer_state: dict | None = None
@@ -202,22 +205,16 @@ class GPHDM(nn.Module):
         var_y = float(self.Y.var(0).mean()) if N > 1 else 1.0
         self.kernel_y.outputscale = var_y
         self.kernel_y.lengthscale = 1.0
-        floor_y = NOISE_FLOOR * var_y
-        with torch.no_grad():
-            self.raw_noise_y.fill_(math.log(1e-2 * var_y - floor_y))
-        self.prior_locs = {"outputscale_y": math.log(var_y), "noise_y": math.log(1e-2 * var_y - floor_y),
-                           "noise_floor_y": floor_y}
+        self.kernel_y.outputscale_prior = priors.LogNormalPrior(math.log(var_y), priors.OUTPUTSCALE.scale)
+        self.likelihood_noise.initialize(1e-2 * var_y, NOISE_FLOOR * var_y)
         if self.dynamics:
             with torch.no_grad():
                 steps = local_steps(self.manifold, X0[src], X0[dst])
                 var_x = float((steps * steps).mean()) + 1e-12
             self.kernel_x.outputscale = var_x
             self.kernel_x.lengthscale = 1.0
-            floor_x = NOISE_FLOOR * var_x
-            with torch.no_grad():
-                self.raw_noise_x.fill_(math.log(0.1 * var_x - floor_x))
-            self.prior_locs = dict(self.prior_locs, outputscale_x=math.log(var_x), noise_x=math.log(0.1 * var_x - floor_x),
-                                   noise_floor_x=floor_x)
+            self.kernel_x.outputscale_prior = priors.LogNormalPrior(math.log(var_x), priors.OUTPUTSCALE.scale)
+            self.dynamics_noise.initialize(0.1 * var_x, NOISE_FLOOR * var_x)
         self.stress_weight = self.config["stress_weight"] if self.config["stress_weight"] is not None else 60.0 * N
         self._cache = None
         return self
@@ -256,27 +253,6 @@ class GPHDM(nn.Module):
         if self.dynamics:
             self.gp_x.prepare(self.manifold, int(src.shape[0]), dev)
         self._cache = None
-
-    @property
-    def prior_locs(self) -> dict:
-        """Data-scale locations of the hyperparameter priors and the noise floors (set at setup, saved)."""
-        return self._prior_locs
-
-    @prior_locs.setter
-    def prior_locs(self, locs: dict) -> None:
-        """Store the locations and give each kernel its outputscale prior (the kernels own their priors)."""
-        self._prior_locs = dict(locs)
-        for kernel, key in ((self.kernel_y, "outputscale_y"), (getattr(self, "kernel_x", None), "outputscale_x")):
-            if kernel is not None and key in self._prior_locs:
-                kernel.outputscale_prior = priors.LogNormalPrior(self._prior_locs[key], 2.0)
-
-    @property
-    def prior_noise_y(self):
-        return priors.LogNormalPrior(self.prior_locs["noise_y"], 2.0)
-
-    @property
-    def prior_noise_x(self):
-        return priors.LogNormalPrior(self.prior_locs["noise_x"], 2.0)
 
     def _init_latent_parameters(self, X0: torch.Tensor, bc_lengthscale: float | None = None) -> None:
         """The latent parametrization (:mod:`gphdm.models.latents`), initialized at the points X0;
@@ -325,13 +301,13 @@ class GPHDM(nn.Module):
 
     @property
     def noise_y(self) -> torch.Tensor:
-        """sigma_y^2 = floor + exp(raw) (see NOISE_FLOOR)."""
-        return self.prior_locs.get("noise_floor_y", 0.0) + self.raw_noise_y.exp()
+        """sigma_y^2 = floor + exp(raw) (see NOISE_FLOOR and :mod:`gphdm.models.noise`)."""
+        return self.likelihood_noise.variance
 
     @property
     def noise_x(self) -> torch.Tensor:
-        """sigma_{x,d}^2 = floor + exp(raw_d) (see NOISE_FLOOR)."""
-        return self.prior_locs.get("noise_floor_x", 0.0) + self.raw_noise_x.exp()
+        """sigma_{x,d}^2 = floor + exp(raw_d), one per latent dimension."""
+        return self.dynamics_noise.variance
 
     # -- objective ----------------------------------------------------------------------------------
     def objective_terms(self, X: torch.Tensor | None = None) -> dict:

@@ -25,10 +25,10 @@ def map_objective_terms(model, X: torch.Tensor) -> dict:
     else:
         terms["log_prior_x"] = standard_wrapped_log_prob(model.manifold, X).sum()
     terms["stress"] = stress(model.manifold, X[model.anchor_index], model.graph_dist)
-    # the kernels own their hyperparameters' priors; the noise priors are the model's
-    lp = model.kernel_y.log_prior() + model.prior_noise_y.log_prob(model.raw_noise_y)
+    # the kernels and the noises own their priors
+    lp = model.kernel_y.log_prior() + model.likelihood_noise.log_prior()
     if model.dynamics:
-        lp = lp + model.kernel_x.log_prior() + model.prior_noise_x.log_prob(model.raw_noise_x)
+        lp = lp + model.kernel_x.log_prior() + model.dynamics_noise.log_prior()
     terms["log_prior_theta"] = lp
     total = (model.config["likelihood_weight"] * terms["loglik"] + model.resolved_dynamics_weight * terms["log_prior_x"]
              - model.stress_weight * terms["stress"] + lp)

@@ -17,14 +17,17 @@ import torch
 from gphdm._files import atomic_write_bytes
 from gphdm.errors import GPHDMError, ModelFileError
 from gphdm.kernels import DEFAULT_KERNEL, kernel_names
+from gphdm.kernels.priors import OUTPUTSCALE
 
 FORMAT = "gphdm-model"
 CHECKPOINT = "gphdm-checkpoint"
 #: 2: free latents stored in the exponential chart at the origin ("latent_map.coords"), the training
 #: record ("fit_info") and an L-BFGS optimizer state in checkpoints. 3: back-constrained latents as
 #: coefficients in the kernel map's eigenbasis ("latent_map.basis", "latent_map.coefficients") instead of
-#: the map's matrix and weights. Older files are converted (their latent points unchanged).
-VERSION = 3
+#: the map's matrix and weights. 4: the noise floors and the prior locations in the state, with the
+#: parameters they constrain ("likelihood_noise.*", "dynamics_noise.*", "kernel_*.outputscale_prior_*")
+#: instead of the metadata's "prior_locs". Older files are converted (their latent points unchanged).
+VERSION = 4
 
 
 def _payload(model, kind: str) -> dict:
@@ -43,7 +46,6 @@ def _payload(model, kind: str) -> dict:
         "fitted_iterations": int(model.fitted_iterations),
         "fit_info": getattr(model, "fit_info", None),
         "stress_weight": float(model.stress_weight),
-        "prior_locs": model.prior_locs,
         "bc_lengthscale": model.bc_lengthscale,
         "gphdm_version": __import__("gphdm").__version__,
     }
@@ -116,6 +118,23 @@ def current_record(record: dict | None) -> dict | None:
     return {LEGACY_RECORD_KEYS.get(k, k): v for k, v in record.items()}
 
 
+def _state_with_priors(state: dict, locs: dict, dynamics: bool) -> dict:
+    """A format-3 state (raw_noise_y, raw_noise_x) with its metadata's prior locations and noise floors
+    as today's buffers."""
+    f64 = torch.float64
+    state = dict(state)
+    for name, key, kernel in (("likelihood_noise", "y", "kernel_y"), ("dynamics_noise", "x", "kernel_x")):
+        if key == "x" and not dynamics:
+            continue
+        state[f"{name}.raw"] = state.pop(f"raw_noise_{key}")
+        state[f"{name}.floor"] = torch.tensor(float(locs.get(f"noise_floor_{key}", 0.0)), dtype=f64)
+        state[f"{name}.prior_loc"] = torch.tensor(float(locs[f"noise_{key}"]), dtype=f64)
+        loc = locs.get(f"outputscale_{key}")
+        state[f"{kernel}.outputscale_prior_loc"] = torch.tensor(float("nan") if loc is None else float(loc), dtype=f64)
+        state[f"{kernel}.outputscale_prior_scale"] = torch.tensor(float("nan") if loc is None else OUTPUTSCALE.scale, dtype=f64)
+    return state
+
+
 def _check_kernel(cfg: dict, path) -> None:
     """A model file names its kernel (older files: the default); one registered by its user must be
     registered again before the file loads."""
@@ -148,7 +167,6 @@ def _build(payload, path, cls):
             ds = Dataset(trajectories, meta["start_nodes"], meta["end_nodes"], taxonomy, meta["joint_names"],
                          name=meta.get("dataset_name", "dataset"), min_length=1)
         model.attach(ds)
-        model.prior_locs = dict(meta["prior_locs"])
         model.stress_weight = float(meta["stress_weight"])
         placeholder = model.manifold.origin(data.shape[0])
         saved_ls = meta.get("bc_lengthscale")
@@ -162,6 +180,8 @@ def _build(payload, path, cls):
             v = state.pop("latent_map.kernel").to(torch.float64) @ state.pop("latent_map.weights").to(torch.float64)
             model.latent_map.match(v)
             state.update({f"latent_map.{k}": t for k, t in model.latent_map.state_dict().items()})
+        if version < 4:  # the floors and prior locations were the metadata's "prior_locs"
+            state = _state_with_priors(state, meta["prior_locs"], model.dynamics)
         model.load_state_dict(state, strict=True)
         model.fit_info = current_record(meta.get("fit_info"))
         model.fitted_iterations = int(meta["fitted_iterations"])

@@ -28,7 +28,6 @@ def load_checkpoint(model, path):
     if loaded.config != model.config:
         raise GPHDMError(f"{path} holds a {loaded.name} with configuration {loaded.config}, not this model's {model.config}")
     model.attach(loaded.dataset)
-    model.prior_locs = loaded.prior_locs
     model.stress_weight = loaded.stress_weight
     model._init_latent_parameters(loaded.manifold.origin(loaded.n_points), loaded.bc_lengthscale)
     model.load_state_dict(loaded.state_dict(), strict=True)

@@ -68,7 +68,7 @@ def transfer(coarse_model, model, dataset, k: int) -> None:
     source = {n: p.detach() for n, p in coarse_model.named_parameters() if not n.startswith("latent_map")}
     with torch.no_grad():
         for name, p in model.named_parameters():
-            if name.startswith("latent_map") or name == "raw_noise_x" or name not in source:
+            if name.startswith("latent_map") or name == "dynamics_noise.raw" or name not in source:
                 continue
             if source[name].shape == p.shape:
                 p.copy_(source[name])
