@@ -99,18 +99,21 @@ def cmd_demo(args, signals) -> int:
     goal_idx = [i for i, e in enumerate(model.end_nodes) if e == args.goal]
     start_idx = [i for i, e in enumerate(model.end_nodes) if e == args.start]
     lat = model.latents
-    # mean prediction cannot aim: start it halfway along a training motion that ends at the goal
+    # a method that cannot aim (mean prediction): start it halfway along a training motion that ends at the goal
     mid_traj = goal_idx[0] if goal_idx else None
     mid_point = lat[mid_traj][lat[mid_traj].shape[0] // 2] if mid_traj is not None else args.start
     refs_goal = [dataset.trajectories[i] for i in goal_idx]
     refs_start = [torch.flip(dataset.trajectories[i], dims=[0]) for i in start_idx]
     motions, summaries, failures = {}, {}, {}
+    from gphdm.generation.methods import REGISTRY
+
     for method in METHODS:
+        aims = REGISTRY[method].needs_goal
         t = time.perf_counter()
         opts = _method_options(method, quick=bool(args.quick), iterations=args.generation_iterations)
         try:
-            if method == "mean":
-                motion = model.generate("mean", mid_point, goal=args.goal, steps=args.steps, **opts)
+            if not aims:
+                motion = model.generate(method, mid_point, goal=args.goal, steps=args.steps, **opts)
             else:
                 motion = model.generate(method, args.start, goal=args.goal, steps=args.steps, **opts)
         except Exception as exc:  # noqa: BLE001 - one failed method should not lose the rest of the demo
@@ -124,7 +127,7 @@ def cmd_demo(args, signals) -> int:
         s = motion_summary(model, motion)
         m0, m1 = motion.mean[0], motion.mean[-1]
         s["seconds"] = dt
-        if method == "mean" and mid_traj is not None:
+        if not aims and mid_traj is not None:
             traj = dataset.trajectories[mid_traj]
             s["start_rms"] = _rms(m0, traj[traj.shape[0] // 2])
         else:
@@ -132,12 +135,12 @@ def cmd_demo(args, signals) -> int:
         s["goal_rms"] = _rms(m1, goal_pose)
         s["quality"] = motion_quality(model, motion)
         summaries[method] = s
-        if method == "mean" and mid_traj is not None:
-            title = f"Mean prediction from the middle of a {args.goal} motion"
+        if not aims and mid_traj is not None:
+            title = f"{METHOD_TITLES[method].capitalize()} from the middle of a {args.goal} motion"
             refs = [r[r.shape[0] // 2:] for r in refs_goal]  # from the same phase as the start point
             labels = [f"{args.goal} (training, second half)"] * len(refs)
-        elif method == "mean":
-            title = f"Mean prediction from {args.start}"
+        elif not aims:
+            title = f"{METHOD_TITLES[method].capitalize()} from {args.start}"
             refs, labels = refs_start, [f"{args.start} (reversed)"] * len(refs_start)
         else:
             title = f"{METHOD_TITLES[method].capitalize()}: {args.start} → {args.goal}"

@@ -97,8 +97,8 @@ def cmd_generate(args, signals) -> int:
     if same:
         raise GPHDMError(f"--start and --goal are the same ({args.start!r}): a path from a point to itself is that "
                          "point; pick two different classes or points (or --method mean without --goal)")
-    if args.method == "mean" and goal is not None:
-        log("note: mean prediction cannot aim; --goal only stops the path once it gets close")
+    if not REGISTRY[args.method].needs_goal and goal is not None:
+        log(f"note: {METHOD_TITLES[args.method]} cannot aim; --goal only stops the path once it gets close")
     log(f"{METHOD_TITLES[args.method]} from {args.start}" + (f" to {args.goal}" if goal is not None else "")
         + f", {args.steps} points, with {model_label(model)}")
     motion = model.generate(args.method, start, goal=goal, steps=args.steps, timing=args.timing)
@@ -106,11 +106,11 @@ def cmd_generate(args, signals) -> int:
     s = motion_summary(model, motion)
     if motion.stopped_early:
         log(f"warning: {args.method} stopped early: {motion.info_line()}")
-    elif args.method == "mean" and motion.info.get("came_to_rest"):
+    elif motion.info.get("came_to_rest"):
         i = motion.info
-        log(f"warning: mean prediction came to rest after {i['points']} points, "
+        log(f"warning: {METHOD_TITLES[args.method]} came to rest after {i['points']} points, "
             f"{i.get('rest_distance_to_class', float('nan')):.3g} from class {i.get('rest_nearest_class')}: {i['stop_reason']}")
-    elif args.method == "mean":
+    elif not REGISTRY[args.method].needs_goal:  # a free rollout: where and why it stopped
         log(f"note: {motion.info.get('stop_reason')}")
     if model.prediction_jitter:
         log(f"note: the model's kernel matrices needed Cholesky jitter {model.prediction_jitter:.2g} for prediction")

@@ -19,6 +19,7 @@ from pathlib import Path
 from gphdm._files import atomic_write_text
 from gphdm.errors import GPHDMError
 from gphdm.generation.endpoints import classes_with_data
+from gphdm.generation.methods import REGISTRY
 from gphdm.generation.motion import Motion
 from gphdm.metrics.quality import QUALITY_FIELDS, motion_quality
 
@@ -78,7 +79,7 @@ def generate_library(model, method: str, folder, pairs=None, steps: int = 50, pr
             if reused:
                 motion = Motion.load(path)
                 points = motion.latent.shape[0]
-                if motion.method != method or (points != steps and method != "mean") or points > steps:
+                if motion.method != method or (points != steps and REGISTRY[method].needs_goal) or points > steps:
                     raise GPHDMError(f"{path}: a {motion.method} motion of {points} points, not "
                                      f"{method} with {steps}; use another folder or remove it")
                 seconds = math.nan

@@ -17,7 +17,7 @@ class GenerationMethod:
     name: str  # the ``method`` argument of ``model.generate`` and ``--method``
     title: str  # in text: logs, tables, figure titles
     function: str  # "module:function" under gphdm.generation, imported when used
-    needs_goal: bool
+    needs_goal: bool  # False: a free rollout from the start (it cannot aim; a goal only stops it; it may stop early)
     needs_dynamics: bool
     energy: bool = False  # the motion carries its curve energy under the expected pullback metric
     quick_options: dict = field(default_factory=dict)  # smaller budgets under ``gphdm demo --quick``
