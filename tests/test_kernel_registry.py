@@ -114,6 +114,11 @@ def test_kernel_names_are_checked_where_they_are_given(rq):
         register_kernel("heat", rational_quadratic)
     with pytest.raises(GPHDMError, match="callable"):
         register_kernel("other", 3)
+
+    class SplineThatSaysItUsesL(RationalQuadraticProfile):
+        closed_form = False
+    with pytest.raises(GPHDMError, match="closed-form residuals"):
+        StationaryKernel(Euclidean(2), SplineThatSaysItUsesL(2))
     registry.KERNELS["test-rq"] = lambda manifold, l, s: StationaryKernel(Euclidean(manifold.dim + 1), RationalQuadraticProfile(3), l, s)
     with pytest.raises(GPHDMError, match="built on"):
         make_kernel(Euclidean(2), rq)

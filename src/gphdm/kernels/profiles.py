@@ -127,9 +127,9 @@ class Profile(abc.ABC):
 
     ``closed_form``: r needs no coefficients (``coefficients`` returns None). ``residual_kind``: the name of r
     in the fused CPU loops ("zero", "h3", "spline"), or None for a residual they do not know, which then
-    runs through torch (:func:`gphdm.kernels.stationary.use_fused`). ``residual_uses_lengthscale``: r
-    depends on l directly, not only through its coefficients (the heat kernels' residuals do not); the
-    torch path then also differentiates r in l.
+    runs through torch (:func:`gphdm.kernels.stationary.use_fused`). ``residual_uses_lengthscale``: a
+    closed-form r that depends on l directly (the heat kernels' residuals do not: theirs depends on l only
+    through the spline's coefficients); the torch path then also differentiates r in l.
     """
 
     closed_form: bool = True

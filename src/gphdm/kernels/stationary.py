@@ -16,7 +16,7 @@ import torch
 from torch import nn
 
 from gphdm._validate import number
-from gphdm.errors import NumericalError
+from gphdm.errors import GPHDMError, NumericalError
 from gphdm.kernels import _fused, priors
 from gphdm.kernels.profiles import HeatProfile, RBFProfile
 from gphdm.manifolds import Euclidean, Lorentz, Manifold
@@ -188,6 +188,9 @@ class StationaryKernel(nn.Module):
 
     def __init__(self, manifold: Manifold, profile, lengthscale: float = 1.0, outputscale: float = 1.0):
         super().__init__()
+        if getattr(profile, "residual_uses_lengthscale", False) and not profile.closed_form:
+            raise GPHDMError(f"{type(profile).__name__}: residual_uses_lengthscale is for closed-form residuals "
+                             "(a spline's dependence on the lengthscale goes through its coefficients)")
         self.manifold = manifold
         self.profile = profile
         self.raw_lengthscale = nn.Parameter(torch.tensor(math.log(number(lengthscale, "lengthscale", allow_zero=False)), dtype=torch.float64))

@@ -51,6 +51,7 @@ BACK_CONSTRAINT_KERNELS = ("data", "taxonomy")
 #: iterations on the built-in data, the objective still rising) and the MAP objective has no maximum.
 NOISE_FLOOR = 1e-4
 
+
 def model_defaults() -> dict:
     """{option: default} of :class:`GPHDM`'s constructor: the one definition of the model's defaults, which
     the command line's options read."""
