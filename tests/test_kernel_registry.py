@@ -84,6 +84,7 @@ def test_model_takes_a_registered_kernel_by_name_and_keeps_it_in_its_file(rq, tm
     assert m.config["kernel"] == rq
     assert isinstance(m.kernel_y.profile, RationalQuadraticProfile) and isinstance(m.kernel_x.profile, RationalQuadraticProfile)
     m.fit(data, max_iterations=15, seed=0, progress=False)
+    assert m.fit_info["gram"].startswith("torch reference")  # the record says the fused loops did not run
     # the likelihood the model computes is the Gaussian log-density under this kernel, written out here
     from gphdm.models.objective import map_objective_terms
 

@@ -370,9 +370,9 @@ def test_model_file_of_format_3_loads_with_its_priors_kernel_and_record_names(sm
     m.save(tmp_path / "m.pt")
     payload = as_format_3(torch.load(tmp_path / "m.pt", weights_only=True))
     meta = json.loads(payload["meta"])
-    del meta["config"]["kernel"]
+    assert "kernel" not in meta["config"] and "restarts" not in meta["fit_info"]  # as format 3 wrote them
     info = meta["fit_info"]
-    info["rollbacks"], info["lr_cuts"] = info.pop("restarts") + 4, info.pop("nonfinite_trials") + 7
+    info["rollbacks"], info["lr_cuts"] = info["rollbacks"] + 4, info["lr_cuts"] + 7
     payload["meta"] = json.dumps(meta)
     torch.save(payload, tmp_path / "old.pt")
     old = gphdm.load(tmp_path / "old.pt")

@@ -328,6 +328,30 @@ def test_keyboard_interrupt_keeps_last_good_checkpoint_and_resumes_bitwise(small
     assert strip(resumed.fit_info["stages"]) == strip(straight.fit_info["stages"])
 
 
+def test_a_format_3_checkpoint_resumes_bitwise(small, tmp_path):
+    """A checkpoint written before the noises owned their floors and priors (format 3: raw_noise_*, the
+    metadata's prior_locs, the record's former names) resumes to the same parameters and objectives as an
+    uninterrupted fit: the conversion keeps the optimizer's parameter order and every prior."""
+    ckpt = tmp_path / "run.ckpt"
+
+    def stop(it, record):
+        if it == 4:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        gphdm.GPHDM(2).fit(small, iterations=8, seed=1, progress=False, checkpoint_path=ckpt, checkpoint_every=2,
+                           callback=stop)
+    torch.save(as_format_3(torch.load(ckpt, weights_only=True)), ckpt)
+    resumed = gphdm.GPHDM(2)
+    resumed.fit(iterations=8, seed=1, progress=False, checkpoint_path=ckpt, resume=True)
+    straight = gphdm.GPHDM(2).fit(small, iterations=8, seed=1, progress=False)
+    for (n, p), (_, q) in zip(resumed.named_parameters(), straight.named_parameters()):
+        assert torch.equal(p, q), n
+    assert [h["objective"] for h in resumed.history] == [h["objective"] for h in straight.history]
+    assert (resumed.fit_info["restarts"], resumed.fit_info["nonfinite_trials"]) == (
+        straight.fit_info["restarts"], straight.fit_info["nonfinite_trials"])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("D", [2, 3])
 def test_ten_seeds_never_nan(D):

@@ -120,8 +120,10 @@ FUSED_RESIDUALS = ("zero", "h3", "spline")
 
 def use_fused(X: torch.Tensor, profile=None) -> bool:
     """Whether the one-pass CPU path computes this Gram matrix (CPU float64 tensors, numba present, and a
-    residual the loops know; ``profile`` None: any of them)."""
-    known = profile is None or getattr(profile, "residual_kind", None) in FUSED_RESIDUALS
+    residual the loops know whose lengthscale dependence goes through its coefficients; ``profile`` None:
+    any of them)."""
+    known = profile is None or (getattr(profile, "residual_kind", None) in FUSED_RESIDUALS
+                                and not getattr(profile, "residual_uses_lengthscale", False))
     return FUSED and _fused.AVAILABLE and known and X.device.type == "cpu" and X.dtype == torch.float64
 
 

@@ -374,11 +374,12 @@ def _run(model, optimizer, record, cap, ftol, gtol, window, progress, checkpoint
 
 def _gram_path(model) -> str:
     """Which code computed the Gram matrices: the fused numba loops, or the torch reference (numba missing,
-    another device or dtype)."""
+    another device or dtype, or a kernel whose residual the loops do not know)."""
     from gphdm.kernels.stationary import use_fused
 
-    fused = use_fused(model.Y)
-    return "fused CPU loops (numba)" if fused else "torch reference (the fused loops need numba and CPU float64)"
+    fused = use_fused(model.Y, model.kernel_y.profile)
+    return "fused CPU loops (numba)" if fused else ("torch reference (the fused loops need numba, CPU float64 "
+                                                    "and a kernel residual they know)")
 
 
 def _curvature_kind(model) -> str:
