@@ -36,7 +36,8 @@ __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_lo
 
 #: The cap on L-BFGS iterations. Measured 2026-12-19 (40-point paths, far class pairs): on the generation
 #: benchmark's 2-D model with reversed motions (1,338 points) 10 of 10 reach the rule in 108-187 iterations;
-#: on the claims model of the tests (556 points) 4 of 5 in 259-647; on the benchmark's 3-D one 3 of 4 in 336-803.
+#: on the claims model of the tests (556 points) 4 of 5 in 259-647; on the benchmark's 3-D one 4 of 10 in
+#: 346-729 (the others at the cap).
 #: With the former cap of 200, most of these paths stopped far from it (an objective of 278 against 5,539).
 DEFAULT_ITERATIONS = 1000
 #: The preconditioner is rebuilt at the current path every this many iterations.
