@@ -168,9 +168,11 @@ def run_sparse(args) -> common.Report:
         for gp, M in kinds:
             model, setup_s = make_model(dataset, 2, device, gp=gp, inducing=M)
             ev = evaluation_fn(model)
-            r = reps_for(N, args) if gp == "exact" else (args.repeats or (1 if args.quick else 3))
-            mem = common.peak_memory(ev, device)  # also the warm-up call
-            t = common.interleaved({"ev": ev}, repeats=r, warmup=0, device=device)["ev"]
+            r = reps_for(N, args) if gp == "exact" else (args.repeats or (1 if args.quick else 5))
+            mem = common.peak_memory(ev, device)  # also the first warm-up call
+            # sparse: one more warm-up; its first calls run on fresh memory (measured at N = 19,860, M = 256:
+            # 0.8-0.9 s, then 0.5 s from the second call on)
+            t = common.interleaved({"ev": ev}, repeats=r, warmup=0 if gp == "exact" else 1, device=device)["ev"]
             res = {"N": N, "s": t["median"], "cpu": t["cpu_median"], "peak": mem["peak_bytes"], "setup": setup_s}
             if gp == "sparse":
                 series[M].append(res)

@@ -127,6 +127,49 @@ def test_bound_gradients_match_finite_differences(geometry):
 
 
 @pytest.mark.parametrize("geometry", GEOMETRIES)
+def test_bound_summed_over_row_blocks_is_the_one_block_bound_with_its_gradients(geometry, monkeypatch):
+    """The bound reduces K_fu in blocks of rows (sparse.BLOCK_BYTES): three blocks of 64, 64 and 22 rows give
+    the one-block value and every gradient (the points' and the inducing points' charts, targets that are
+    themselves differentiable as the dynamics prior's steps are, the noise, the kernel's hyperparameters) to
+    rounding; and the targets' gradient matches central differences."""
+    M, X, Y, k = _problem(geometry, n=150, seed=4)
+    Z = M.random(6, generator=torch.Generator().manual_seed(6), scale=1.5)
+    gp = _sparse_at(M, Z)
+    v = chart_coords(M, X).requires_grad_(True)
+    Yp = Y.clone().requires_grad_(True)
+    raw_s = torch.tensor(math.log(0.05), dtype=F64, requires_grad=True)
+    from gphdm.models.latents import from_chart
+
+    params = [v, gp.coords, Yp, raw_s] + list(k.parameters())
+
+    def f():
+        return gp.log_marginal(k, from_chart(M, v), Yp, raw_s.exp(), "K")
+
+    def value_and_grads(block_bytes):
+        monkeypatch.setattr(sparse, "BLOCK_BYTES", block_bytes)
+        value = f()
+        return float(value.detach()), torch.autograd.grad(value, params)
+
+    one, g_one = value_and_grads(2 ** 30)
+    blocked, g_blocked = value_and_grads(1)  # rows = max(64, ...) = 64
+    assert abs(blocked - one) <= 1e-12 * abs(one), (blocked, one)
+    for p, a, b in zip(params, g_one, g_blocked):
+        assert torch.allclose(a, b, rtol=1e-10, atol=1e-10 * float(a.abs().max())), (p.shape, (a - b).abs().max())
+    h = 1e-6
+    flat = Yp.data.view(-1)
+    for i in range(0, flat.numel(), 37):
+        old = float(flat[i])
+        with torch.no_grad():
+            flat[i] = old + h
+            fp = float(f())
+            flat[i] = old - h
+            fm = float(f())
+            flat[i] = old
+        fd = (fp - fm) / (2 * h)
+        assert abs(fd - float(g_blocked[2].view(-1)[i])) <= 1e-5 * (1 + abs(fd)), (i, fd)
+
+
+@pytest.mark.parametrize("geometry", GEOMETRIES)
 def test_sparse_posterior_against_dense_formulas(geometry, monkeypatch):
     """Mean, marginal and joint covariance of q(u)'s predictive (the module's formulas, written densely with
     Sigma = (K_uu + K_uf K_fu / s)^-1); at Z = X they are the exact GP's."""

@@ -297,6 +297,14 @@ class StationaryKernel(nn.Module):
         coeffs = self.spline(self._rho_max(X, Z))
         return _Gram.apply(X, Z, self.raw_outputscale, self.lengthscale, coeffs, self)
 
+    def row_blocks(self, X: torch.Tensor, Z: torch.Tensor, rows: int):
+        """Yield (a, b, k(X[a:b], Z)) over blocks of at most ``rows`` rows of X, the residual's spline built
+        once for all of them (a caller that reduces a tall Gram matrix block by block: the sparse GP)."""
+        coeffs = self.spline(self._rho_max(X, Z))
+        for a in range(0, X.shape[0], rows):
+            b = min(a + rows, X.shape[0])
+            yield a, b, _Gram.apply(X[a:b], Z, self.raw_outputscale, self.lengthscale, coeffs, self)
+
     def value_and_dq(self, q: torch.Tensor, coeffs=None):
         """(k, dk/dq) at a precomputed q, by plain (twice differentiable) torch operations.
 

@@ -44,6 +44,8 @@ from gphdm.models.posterior import GaussianProcess, Posterior
 
 #: The number of inducing points when ``inducing`` is not given (per GP; at most the number of inputs).
 DEFAULT_INDUCING = 256
+#: The bytes of K_fu's rows that the bound reduces at a time (:meth:`SparseGP._statistics`).
+BLOCK_BYTES = 8 * 2 ** 20
 #: K_uu's fixed diagonal jitter, relative to the kernel's outputscale.
 INDUCING_JITTER = 1e-8
 
@@ -63,20 +65,46 @@ def farthest_points(manifold, X: torch.Tensor, m: int) -> torch.Tensor:
     return torch.as_tensor(chosen, dtype=torch.long)
 
 
-class _SelfProduct(torch.autograd.Function):
-    """K' K [M, M] of K [N, M], symmetrized, with the one-product backward K (G + G'): autograd's backward of
-    ``K.T @ K`` makes two N x M x M products, one per operand."""
+class _Statistics(torch.autograd.Function):
+    """(A A', A Y) [M, M], [M, C] from K_fu [N, M], L [M, M] (lower) and Y [N, C], A = L^-1 K_uf formed
+    explicitly in the forward (A' = K_fu L^-T, one triangular solve; see :meth:`SparseGP._statistics` for
+    why), with a backward of one N x M x M product. With G_P and G_AY the gradients of the outputs and
+    S = G_P + G_P':
+
+        dK_fu = (A' S + Y G_AY') L^-1 = K_fu (L^-T S L^-1) + Y (G_AY' L^-1),   dY = A' G_AY,
+        dL = -tril(L^-T (S A A' + G_AY (A Y)')),
+
+    the last from dA' = -A' dL' L^-T and A'' dA' = S A A' + G_AY (A Y)' (M x M only). The first reads K_fu
+    instead of solving with A' S: its rounding is relative to |K_fu| |L^-T S L^-1|, at most cond(L) times
+    the product's, ~1e-11 relative for cond(K_uu) ~ 1e10 (a gradient; the forward's A A', which must stay
+    positive semi-definite to rounding, keeps the solve). Autograd through the solve and the products made
+    four N x M x M operations and copies and sums of N x M arrays besides."""
 
     @staticmethod
-    def forward(ctx, K):
-        ctx.save_for_backward(K)
-        P = K.T @ K
-        return 0.5 * (P + P.T)
+    def forward(ctx, Kfu, L, Y):
+        At = torch.linalg.solve_triangular(L, Kfu.T, upper=False).T  # [N, M], K_fu's own layout
+        P = At.T @ At
+        P = 0.5 * (P + P.T)
+        AY = At.T @ Y
+        ctx.save_for_backward(Kfu, L, At, Y, P, AY)
+        return P, AY
 
     @staticmethod
-    def backward(ctx, g):
-        (K,) = ctx.saved_tensors
-        return K @ (g + g.T)
+    def backward(ctx, gP, gAY):
+        Kfu, L, At, Y, P, AY = ctx.saved_tensors
+        S = torch.zeros_like(P) if gP is None else gP + gP.T
+        if gAY is None:
+            gAY = torch.zeros_like(AY)
+        gK = gL = gY = None
+        if ctx.needs_input_grad[0]:
+            W = torch.linalg.solve_triangular(L.T, torch.linalg.solve_triangular(L.T, S, upper=True).T, upper=True)
+            R = torch.linalg.solve_triangular(L.T, gAY, upper=True)  # (G_AY' L^-1)'
+            gK = torch.addmm(Y @ R.T, Kfu, W)  # W = L^-T S L^-1 (symmetric)
+        if ctx.needs_input_grad[1]:
+            gL = -torch.tril(torch.linalg.solve_triangular(L.T, S @ P + gAY @ AY.T, upper=True))
+        if ctx.needs_input_grad[2]:
+            gY = At @ gAY
+        return gK, gL, gY
 
 
 class SparsePosterior(Posterior):
@@ -125,23 +153,40 @@ class SparseGP(GaussianProcess):
             raise RuntimeError("SparseGP.prepare() was not called (no data attached)")
         return from_chart(self.manifold, self.coords)
 
-    def factor(self, kernel, Z, X, what):
-        """(L, A') with L = chol(K_uu + eps I) and A' = K_fu L^-T [N, M] (differentiable)."""
+    def _chol_uu(self, kernel, Z, what):
+        """L = chol(K_uu + eps I) (differentiable)."""
         Kuu = kernel(Z)
         eps = INDUCING_JITTER * kernel.outputscale
         Kuu = 0.5 * (Kuu + Kuu.T) + eps * torch.eye(Z.shape[0], dtype=Z.dtype, device=Z.device)
         L, _ = cholesky_with_jitter(Kuu, f"{what} (inducing points)")
-        Kfu = kernel(X, Z)  # [N, M]: the kernel's loops run in row blocks of the N rows
-        return L, torch.linalg.solve_triangular(L.T, Kfu, upper=True, left=False)
+        return L
+
+    def factor(self, kernel, Z, X, what):
+        """(L, A') with L = chol(K_uu + eps I) and A' = K_fu L^-T [N, M] (differentiable)."""
+        L = self._chol_uu(kernel, Z, what)
+        return L, torch.linalg.solve_triangular(L, kernel(X, Z).T, upper=False).T
 
     def _statistics(self, kernel, Z, X, Y, what):
-        """(L, A A', A Y) with A = L^-1 K_uf formed explicitly (:meth:`factor`): A A' is then positive
-        semi-definite to rounding. The cheaper L^-1 (K_uf K_fu) L^-T is not: with inducing points closer than
-        the lengthscale K_uu's condition number reaches ~1e10, its rounding errors exceed the dynamics noise
-        and I + A A' / s fails to factor (measured: a 2-D GPHDM on the built-in data, M = 256, stopped at
-        iteration 317 on a failed line search after 16 jitter escalations)."""
-        L, At = self.factor(kernel, Z, X, what)
-        return L, _SelfProduct.apply(At), At.T @ Y
+        """(L, A A', A Y) with A = L^-1 K_uf formed explicitly: A A' is then positive semi-definite to
+        rounding. The cheaper L^-1 (K_uf K_fu) L^-T is not: with inducing points closer than the lengthscale
+        K_uu's condition number reaches ~1e10, its rounding errors exceed the dynamics noise and I + A A' / s
+        fails to factor (measured: a 2-D GPHDM on the built-in data, M = 256, stopped at iteration 317 on a
+        failed line search after 16 jitter escalations).
+
+        Summed over blocks of ``BLOCK_BYTES`` of K_fu's rows, one autograd node each (:class:`_Statistics`):
+        the memory is still O(N M), but in arrays of a few MB, which the C allocator reuses from one
+        evaluation to the next and which stay in cache; whole N x M arrays are fresh pages at every
+        evaluation (at N = 19,860, M = 256: ~200,000 page faults, ~0.18 s of a 0.63 s evaluation; in 8 MB
+        blocks ~35,000; docs/sparse.md)."""
+        L = self._chol_uu(kernel, Z, what)
+        rows = max(64, BLOCK_BYTES // (8 * Z.shape[0]))
+        blocks = kernel.row_blocks(X, Z, rows) if hasattr(kernel, "row_blocks") else (
+            (a, min(a + rows, X.shape[0]), kernel(X[a:a + rows], Z)) for a in range(0, X.shape[0], rows))
+        AAt = AY = None
+        for a, b, Kfu in blocks:
+            P, PY = _Statistics.apply(Kfu, L, Y[a:b])
+            AAt, AY = (P, PY) if AAt is None else (AAt + P, AY + PY)
+        return L, AAt, AY
 
     def log_marginal(self, kernel, X, Y, noise, what):
         N, C = Y.shape
