@@ -1,0 +1,98 @@
+"""The stress term's sum and its gradient in one CPU pass over the anchored pairs (numba), the fast path of
+:func:`gphdm.models.stress.stress`.
+
+The torch path (``manifold.dist`` on all P x P pairs, then the upper triangle) makes some twenty passes over
+P x P arrays each way; with a few thousand anchored points (the sparse GP's data sets: 1,140 at 19,860
+samples) that was ~10 % of an evaluation, and its memory grows as P^2. This loop visits each pair i < j once:
+
+    q = (1/2) <x_i - x_j, x_i - x_j>_G  (G: the Lorentz metric on H^D, the identity on R^D),
+    d = 2 asinh(sqrt(q / 2)) on H^D (= arccosh(1 + q)), sqrt(2 q) on R^D,
+    sum += (d_G - d)^2,   grad_i += -2 (d_G - d) (dd/dq) G (x_i - x_j),   grad_j -= the same,
+
+with q as the Gram loops compute it (:func:`gphdm.kernels._fused._q_pair`: the inner product, and for
+nearly coincident pairs the polar form without cancellation, as :meth:`gphdm.manifolds.Manifold.half_chordal_sq`).
+The gradient in the ambient coordinates is taken along G (x_i - x_j), which differs from -G x_j (the
+inner product's) by G x_i, normal to H^D at x_i, so the two agree on every tangent vector (the charts' and
+back-constraint maps' Jacobians) while this one stays bounded as the points meet (dd/dq G (x_i - x_j) has
+norm ~1); at q = 0 the term contributes no gradient (its minimum in d). The torch path stays the reference.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from gphdm.kernels import _fused
+
+AVAILABLE = _fused.AVAILABLE
+LORENTZ, EUCLIDEAN = _fused.LORENTZ, _fused.EUCLIDEAN
+#: relative threshold below which q is taken from the points' difference (as half_chordal_sq's refinement)
+REFINE = 1e-7
+
+if AVAILABLE:
+    import numba
+
+    _q_pair = _fused._q_pair  # q of one pair, nearly coincident pairs refined (the Gram loops' own)
+
+    @numba.njit(cache=True, nogil=True, fastmath=_fused.FASTMATH)
+    def stress_rows(X, XT, D, row0, row1, geometry, refine, grad):
+        """sum over i in [row0, row1), j > i of (D_ij - d_ij)^2; adds the gradient into grad [P, A]. XT: X
+        transposed (contiguous)."""
+        P, A = X.shape
+        total = 0.0
+        for i in range(row0, row1):
+            for j in range(i + 1, P):
+                q = _q_pair(X, XT, i, j, geometry, refine)
+                if geometry == LORENTZ:
+                    d = 2.0 * math.asinh(math.sqrt(0.5 * q))
+                    dd = 1.0 / math.sqrt(q * (q + 2.0)) if q > 0.0 else 0.0
+                else:
+                    d = math.sqrt(2.0 * q)
+                    dd = 1.0 / d if d > 0.0 else 0.0
+                r = D[i, j] - d
+                total += r * r
+                c = -2.0 * r * dd
+                if c != 0.0:
+                    for a in range(A):
+                        g = c * (X[i, a] - X[j, a])
+                        if geometry == LORENTZ and a == 0:
+                            g = -g
+                        grad[i, a] += g
+                        grad[j, a] -= g
+        return total
+
+
+def usable(X: torch.Tensor) -> bool:
+    """Whether the loop computes the stress of X (CPU float64, numba present)."""
+    return AVAILABLE and X.device.type == "cpu" and X.dtype == torch.float64
+
+
+class FusedStress(torch.autograd.Function):
+    """The mean of (d_G - d)^2 over the pairs i < j of the rows of X [P, A]; the gradient is computed with
+    the value (one pass) and scaled in the backward."""
+
+    @staticmethod
+    def forward(ctx, X, graph_dist, lorentz):
+        Xn = X.detach().contiguous().numpy()
+        XTn = np.ascontiguousarray(Xn.T)
+        Dn = graph_dist.detach().contiguous().numpy()
+        P, A = Xn.shape
+        geometry = LORENTZ if lorentz else EUCLIDEAN
+
+        def block(a, b):
+            g = np.zeros((P, A))
+            return stress_rows(Xn, XTn, Dn, a, b, geometry, REFINE, g), g
+
+        parts = _fused.in_row_blocks(P, block, triangular=True)
+        pairs = P * (P - 1) / 2
+        total = sum(p[0] for p in parts)
+        grad = sum(p[1] for p in parts)
+        ctx.save_for_backward(torch.from_numpy(grad / pairs) if pairs else torch.zeros(P, A, dtype=X.dtype))
+        return X.new_tensor(total / pairs if pairs else math.nan)
+
+    @staticmethod
+    def backward(ctx, g):
+        (grad,) = ctx.saved_tensors
+        return g * grad, None, None
