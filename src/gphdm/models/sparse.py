@@ -71,14 +71,15 @@ class _Statistics(torch.autograd.Function):
     why), with a backward of one N x M x M product. With G_P and G_AY the gradients of the outputs and
     S = G_P + G_P':
 
-        dK_fu = (A' S + Y G_AY') L^-1 = K_fu (L^-T S L^-1) + Y (G_AY' L^-1),   dY = A' G_AY,
+        dK_fu = (A' S + Y G_AY') L^-1 = K_fu (L^-T S L^-1) + Y (G_AY' L^-1),   dY = A' G_AY = K_fu (L^-T G_AY),
         dL = -tril(L^-T (S A A' + G_AY (A Y)')),
 
     the last from dA' = -A' dL' L^-T and A'' dA' = S A A' + G_AY (A Y)' (M x M only). The first reads K_fu
-    instead of solving with A' S: its rounding is relative to |K_fu| |L^-T S L^-1|, at most cond(L) times
-    the product's, ~1e-11 relative for cond(K_uu) ~ 1e10 (a gradient; the forward's A A', which must stay
-    positive semi-definite to rounding, keeps the solve). Autograd through the solve and the products made
-    four N x M x M operations and copies and sums of N x M arrays besides."""
+    instead of solving with A' S (and the second so, so that A' need not be kept for the backward): its
+    rounding is relative to |K_fu| |L^-T S L^-1|, at most cond(L) times the product's, ~1e-11 relative for
+    cond(K_uu) ~ 1e10 (a gradient; the forward's A A', which must stay positive semi-definite to rounding,
+    keeps the solve). Autograd through the solve and the products made four N x M x M operations and
+    copies and sums of N x M arrays besides."""
 
     @staticmethod
     def forward(ctx, Kfu, L, Y):
@@ -86,24 +87,24 @@ class _Statistics(torch.autograd.Function):
         P = At.T @ At
         P = 0.5 * (P + P.T)
         AY = At.T @ Y
-        ctx.save_for_backward(Kfu, L, At, Y, P, AY)
+        ctx.save_for_backward(Kfu, L, Y, P, AY)
         return P, AY
 
     @staticmethod
     def backward(ctx, gP, gAY):
-        Kfu, L, At, Y, P, AY = ctx.saved_tensors
+        Kfu, L, Y, P, AY = ctx.saved_tensors
         S = torch.zeros_like(P) if gP is None else gP + gP.T
         if gAY is None:
             gAY = torch.zeros_like(AY)
+        R = torch.linalg.solve_triangular(L.T, gAY, upper=True)  # L^-T G_AY = (G_AY' L^-1)'
         gK = gL = gY = None
         if ctx.needs_input_grad[0]:
             W = torch.linalg.solve_triangular(L.T, torch.linalg.solve_triangular(L.T, S, upper=True).T, upper=True)
-            R = torch.linalg.solve_triangular(L.T, gAY, upper=True)  # (G_AY' L^-1)'
             gK = torch.addmm(Y @ R.T, Kfu, W)  # W = L^-T S L^-1 (symmetric)
         if ctx.needs_input_grad[1]:
             gL = -torch.tril(torch.linalg.solve_triangular(L.T, S @ P + gAY @ AY.T, upper=True))
         if ctx.needs_input_grad[2]:
-            gY = At @ gAY
+            gY = Kfu @ R
         return gK, gL, gY
 
 
