@@ -13,10 +13,10 @@ from L = chol(K_uu + eps I), A = L^-1 K_uf [M, N] and, per noise group, L_B = ch
 
     log N(y; 0, Q + s I) = -1/2 [log|B| + N log s + y'y / s - |L_B^-1 A y|^2 / s^2 + N log 2 pi],
 
-O(N M^2) time and O(N M) memory (autograd through these few products and triangular solves). The
-trace term is what makes it a bound (DTC drops it and is not one; FITC replaces it by a heteroscedastic
-diagonal and is known to under-estimate the noise and to overfit the inducing points, Bauer et al.
-2016): VFE's identities (equality at Z = X, monotone under adding points) are testable against the
+O(N M^2) time and O(N M) memory (A A' and A Y summed over blocks of rows, each with a hand-written
+backward: :class:`_Statistics`). The trace term is what makes it a bound (DTC drops it and is not one;
+FITC replaces it by a heteroscedastic diagonal and is known to under-estimate the noise and to overfit
+the inducing points, Bauer et al. 2016): VFE's identities (equality at Z = X, monotone under adding points) are testable against the
 exact GP, which is why it is the choice here.
 
 The posterior is the optimal q(u) of the bound: with Sigma = (K_uu + K_uf K_fu / s)^-1,
@@ -175,10 +175,10 @@ class SparseGP(GaussianProcess):
         failed line search after 16 jitter escalations).
 
         Summed over blocks of ``BLOCK_BYTES`` of K_fu's rows, one autograd node each (:class:`_Statistics`):
-        the memory is still O(N M), but in arrays of a few MB, which the C allocator reuses from one
-        evaluation to the next and which stay in cache; whole N x M arrays are fresh pages at every
-        evaluation (at N = 19,860, M = 256: ~200,000 page faults, ~0.18 s of a 0.63 s evaluation; in 8 MB
-        blocks ~35,000; docs/sparse.md)."""
+        the memory is still O(N M), but in arrays of a few MB, which the C allocator mostly reuses from one
+        evaluation to the next, and which stay in cache. Whole N x M arrays are fresh pages at every
+        evaluation: at N = 19,860, M = 256 ~200,000 page faults per evaluation, ~0.18 s of its 0.63 s
+        (measured by turning glibc's mmap off for the process); in 8 MB blocks 25,000-50,000."""
         L = self._chol_uu(kernel, Z, what)
         rows = max(64, BLOCK_BYTES // (8 * Z.shape[0]))
         blocks = kernel.row_blocks(X, Z, rows) if hasattr(kernel, "row_blocks") else (
