@@ -192,7 +192,8 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
     each direction from the inverse of the objective's curvature with the metric held
     (:func:`path_curvature`), rebuilt every 10 iterations; False: the scalar scaling, which on the same
     pairs needed 2-7x the iterations and reached a different local minimum on some (2-14 % higher on one
-    model, 20 % lower on one pair of five on another; docs/cli.md). Returns the path ([steps, A]); with ``return_info`` also a
+    model, 20 % lower on one pair of five on another; on the tests' claims model retrained 2026-12-20 the
+    preconditioned run ended higher on three of five, by 0.4-24 %: tests/test_path_optimizer.py). Returns the path ([steps, A]); with ``return_info`` also a
     dict (energy, spline, lam, iterations, evaluations, converged, stop_reason, preconditioner,
     preconditioner_failures, history of the objective).
     """
