@@ -92,8 +92,12 @@ def test_explore_command_errors(tiny, tmp_path, capsys):
 
 # ---------------------------------------------------------------------------------------- embedded motions
 def _new_motion(frames=6):
-    """A motion no test model saw: the first frames of a reach of another draw of the built-in data."""
-    return hand_grasps(seed=1, per_grasp=1).trajectories[3][:frames]
+    """A motion no test model saw: ``frames`` frames of the first half of a reach of another draw of the built-in
+    data, evenly spaced (its first frames alone hardly move from the rest pose, and a converged model embeds
+    them all at one point: the ball test could not tell them apart on the screen)."""
+    Y = hand_grasps(seed=1, per_grasp=1).trajectories[3]
+    idx = torch.linspace(0, len(Y) // 2, frames).round().long()
+    return Y[idx]
 
 
 def _write_motion(path, names, Y):
@@ -413,9 +417,13 @@ def test_explorer_in_chromium_3d_ball_and_embedded_motion(trained_models, tmp_pa
             assert abs(float(_value(driver, "std")) - float(var.sqrt())) < 1e-9
         # the pointer on an embedded frame: its latent std
         pixels = _ball_pixels(P, R, size, w)
-        offset = np.round(pixels[3] - s)  # from the canvas's centre, to frame 4
+        # the frame drawn farthest from the others (frames a pixel apart would make the nearest one a tie)
+        gaps = np.linalg.norm(pixels[:, None] - pixels[None], axis=-1) + np.eye(len(pixels)) * 1e9
+        frame = int(np.argmax(gaps.min(1)))
+        offset = np.round(pixels[frame] - s)  # from the canvas's centre
         ActionChains(driver).move_to_element_with_offset(ball, int(offset[0]), int(offset[1])).perform()
         nearest = int(np.argmin(np.linalg.norm(pixels - (s + offset), axis=1)))
+        assert nearest == frame and gaps[frame].min() > 3, (frame, nearest, gaps[frame].min())
         shown = driver.find_element(By.ID, "embedded-near").text
         assert shown.startswith(f"new.csv frame {nearest + 1}: latent std "
                                 + ", ".join(f"{v:.4f}" for v in emb.std[nearest].tolist())), shown

@@ -24,10 +24,8 @@ import gphdm
 
 SRC = pathlib.Path(gphdm.__file__).resolve().parent
 JOINTS = 24  # of the built-in data
-# The budget of the test models on the full built-in data (generation mechanics, explorer): what the suite
-# can afford on 2 cores. The claims (tests/test_generation_claims.py, tests/test_fidelity.py) are checked on
-# smaller data at fit()'s default cap instead.
-ITERATIONS = 60
+# Every test model is trained with the shipped fit at fit()'s default cap (no budget of the suite's own), on
+# subsets of the built-in data that CI affords on 2 cores; its record says whether it converged.
 
 
 # eight grasps spread over the taxonomy (La, ET, PE, St, LD, MW, PS, Ri) and their reversed motions, in
@@ -38,22 +36,29 @@ CLAIM_MOTIONS = [0, 1, 3, 5, 9, 10, 14, 18, 19, 20, 22, 24, 28, 29, 33, 37]
 # Table I at the shipped defaults on what CI affords (tests/test_fidelity.py): the eight grasps' forward motions
 TABLE_MOTIONS = CLAIM_MOTIONS[:8]
 
+# the generation and explorer tests' models: the grasps of their far pairs (tests/test_generation.py FAR_PAIRS:
+# La-St, Ri-PS, ET-LD, PE-MW, Qu-TP), one forward motion each in hand_grasps(per_grasp=1)'s order, and with
+# reverse=True their reversed motions (19 later)
+GENERATION_MOTIONS = [0, 1, 2, 3, 5, 9, 10, 14, 17, 18]
+GENERATION_MOTIONS_REVERSED = GENERATION_MOTIONS + [i + 19 for i in GENERATION_MOTIONS]
+
 
 def _recipe(latent_dim: int, geometry: str, dynamics: bool, **data) -> dict:
-    """Same budget and seed for every model; the dynamics prior weighted by Dy/D ('balanced', as the
-    CLI's demo and compare), the latent prior of the models without dynamics by 1; ``data``: keyword
+    """fit()'s default cap and the same seed for every model; the dynamics prior weighted by Dy/D ('balanced',
+    as the CLI's demo and compare), the latent prior of the models without dynamics by 1; ``data``: keyword
     arguments of gphdm.datasets.hand_grasps (default: the built-in dataset itself)."""
     return {"latent_dim": latent_dim, "geometry": geometry, "dynamics": dynamics,
             "dynamics_weight": JOINTS / latent_dim if dynamics else 1.0,
-            "iterations": ITERATIONS, "seed": 0, "data": data, "back_constraints": False}
+            "iterations": None, "seed": 0, "data": data, "back_constraints": False}
 
 
 RECIPES = {
-    "gphdm-2d": _recipe(2, "hyperbolic", True),
-    "gphdm-3d": _recipe(3, "hyperbolic", True),
-    # with the reversed motions (grasp back to rest), as the paper's Sec. V-B, one motion per grasp
-    "gphdm-2d-reversed": _recipe(2, "hyperbolic", True, per_grasp=1, reverse=True),
-    "gphdm-3d-reversed": _recipe(3, "hyperbolic", True, per_grasp=1, reverse=True),
+    # the generation mechanics and the explorer: the far pairs' ten grasps, one motion each
+    "gphdm-2d": dict(_recipe(2, "hyperbolic", True, per_grasp=1), subset=GENERATION_MOTIONS),
+    "gphdm-3d": dict(_recipe(3, "hyperbolic", True, per_grasp=1), subset=GENERATION_MOTIONS),
+    # with the reversed motions (grasp back to rest), as the paper's Sec. V-B
+    "gphdm-2d-reversed": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), subset=GENERATION_MOTIONS_REVERSED),
+    "gphdm-3d-reversed": dict(_recipe(3, "hyperbolic", True, per_grasp=1, reverse=True), subset=GENERATION_MOTIONS_REVERSED),
     # the generation claims (tests/test_generation_claims.py) at the shipped default: trained to
     # convergence under fit()'s own cap, on what CI affords (eight grasps, one motion each and its reverse)
     "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), iterations=None,
