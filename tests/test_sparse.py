@@ -126,6 +126,36 @@ def test_bound_gradients_match_finite_differences(geometry):
             assert abs(fd - float(g.view(-1)[i])) <= 1e-5 * (1 + abs(fd)), (p.shape, i, fd, float(g.view(-1)[i]))
 
 
+def test_statistics_backward_against_autograd_of_the_plain_formulas():
+    """sparse._Statistics (A A' and A Y from L and K_fu in blocks of rows, hand-written backward) against
+    autograd through the plain solve and products, on random inputs in three blocks, and by gradcheck
+    (central differences), L entering through its lower triangle as a Cholesky factor does."""
+    g = torch.Generator().manual_seed(7)
+    N, M, C = 31, 6, 3
+    B = torch.randn(M, M, generator=g, dtype=F64)
+    L = torch.linalg.cholesky(B @ B.T + 0.1 * torch.eye(M, dtype=F64)).requires_grad_(True)
+    K = torch.randn(N, M, generator=g, dtype=F64, requires_grad=True)
+    Y = torch.randn(N, C, generator=g, dtype=F64, requires_grad=True)
+
+    def plain(L, Y, K):
+        At = torch.linalg.solve_triangular(torch.tril(L).T, K, upper=True, left=False)
+        return 0.5 * (At.T @ At + (At.T @ At).T), At.T @ Y
+
+    def blocked(L, Y, K):
+        return sparse._Statistics.apply(torch.tril(L), Y, K[:10], K[10:20], K[20:])
+
+    gP = torch.randn(M, M, generator=g, dtype=F64)
+    gA = torch.randn(M, C, generator=g, dtype=F64)
+    for f in (plain, blocked):
+        P, AY = f(L, Y, K)
+        f.out = (P.detach(), AY.detach(), torch.autograd.grad((P * gP).sum() + (AY * gA).sum(), (L, Y, K)))
+    assert torch.allclose(plain.out[0], blocked.out[0], rtol=1e-13, atol=1e-13)
+    assert torch.allclose(plain.out[1], blocked.out[1], rtol=1e-13, atol=1e-13)
+    for a, b in zip(plain.out[2], blocked.out[2]):
+        assert torch.allclose(a, b, rtol=1e-11, atol=1e-11 * float(a.abs().max())), float((a - b).abs().max())
+    assert torch.autograd.gradcheck(blocked, (L, Y, K))
+
+
 @pytest.mark.parametrize("geometry", GEOMETRIES)
 def test_bound_summed_over_row_blocks_is_the_one_block_bound_with_its_gradients(geometry, monkeypatch):
     """The bound reduces K_fu in blocks of rows (sparse.BLOCK_BYTES): three blocks of 64, 64 and 22 rows give

@@ -294,16 +294,17 @@ class StationaryKernel(nn.Module):
     # -- Gram matrices ------------------------------------------------------------------------
     def forward(self, X: torch.Tensor, Z: torch.Tensor | None = None) -> torch.Tensor:
         Z = X if Z is None else Z
-        coeffs = self.spline(self._rho_max(X, Z))
-        return _Gram.apply(X, Z, self.raw_outputscale, self.lengthscale, coeffs, self)
+        return self._gram(X, Z, self.spline(self._rho_max(X, Z)))
 
-    def row_blocks(self, X: torch.Tensor, Z: torch.Tensor, rows: int):
-        """Yield (a, b, k(X[a:b], Z)) over blocks of at most ``rows`` rows of X, the residual's spline built
-        once for all of them (a caller that reduces a tall Gram matrix block by block: the sparse GP)."""
+    def row_blocks(self, X: torch.Tensor, Z: torch.Tensor, rows: int) -> list[torch.Tensor]:
+        """[k(X[a:a + rows], Z) for a = 0, rows, ...]: the Gram matrix in blocks of at most ``rows`` rows of X,
+        the residual's spline built once for all of them (for a caller that reduces a tall Gram matrix block
+        by block: the sparse GP)."""
         coeffs = self.spline(self._rho_max(X, Z))
-        for a in range(0, X.shape[0], rows):
-            b = min(a + rows, X.shape[0])
-            yield a, b, _Gram.apply(X[a:b], Z, self.raw_outputscale, self.lengthscale, coeffs, self)
+        return [self._gram(X[a:a + rows], Z, coeffs) for a in range(0, X.shape[0], rows)]
+
+    def _gram(self, X, Z, coeffs):
+        return _Gram.apply(X, Z, self.raw_outputscale, self.lengthscale, coeffs, self)
 
     def value_and_dq(self, q: torch.Tensor, coeffs=None):
         """(k, dk/dq) at a precomputed q, by plain (twice differentiable) torch operations.

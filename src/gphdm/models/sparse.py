@@ -66,46 +66,53 @@ def farthest_points(manifold, X: torch.Tensor, m: int) -> torch.Tensor:
 
 
 class _Statistics(torch.autograd.Function):
-    """(A A', A Y) [M, M], [M, C] from K_fu [N, M], L [M, M] (lower) and Y [N, C], A = L^-1 K_uf formed
-    explicitly in the forward (A' = K_fu L^-T, one triangular solve; see :meth:`SparseGP._statistics` for
-    why), with a backward of one N x M x M product. With G_P and G_AY the gradients of the outputs and
-    S = G_P + G_P':
+    """(A A', A Y) [M, M], [M, C] from L [M, M] (lower), Y [N, C] and K_fu [N, M] given as blocks of rows,
+    A = L^-1 K_uf. The forward forms A' = K_fu L^-T block by block (one triangular solve each; see
+    :meth:`SparseGP._statistics` for why) and sums A'' A' and A'' Y. With G_P and G_AY the gradients of the
+    outputs and S = G_P + G_P', the gradient with respect to A' is A' S + Y G_AY', so
 
         dK_fu = (A' S + Y G_AY') L^-1 = K_fu (L^-T S L^-1) + Y (G_AY' L^-1),   dY = A' G_AY = K_fu (L^-T G_AY),
         dL = -tril(L^-T (S A A' + G_AY (A Y)')),
 
-    the last from dA' = -A' dL' L^-T and A'' dA' = S A A' + G_AY (A Y)' (M x M only). The first reads K_fu
-    instead of solving with A' S (and the second so, so that A' need not be kept for the backward): its
+    the last from dA' = -A' dL' L^-T and (A' S + Y G_AY')' A' = S A A' + G_AY (A Y)'. The M x M factors
+    (L^-T S L^-1, L^-T G_AY, dL) are formed once for all blocks; each block's backward is then one
+    N_b x M x M product. The first two read K_fu instead of solving with A' S, so A' need not be kept: their
     rounding is relative to |K_fu| |L^-T S L^-1|, at most cond(L) times the product's, ~1e-11 relative for
     cond(K_uu) ~ 1e10 (a gradient; the forward's A A', which must stay positive semi-definite to rounding,
-    keeps the solve). Autograd through the solve and the products made four N x M x M operations and
-    copies and sums of N x M arrays besides."""
+    keeps the solve). Autograd through the solve and the products made four N x M x M operations, and copies
+    and sums of N x M arrays besides."""
 
     @staticmethod
-    def forward(ctx, Kfu, L, Y):
-        At = torch.linalg.solve_triangular(L, Kfu.T, upper=False).T  # [N, M], K_fu's own layout
-        P = At.T @ At
+    def forward(ctx, L, Y, *blocks):
+        P = AY = None
+        a = 0
+        for Kfu in blocks:
+            At = torch.linalg.solve_triangular(L, Kfu.T, upper=False).T  # [N_b, M], K_fu's own layout
+            Pb, AYb = At.T @ At, At.T @ Y[a:a + Kfu.shape[0]]
+            P, AY = (Pb, AYb) if P is None else (P + Pb, AY + AYb)
+            a += Kfu.shape[0]
         P = 0.5 * (P + P.T)
-        AY = At.T @ Y
-        ctx.save_for_backward(Kfu, L, Y, P, AY)
+        ctx.save_for_backward(L, Y, P, AY, *blocks)
         return P, AY
 
     @staticmethod
     def backward(ctx, gP, gAY):
-        Kfu, L, Y, P, AY = ctx.saved_tensors
-        S = torch.zeros_like(P) if gP is None else gP + gP.T
-        if gAY is None:
-            gAY = torch.zeros_like(AY)
-        R = torch.linalg.solve_triangular(L.T, gAY, upper=True)  # L^-T G_AY = (G_AY' L^-1)'
-        gK = gL = gY = None
+        L, Y, P, AY, *blocks = ctx.saved_tensors
+        S = gP + gP.T
+        R = torch.linalg.solve_triangular(L.T, gAY, upper=True)  # L^-T G_AY
+        gL = gY = None
         if ctx.needs_input_grad[0]:
-            W = torch.linalg.solve_triangular(L.T, torch.linalg.solve_triangular(L.T, S, upper=True).T, upper=True)
-            gK = torch.addmm(Y @ R.T, Kfu, W)  # W = L^-T S L^-1 (symmetric)
-        if ctx.needs_input_grad[1]:
             gL = -torch.tril(torch.linalg.solve_triangular(L.T, S @ P + gAY @ AY.T, upper=True))
-        if ctx.needs_input_grad[2]:
-            gY = Kfu @ R
-        return gK, gL, gY
+        if ctx.needs_input_grad[1]:
+            gY = torch.cat([K @ R for K in blocks])
+        gK = [None] * len(blocks)
+        if any(ctx.needs_input_grad[2:]):
+            W = torch.linalg.solve_triangular(L.T, torch.linalg.solve_triangular(L.T, S, upper=True).T, upper=True)
+            a = 0
+            for i, K in enumerate(blocks):  # W = L^-T S L^-1 (symmetric)
+                gK[i] = torch.addmm(Y[a:a + K.shape[0]] @ R.T, K, W) if ctx.needs_input_grad[2 + i] else None
+                a += K.shape[0]
+        return (gL, gY, *gK)
 
 
 class SparsePosterior(Posterior):
@@ -174,19 +181,15 @@ class SparseGP(GaussianProcess):
         fails to factor (measured: a 2-D GPHDM on the built-in data, M = 256, stopped at iteration 317 on a
         failed line search after 16 jitter escalations).
 
-        Summed over blocks of ``BLOCK_BYTES`` of K_fu's rows, one autograd node each (:class:`_Statistics`):
+        K_fu in blocks of ``BLOCK_BYTES`` of its rows, reduced by one autograd node (:class:`_Statistics`):
         the memory is still O(N M), but in arrays of a few MB, which the C allocator mostly reuses from one
         evaluation to the next, and which stay in cache. Whole N x M arrays are fresh pages at every
-        evaluation: at N = 19,860, M = 256 ~200,000 page faults per evaluation, ~0.18 s of its 0.63 s
-        (measured by turning glibc's mmap off for the process); in 8 MB blocks 25,000-50,000."""
+        evaluation: at N = 19,860, M = 256 ~200,000 page faults per evaluation, and turning glibc's mmap off
+        for the process took that evaluation from 0.63 s to 0.45 s (2026-12-20,
+        benchmarks/results/scaling-sparse-2026-12-20.md); in 8 MB blocks 25,000-50,000 faults."""
         L = self._chol_uu(kernel, Z, what)
         rows = max(64, BLOCK_BYTES // (8 * Z.shape[0]))
-        blocks = kernel.row_blocks(X, Z, rows) if hasattr(kernel, "row_blocks") else (
-            (a, min(a + rows, X.shape[0]), kernel(X[a:a + rows], Z)) for a in range(0, X.shape[0], rows))
-        AAt = AY = None
-        for a, b, Kfu in blocks:
-            P, PY = _Statistics.apply(Kfu, L, Y[a:b])
-            AAt, AY = (P, PY) if AAt is None else (AAt + P, AY + PY)
+        AAt, AY = _Statistics.apply(L, Y, *kernel.row_blocks(X, Z, rows))
         return L, AAt, AY
 
     def log_marginal(self, kernel, X, Y, noise, what):
