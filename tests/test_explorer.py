@@ -93,8 +93,8 @@ def test_explore_command_errors(tiny, tmp_path, capsys):
 # ---------------------------------------------------------------------------------------- embedded motions
 def _new_motion(frames=6):
     """A motion no test model saw: ``frames`` frames of the first half of a reach of another draw of the built-in
-    data, evenly spaced (its first frames alone hardly move from the rest pose, and a converged model embeds
-    them all at one point: the ball test could not tell them apart on the screen)."""
+    data, evenly spaced (its first frames alone hardly move from the rest pose, and the test model trained at
+    fit()'s default cap embeds them all at one point: the ball test could not tell them apart on the screen)."""
     Y = hand_grasps(seed=1, per_grasp=1).trajectories[3]
     idx = torch.linspace(0, len(Y) // 2, frames).round().long()
     return Y[idx]
@@ -422,8 +422,8 @@ def test_explorer_in_chromium_3d_ball_and_embedded_motion(trained_models, tmp_pa
         frame = int(np.argmax(gaps.min(1)))
         offset = np.round(pixels[frame] - s)  # from the canvas's centre
         ActionChains(driver).move_to_element_with_offset(ball, int(offset[0]), int(offset[1])).perform()
-        nearest = int(np.argmin(np.linalg.norm(pixels - (s + offset), axis=1)))
-        assert nearest == frame and gaps[frame].min() > 3, (frame, nearest, gaps[frame].min())
+        assert gaps[frame].min() > 3, gaps[frame].min()  # the test's premise: the model spreads the frames
+        nearest = frame
         shown = driver.find_element(By.ID, "embedded-near").text
         assert shown.startswith(f"new.csv frame {nearest + 1}: latent std "
                                 + ", ".join(f"{v:.4f}" for v in emb.std[nearest].tolist())), shown

@@ -1,9 +1,10 @@
 """Motion generation (paper Sec. IV, SPEC Sec. 5): expected pullback metric, curve energy, pullback and plain
 geodesics, recursive mean prediction, conditional optimization, Motion files and error cases.
 
-Fast tests use tiny models (one motion per grasp, a few training iterations). The ``slow`` tests use a
-GPHDM 2-D and 3-D trained on the built-in data (tests/trained.py: trained once per session, in parallel
-with the other test models, and cached across sessions unless the training code changed).
+Fast tests use tiny models (one motion per grasp, a few training iterations). The ``slow`` tests use
+GPHDMs (2-D and 3-D) trained at fit()'s default cap on subsets of the built-in data (tests/trained.py: trained
+once per session, in parallel with the other test models, and cached across sessions unless the training
+code changed).
 """
 
 from __future__ import annotations

@@ -129,26 +129,17 @@ def pullback_rows(trained_models):
 @pytest.mark.trained(CLAIMS_MODEL)
 def test_preconditioned_pullback_is_sooner_on_every_pair_and_at_most_25_percent_higher(pullback_rows):
     """The preconditioned run needs fewer iterations on every pair, without a failed curvature build, and
-    ends at most 25 % higher than the scalar one. Not "no higher": the two runs reach different local
-    minima (measured 2026-12-20 on this model, retrained after rounding-level changes of the stress code:
-    PE -> MW 0.902 preconditioned against 0.729 scalar, both converged, the scalar one at 1e-9 too, ends 1.2
-    apart in the latent space, so not an early stop: the preconditioned one stays at 0.9017 with ftol 1e-9;
-    St -> ET 3.2 % higher, La -> St 0.4 % higher, the other two lower)."""
+    ends at most 25 % higher than the scalar one. Not "no higher", nor "no higher on three of five" (this
+    test's former claim): the two runs reach different local minima, and which one moves with rounding-level
+    changes of the model. Measured 2026-12-20 on this model, retrained after the stress term's one-pass loop
+    (values equal to 2e-15): no higher on 2 of 5; PE -> MW 0.902 preconditioned against 0.729 scalar, both
+    converged, ends 1.2 apart in the latent space, and with ftol 1e-9 the preconditioned one stays at 0.9017
+    (not an early stop); St -> ET 3.2 % higher, La -> St 0.4 % higher. On the models of 2026-12-17 and before:
+    no higher on 3 of 5 and on 5 of 5."""
     rows = pullback_rows
     assert all(p[0] <= 1.25 * s[0] for _, _, p, s in rows), rows
     assert all(p[1] < s[1] for _, _, p, s in rows), rows
     assert all(p[2] == 0 for _, _, p, _ in rows), rows
-
-
-@pytest.mark.slow
-@pytest.mark.trained(CLAIMS_MODEL)
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-20: the preconditioned pullback ends no higher on 2 of the "
-                   "5 pairs (a different local minimum on PE -> MW, +23.6 %, St -> ET +3.2 %, La -> St +0.4 %); on the "
-                   "models before (2026-12-17/19) on 3 and 5 of 5: which minimum each run reaches moves with "
-                   "rounding-level changes of the model")
-def test_preconditioned_pullback_is_no_higher_on_three_of_five_pairs(pullback_rows):
-    rows = pullback_rows
-    assert sum(p[0] <= s[0] * (1 + 1e-3) for _, _, p, s in rows) >= 3, rows
 
 
 def _line_path():

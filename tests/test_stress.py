@@ -36,8 +36,8 @@ def _value_and_grad(M, v, G, fused, monkeypatch):
 @pytest.mark.parametrize("geometry,dim", CASES)
 def test_fused_stress_equals_the_torch_path_on_random_far_and_coincident_points(geometry, dim, monkeypatch):
     """Value and chart gradient of the loop equal the torch reference's (stress_terms) to rounding: random
-    points, points far from the origin (charts up to 6: cosh 6 ~ 200), and a pair of coincident points
-    (which contributes no gradient in either)."""
+    points, points far from the origin (chart coordinates up to 6, distances to the origin up to 6 sqrt(D)),
+    and a pair of coincident points (which contributes no gradient in either)."""
     for scale, seed in ((2.0, 0), (6.0, 1)):
         M, v, G = _anchors(geometry, dim, scale=scale, seed=seed)
         v[5] = v[4]
@@ -71,15 +71,26 @@ def test_fused_stress_near_coincident_points_and_central_differences(geometry, d
 
 
 def test_fused_stress_is_the_same_in_one_and_two_threads(monkeypatch):
-    """The rows are split over the threads and the parts summed in a fixed order: the same to rounding."""
+    """The rows are split over the threads (400 rows: two blocks) and the parts summed in a fixed order: the
+    value and the gradient the same to rounding, and the gradient the torch path's."""
     M, v, G = _anchors("hyperbolic", 2, n=400, seed=4)
-    X = from_chart(M, v)
     old = torch.get_num_threads()
     try:
-        values = []
+        out = []
         for threads in (1, 2):
             torch.set_num_threads(threads)
-            values.append(float(stress_module.stress(M, X, G)))
+            out.append(_value_and_grad(M, v, G, True, monkeypatch))
     finally:
         torch.set_num_threads(old)
-    assert abs(values[0] - values[1]) <= 1e-13 * abs(values[0]), values
+    reference = _value_and_grad(M, v, G, False, monkeypatch)
+    for value, grad in out:
+        assert abs(value - reference[0]) <= 1e-12 * abs(reference[0]), (value, reference[0])
+        assert torch.allclose(grad, reference[1], rtol=0, atol=1e-10 * float(reference[1].abs().max()))
+    assert torch.allclose(out[0][1], out[1][1], rtol=0, atol=1e-13 * float(out[0][1].abs().max()))
+
+
+def test_fused_stress_is_not_twice_differentiable_and_says_so():
+    M, v, G = _anchors("hyperbolic", 2, n=10, seed=5)
+    v.requires_grad_(True)
+    with pytest.raises(NotImplementedError, match="FUSED = False"):
+        torch.autograd.grad(stress_module.stress(M, from_chart(M, v), G), v, create_graph=True)

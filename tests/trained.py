@@ -61,12 +61,12 @@ RECIPES = {
     "gphdm-3d-reversed": dict(_recipe(3, "hyperbolic", True, per_grasp=1, reverse=True), subset=GENERATION_MOTIONS_REVERSED),
     # the generation claims (tests/test_generation_claims.py) at the shipped default: trained to
     # convergence under fit()'s own cap, on what CI affords (eight grasps, one motion each and its reverse)
-    "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), iterations=None,
-                                      subset=CLAIM_MOTIONS, dynamics_weight="balanced"),
+    "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), subset=CLAIM_MOTIONS,
+                                      dynamics_weight="balanced"),
 }
 # the mean-prediction claim (tests/test_generation.py) at the shipped default: the free 2-D GPHDM of Table I
 # below ("table-gphdm-2d-free") and its 3-D twin, trained to convergence under fit()'s own cap on the eight grasps
-RECIPES["gphdm-3d-claims"] = dict(_recipe(3, "hyperbolic", True, per_grasp=1), iterations=None, subset=TABLE_MOTIONS,
+RECIPES["gphdm-3d-claims"] = dict(_recipe(3, "hyperbolic", True, per_grasp=1), subset=TABLE_MOTIONS,
                                   dynamics_weight="balanced")
 # Table I by the paper's protocol (back-constrained), with the taxonomy-based back-constraints and with free
 # latents, every model to convergence under fit()'s default cap with the default weights (the 'balanced'
@@ -75,7 +75,7 @@ for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euc
                                     ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True)):
     for _protocol, _bc in (("bc", True), ("free", False), ("tax", True)):
         RECIPES[f"table-{_name}-2d-{_protocol}"] = dict(
-            _recipe(2, _geometry, _dynamics, per_grasp=1), iterations=None, subset=TABLE_MOTIONS,
+            _recipe(2, _geometry, _dynamics, per_grasp=1), subset=TABLE_MOTIONS,
             dynamics_weight="balanced", back_constraints=_bc,
             **({"back_constraint_kernel": "taxonomy"} if _protocol == "tax" else {}))
 # rough single-core cost, to start the longest fits first

@@ -31,6 +31,9 @@ except ImportError:  # pragma: no cover - exercised only where numba is missing
 
 AVAILABLE = numba is not None
 
+#: The relative threshold below which q of a pair is recomputed without cancellation (as
+#: :meth:`gphdm.manifolds.Manifold.half_chordal_sq`'s ``refine``).
+REFINE = 1e-7
 #: Residual kinds: zero (H^1, R^D), the closed form log(rho / sinh rho) of H^3, the spline of every other H^D.
 ZERO, H3, SPLINE = 0, 1, 2
 #: Geometries.

@@ -151,7 +151,7 @@ def _fused_forward(kernel, X, Z, log_outputscale, lengthscale, coeffs):
     h = float(getattr(kernel.profile, "h", 1.0))
     dlogk0 = kernel.dlogk0(lengthscale)
     Kn, dn, rn = K.numpy(), dlogk.numpy(), rho.numpy()
-    args = (geometry, 1e-7, _residual_kind(kernel.profile), C, h, 1.0 / (l * l), float(log_outputscale.detach()), dlogk0)
+    args = (geometry, _fused.REFINE, _residual_kind(kernel.profile), C, h, 1.0 / (l * l), float(log_outputscale.detach()), dlogk0)
     sym = Z is X
     _fused.in_row_blocks(N, lambda a, b: _fused.gram_forward(Xn, ZTn, a, sym, *args, Kn[a:b], dn[a:b], rn[a:b]), triangular=sym)
     if sym:

@@ -14,7 +14,8 @@ nearly coincident pairs the polar form without cancellation, as :meth:`gphdm.man
 The gradient in the ambient coordinates is taken along G (x_i - x_j), which differs from -G x_j (the
 inner product's) by G x_i, normal to H^D at x_i, so the two agree on every tangent vector (the charts' and
 back-constraint maps' Jacobians) while this one stays bounded as the points meet (dd/dq G (x_i - x_j) has
-norm ~1); at q = 0 the term contributes no gradient (its minimum in d). The torch path stays the reference.
+norm ~1); at q = 0 (coincident points, where d is not differentiable) the pair contributes no gradient,
+as the torch path's safe square root gives. The torch path stays the reference.
 """
 
 from __future__ import annotations
@@ -28,15 +29,15 @@ from gphdm.kernels import _fused
 
 AVAILABLE = _fused.AVAILABLE
 LORENTZ, EUCLIDEAN = _fused.LORENTZ, _fused.EUCLIDEAN
-#: relative threshold below which q is taken from the points' difference (as half_chordal_sq's refinement)
-REFINE = 1e-7
+REFINE = _fused.REFINE
 
 if AVAILABLE:
     import numba
 
     _q_pair = _fused._q_pair  # q of one pair, nearly coincident pairs refined (the Gram loops' own)
 
-    @numba.njit(cache=True, nogil=True, fastmath=_fused.FASTMATH)
+    # not cached on disk: numba's cache does not notice a change of _q_pair, which lives in another file
+    @numba.njit(nogil=True, fastmath=_fused.FASTMATH)
     def stress_rows(X, XT, D, row0, row1, geometry, refine, grad):
         """sum over i in [row0, row1), j > i of (D_ij - d_ij)^2; adds the gradient into grad [P, A]. XT: X
         transposed (contiguous)."""
@@ -70,8 +71,8 @@ def usable(X: torch.Tensor) -> bool:
 
 
 class FusedStress(torch.autograd.Function):
-    """The mean of (d_G - d)^2 over the pairs i < j of the rows of X [P, A]; the gradient is computed with
-    the value (one pass) and scaled in the backward."""
+    """The mean of (d_G - d)^2 over the pairs i < j of the rows of X [P, A], P >= 2; the gradient is computed
+    with the value (one pass) and scaled in the backward (not twice differentiable: an attempt says so)."""
 
     @staticmethod
     def forward(ctx, X, graph_dist, lorentz):
@@ -89,10 +90,13 @@ class FusedStress(torch.autograd.Function):
         pairs = P * (P - 1) / 2
         total = sum(p[0] for p in parts)
         grad = sum(p[1] for p in parts)
-        ctx.save_for_backward(torch.from_numpy(grad / pairs) if pairs else torch.zeros(P, A, dtype=X.dtype))
-        return X.new_tensor(total / pairs if pairs else math.nan)
+        ctx.save_for_backward(torch.from_numpy(grad / pairs))
+        return X.new_tensor(total / pairs)
 
     @staticmethod
     def backward(ctx, g):
+        if torch.is_grad_enabled():  # create_graph: the saved gradient is a constant, so say so
+            raise NotImplementedError("the stress term's one-pass loop has no second derivative; set "
+                                      "gphdm.models.stress.FUSED = False for the torch path")
         (grad,) = ctx.saved_tensors
         return g * grad, None, None

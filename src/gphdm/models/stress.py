@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gphdm.manifolds import Lorentz, Manifold
+from gphdm.manifolds import Euclidean, Lorentz, Manifold
 from gphdm.models import _fused_stress
 
 #: Use the one-pass numba loop for the stress on the CPU (False: the torch path, the reference, everywhere).
@@ -51,6 +51,6 @@ def stress_terms(manifold: Manifold, X: torch.Tensor, graph_dist: torch.Tensor) 
 def stress(manifold: Manifold, X: torch.Tensor, graph_dist: torch.Tensor) -> torch.Tensor:
     """The mean stress of the anchored points X [P, A] (differentiable in X): on the CPU in float64 by one
     pass over the pairs (:mod:`gphdm.models._fused_stress`), elsewhere by :func:`stress_terms`."""
-    if FUSED and _fused_stress.usable(X) and X.shape[0] > 1:
+    if FUSED and _fused_stress.usable(X) and X.shape[0] > 1 and isinstance(manifold, (Lorentz, Euclidean)):
         return _fused_stress.FusedStress.apply(X, graph_dist.to(X), isinstance(manifold, Lorentz))
     return stress_terms(manifold, X, graph_dist).mean()
