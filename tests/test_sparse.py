@@ -39,6 +39,18 @@ def _sparse_at(M, Z):
     return gp
 
 
+def _central_difference(f, flat, i, h=1e-6):
+    """(f(flat[i] + h) - f(flat[i] - h)) / 2h, flat a view of a parameter's data (restored after)."""
+    old = float(flat[i])
+    with torch.no_grad():
+        flat[i] = old + h
+        fp = float(f())
+        flat[i] = old - h
+        fm = float(f())
+        flat[i] = old
+    return (fp - fm) / (2 * h)
+
+
 def _dense_bound(k, X, Z, Y, s):
     """Titsias' bound written densely: log N(Y; 0, Q + s I) - tr(K - Q) / (2 s) per column, Q = K_fu K_uu^-1 K_uf
     (torch's multivariate normal and a plain solve, not the module's Woodbury and triangular factors)."""
@@ -111,18 +123,10 @@ def test_bound_gradients_match_finite_differences(geometry):
     params = [v, gp.coords, raw_s] + list(k.parameters())
     value = f()
     grads = torch.autograd.grad(value, params)
-    h = 1e-6
     for p, g in zip(params, grads):
         flat = p.data.view(-1)
         for i in range(0, flat.numel(), max(1, flat.numel() // 5)):
-            old = float(flat[i])
-            with torch.no_grad():
-                flat[i] = old + h
-                fp = float(f())
-                flat[i] = old - h
-                fm = float(f())
-                flat[i] = old
-            fd = (fp - fm) / (2 * h)
+            fd = _central_difference(f, flat, i)
             assert abs(fd - float(g.view(-1)[i])) <= 1e-5 * (1 + abs(fd)), (p.shape, i, fd, float(g.view(-1)[i]))
 
 
@@ -185,17 +189,9 @@ def test_bound_summed_over_row_blocks_is_the_one_block_bound_with_its_gradients(
     assert abs(blocked - one) <= 1e-12 * abs(one), (blocked, one)
     for p, a, b in zip(params, g_one, g_blocked):
         assert torch.allclose(a, b, rtol=1e-10, atol=1e-10 * float(a.abs().max())), (p.shape, (a - b).abs().max())
-    h = 1e-6
     flat = Yp.data.view(-1)
     for i in range(0, flat.numel(), 37):
-        old = float(flat[i])
-        with torch.no_grad():
-            flat[i] = old + h
-            fp = float(f())
-            flat[i] = old - h
-            fm = float(f())
-            flat[i] = old
-        fd = (fp - fm) / (2 * h)
+        fd = _central_difference(f, flat, i)
         assert abs(fd - float(g_blocked[2].view(-1)[i])) <= 1e-5 * (1 + abs(fd)), (i, fd)
 
 
