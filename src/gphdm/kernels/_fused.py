@@ -1,4 +1,6 @@
-"""One-pass CPU Gram matrices of the stationary kernels (numba), the fast path of :class:`_Gram`.
+"""One-pass CPU Gram matrices of the stationary kernels (numba), the fast path of :class:`_Gram`; and the
+stress term's pass over the anchored pairs (:func:`stress_rows`, for :mod:`gphdm.models._fused_stress`), which
+shares their pair distance :func:`_q_pair`.
 
 The plain torch path (``gphdm.kernels.stationary.log_kappa`` on a precomputed q) makes some forty
 passes over every N x M array in the forward and backward of one Gram matrix; each pass at
@@ -351,3 +353,30 @@ if AVAILABLE:
                         gC[c0, c] += p
                         p *= s
         return s_gk, s_gk_rho2
+
+    @_jit
+    def stress_rows(X, XT, D, row0, row1, geometry, refine, grad):
+        """sum over i in [row0, row1), j > i of (D_ij - d_ij)^2; adds the gradient into grad [P, A]. XT: X
+        transposed (contiguous)."""
+        P, A = X.shape
+        total = 0.0
+        for i in range(row0, row1):
+            for j in range(i + 1, P):
+                q = _q_pair(X, XT, i, j, geometry, refine)
+                if geometry == LORENTZ:
+                    d = 2.0 * math.asinh(math.sqrt(0.5 * q))
+                    dd = 1.0 / math.sqrt(q * (q + 2.0)) if q > 0.0 else 0.0
+                else:
+                    d = math.sqrt(2.0 * q)
+                    dd = 1.0 / d if d > 0.0 else 0.0
+                r = D[i, j] - d
+                total += r * r
+                c = -2.0 * r * dd
+                if c != 0.0:
+                    for a in range(A):
+                        g = c * (X[i, a] - X[j, a])
+                        if geometry == LORENTZ and a == 0:
+                            g = -g
+                        grad[i, a] += g
+                        grad[j, a] -= g
+        return total

@@ -1,5 +1,6 @@
-"""The stress term's sum and its gradient in one CPU pass over the anchored pairs (numba), the fast path of
-:func:`gphdm.models.stress.stress`.
+"""The stress term's sum and its gradient in one CPU pass over the anchored pairs, the fast path of
+:func:`gphdm.models.stress.stress` (the loop, :func:`gphdm.kernels._fused.stress_rows`, lives beside the Gram
+loops, whose pair distance it shares, so that numba's on-disk cache sees a change of either).
 
 The torch path (``manifold.dist`` on all P x P pairs, then the upper triangle) makes some twenty passes over
 P x P arrays each way; with a few thousand anchored points (the sparse GP's data sets: 1,140 at 19,860
@@ -20,8 +21,6 @@ as the torch path's safe square root gives. The torch path stays the reference.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 
@@ -30,39 +29,6 @@ from gphdm.kernels import _fused
 AVAILABLE = _fused.AVAILABLE
 LORENTZ, EUCLIDEAN = _fused.LORENTZ, _fused.EUCLIDEAN
 REFINE = _fused.REFINE
-
-if AVAILABLE:
-    import numba
-
-    _q_pair = _fused._q_pair  # q of one pair, nearly coincident pairs refined (the Gram loops' own)
-
-    # not cached on disk: numba's cache does not notice a change of _q_pair, which lives in another file
-    @numba.njit(nogil=True, fastmath=_fused.FASTMATH)
-    def stress_rows(X, XT, D, row0, row1, geometry, refine, grad):
-        """sum over i in [row0, row1), j > i of (D_ij - d_ij)^2; adds the gradient into grad [P, A]. XT: X
-        transposed (contiguous)."""
-        P, A = X.shape
-        total = 0.0
-        for i in range(row0, row1):
-            for j in range(i + 1, P):
-                q = _q_pair(X, XT, i, j, geometry, refine)
-                if geometry == LORENTZ:
-                    d = 2.0 * math.asinh(math.sqrt(0.5 * q))
-                    dd = 1.0 / math.sqrt(q * (q + 2.0)) if q > 0.0 else 0.0
-                else:
-                    d = math.sqrt(2.0 * q)
-                    dd = 1.0 / d if d > 0.0 else 0.0
-                r = D[i, j] - d
-                total += r * r
-                c = -2.0 * r * dd
-                if c != 0.0:
-                    for a in range(A):
-                        g = c * (X[i, a] - X[j, a])
-                        if geometry == LORENTZ and a == 0:
-                            g = -g
-                        grad[i, a] += g
-                        grad[j, a] -= g
-        return total
 
 
 def usable(X: torch.Tensor) -> bool:
@@ -84,7 +50,7 @@ class FusedStress(torch.autograd.Function):
 
         def block(a, b):
             g = np.zeros((P, A))
-            return stress_rows(Xn, XTn, Dn, a, b, geometry, REFINE, g), g
+            return _fused.stress_rows(Xn, XTn, Dn, a, b, geometry, REFINE, g), g
 
         parts = _fused.in_row_blocks(P, block, triangular=True)
         pairs = P * (P - 1) / 2
