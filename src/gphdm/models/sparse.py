@@ -13,11 +13,11 @@ from L = chol(K_uu + eps I), A = L^-1 K_uf [M, N] and, per noise group, L_B = ch
 
     log N(y; 0, Q + s I) = -1/2 [log|B| + N log s + y'y / s - |L_B^-1 A y|^2 / s^2 + N log 2 pi],
 
-O(N M^2) time and O(N M) memory (A A' and A Y summed over blocks of rows, each with a hand-written
-backward: :class:`_Statistics`). The trace term is what makes it a bound (DTC drops it and is not one;
-FITC replaces it by a heteroscedastic diagonal and is known to under-estimate the noise and to overfit
-the inducing points, Bauer et al. 2016): VFE's identities (equality at Z = X, monotone under adding points) are testable against the
-exact GP, which is why it is the choice here.
+O(N M^2) time and O(N M) memory (A A' and A Y summed over blocks of rows in one autograd node with a
+hand-written backward: :class:`_Statistics`). The trace term is what makes it a bound (DTC drops it and
+is not one; FITC replaces it by a heteroscedastic diagonal and is known to under-estimate the noise and to
+overfit the inducing points, Bauer et al. 2016): VFE's identities (equality at Z = X, monotone under adding
+points) are testable against the exact GP, which is why it is the choice here.
 
 The posterior is the optimal q(u) of the bound: with Sigma = (K_uu + K_uf K_fu / s)^-1,
 mean(x) = k_xu Sigma K_uf y / s and var(x) = k_xx - k_xu K_uu^-1 k_ux + k_xu Sigma k_ux.
@@ -186,7 +186,7 @@ class SparseGP(GaussianProcess):
         evaluation to the next, and which stay in cache. Whole N x M arrays are fresh pages at every
         evaluation: at N = 19,860, M = 256 ~200,000 page faults per evaluation, and turning glibc's mmap off
         for the process took that evaluation from 0.63 s to 0.45 s (2026-12-20,
-        benchmarks/results/scaling-sparse-2026-12-20.md); in 8 MB blocks 25,000-50,000 faults."""
+        benchmarks/results/scaling-sparse-2026-12-20.md); in 8 MB blocks 18,000-50,000 faults."""
         L = self._chol_uu(kernel, Z, what)
         rows = max(64, BLOCK_BYTES // (8 * Z.shape[0]))
         AAt, AY = _Statistics.apply(L, Y, *kernel.row_blocks(X, Z, rows))
