@@ -536,12 +536,9 @@ def test_conditional_keeps_its_ends_at_the_class_points(reversed_gphdms, generat
 
 @acceptance
 @pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-20 on these models trained at fit()'s default cap: 2-D 0 of "
-                   "3 pairs within the cap of 1,000 (still 1.9e-5 to 2.5e-2 relative over the last 10 iterations), 3-D 1 "
-                   "of 3 (La -> St at 777); on the 60-iteration models the suite used before, 3 of 3 in 62-76 and "
-                   "190-549 iterations; on the benchmark's full-data 2-D reversed model 10 of 10 (issue 32)")
 def test_conditional_paths_reach_their_rule_under_the_default_cap(generated, dim):
-    """The acceptance tests' conditional paths stop because the objective met the rule, not at the cap."""
+    """The acceptance tests' conditional paths stop because the objective met the rule, not at the cap (before
+    the dynamics-noise continuation, on these models: 2-D 0 of 3, 3-D 1 of 3 within the cap of 1,000)."""
     rows = [(a, b, cond.info["iterations"], cond.info["stop_reason"])
             for (a, b), (_, cond) in generated[("reversed", dim)]["conditional"].items()]
     print(f"\n{dim}-D conditional paths (pair, iterations, stop):", rows)
@@ -812,6 +809,120 @@ def test_dynamics_curvature_of_a_path_is_gauss_newton_of_the_step_residuals(geom
     assert torch.allclose(got, expected, rtol=1e-9, atol=1e-9 * float(expected.abs().max()))
 
 
+def _floor_noise_copy(model):
+    """A copy of ``model`` with its dynamics noise at its floor (1e-4 of the steps' variance at
+    initialization), the regime of the continuation in :func:`gphdm.generation.conditional.conditional_path`."""
+    import copy
+
+    m = copy.deepcopy(model)
+    with torch.no_grad():
+        m.dynamics_noise.raw.fill_(math.log(1e-14))
+    m.invalidate()
+    return m
+
+
+def _exact_step_covariances(m, Xin):
+    """The steps' joint conditional covariance at Xin [T, A], one [T, T] per latent dimension, noise included, by
+    a dense solve against the training steps' kernel matrix (not the model's posterior, factors or reduction)."""
+    X = m.latent
+    S = X[m.step_src]
+    noise = m.noise_x.detach()
+    K, kx, kss = m.kernel_x(S).detach(), m.kernel_x(Xin, S).detach(), m.kernel_x(Xin).detach()
+    eye_s, eye_t = torch.eye(S.shape[0], dtype=X.dtype), torch.eye(Xin.shape[0], dtype=X.dtype)
+    return [kss - kx @ torch.linalg.solve(K + noise[d] * eye_s, kx.T) + noise[d] * eye_t for d in range(noise.shape[0])]
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+@pytest.mark.parametrize("floor", [False, True])
+def test_dynamics_gauss_newton_is_j_sigma_inverse_j_with_the_joint_covariance(geometry, floor):
+    """sum_d J_d' Sigma_d^-1 J_d against the residuals' full Jacobian by torch.autograd.functional.jacobian and
+    the steps' joint covariance by a dense solve, at a path off the geodesic; with the noise at its floor it is
+    far from the per-step-variance curvature (the steps' correlation matters there)."""
+    from gphdm.generation.conditional import dynamics_curvature_of_path, dynamics_gauss_newton
+    from gphdm.models.dynamics import local_steps
+
+    m = tiny_model(geometry, 2)
+    m = _floor_noise_copy(m) if floor else m
+    M = m.manifold
+    X = m.generate("geodesic", m.end_nodes[0], goal=m.end_nodes[3], steps=7, timing="raw").latent
+    X = M.exp(X, M.from_local(X, 0.05 * torch.randn(7, 2, dtype=torch.float64, generator=torch.Generator().manual_seed(1))))
+    V = M.basis(X)
+
+    def residuals(u):
+        P = M.exp(X, torch.einsum("tad,td->ta", V, u.reshape(7, 2)))
+        mean, _ = m.dynamics_step(P[:-1], differentiable=True)
+        return local_steps(M, P[:-1], P[1:]) - mean  # [6, 2]
+
+    J = torch.autograd.functional.jacobian(residuals, torch.zeros(14, dtype=torch.float64))  # [6, 2, 14]
+    expected = sum(J[:, d].T @ torch.linalg.solve(S, J[:, d]) for d, S in enumerate(_exact_step_covariances(m, X[:-1])))
+    got = dynamics_gauss_newton(m, X)
+    assert torch.allclose(got, expected, rtol=1e-7, atol=1e-7 * float(expected.abs().max()))
+    per_step = dynamics_curvature_of_path(m, X)
+    gap = float((per_step - got).abs().max() / got.abs().max())
+    assert gap > (1e-2 if floor else 0.0), gap
+
+
+def test_continuation_noises_step_down_from_the_steps_variance_to_the_models_noise():
+    """The stages' noises: the training steps' variance first (per dimension), each next 10x smaller, never
+    below the model's noise, the last still above 10x the noise in some dimension; none for a model whose noise
+    is within 10x of the steps' variance."""
+    from gphdm.generation.conditional import CONTINUATION_FACTOR, continuation_noises
+    from gphdm.models.dynamics import local_steps
+
+    m = _floor_noise_copy(tiny_model("hyperbolic", 2))
+    X = m.latent
+    v = local_steps(m.manifold, X[m.step_src], X[m.step_dst]).var(0)
+    noise = m.noise_x.detach()
+    stages = continuation_noises(m)
+    assert len(stages) == math.ceil(math.log10(float((v / noise).max())) - 1 - 1e-12), (stages, v / noise)
+    torch.testing.assert_close(stages[0], torch.maximum(v, noise))
+    for a, b in zip(stages, stages[1:]):
+        torch.testing.assert_close(b, torch.maximum(a / CONTINUATION_FACTOR, noise))
+    assert bool((stages[-1] > CONTINUATION_FACTOR * noise).any())
+    assert bool((stages[-1] / CONTINUATION_FACTOR <= CONTINUATION_FACTOR * noise).all())
+    soft = _floor_noise_copy(tiny_model("hyperbolic", 2))
+    with torch.no_grad():
+        soft.dynamics_noise.raw.fill_(float(torch.log(v.max() / 5)))
+    soft.invalidate()
+    assert continuation_noises(soft) == []
+
+
+def test_dynamics_posterior_with_the_models_noise_is_the_models():
+    """The continuation's posterior built with the model's own noise predicts what the model's does."""
+    from gphdm.generation.conditional import _dynamics_posterior_with_noise
+
+    m = tiny_model("hyperbolic", 2)
+    post = _dynamics_posterior_with_noise(m, m.noise_x.detach())
+    own = m.dynamics_posterior()
+    x = m.latent[::7]
+    torch.testing.assert_close(post.mean(x), own.mean(x), rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(post.variance(x), own.variance(x), rtol=1e-8, atol=1e-14)
+
+
+def test_conditional_continuation_is_recorded_and_ends_at_the_models_objective():
+    """On a model with its dynamics noise at the floor the path is optimized in stages whose noises fall to the
+    model's own; the record lists each stage, the iterations add up, ``converged`` and the stop are the last
+    stage's, and the objective returned is the model's (at the model's noise). Off, one stage."""
+    from gphdm.generation.conditional import conditional_objective, conditional_path, continuation_noises
+
+    m = _floor_noise_copy(tiny_model("hyperbolic", 2))
+    a, b = m.end_nodes[0], m.end_nodes[3]
+    s, g = class_point(m, a), class_point(m, b)
+    X, info = conditional_path(m, s, g, steps=12, return_info=True)
+    stages = info["stages"]
+    assert len(stages) == len(continuation_noises(m)) + 1 >= 3, stages
+    assert stages[-1]["noise"] == pytest.approx(m.noise_x.detach().tolist(), rel=1e-12)
+    assert all(max(p["noise"]) > max(q["noise"]) for p, q in zip(stages, stages[1:])), stages
+    assert info["iterations"] == sum(st["iterations"] for st in stages)
+    assert info["converged"] == stages[-1]["converged"] and info["stop_reason"] == stages[-1]["stop_reason"]
+    assert "stage(s) with the dynamics noise raised" in info["continuation"]
+    assert info["objective"] == pytest.approx(float(conditional_objective(m, X)), rel=1e-12)
+    _, off = conditional_path(m, s, g, steps=12, return_info=True, continuation=False)
+    assert len(off["stages"]) == 1 and off["continuation"] == "none (off)"
+    _, short = conditional_path(m, s, g, steps=12, return_info=True, iterations=3)
+    assert short["iterations"] <= 3 and short["converged"] is False
+
+
 @pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
 def test_chart_jacobians_match_finite_differences(geometry):
     """d w / d u' of w = V_x^T G Log_x(Exp_b(V_b u')) at u' = u, against central differences of that map
@@ -886,12 +997,20 @@ def small_reversed_gphdm():
 
 
 def test_conditional_converges_by_its_rule_and_says_how(small_reversed_gphdm):
-    """A 30-point conditional path between two grasps of a small model reaches the objective-change rule (not
-    the cap, not the precision floor) with the default budget, and its record says from which iteration the
-    preconditioner had the observation term's curvature."""
+    """A 30-point conditional path between two grasps of a small model (its dynamics noise at the floor, so the
+    path runs through the noise continuation's stages) converges with the default budget, each stage by its
+    rule; its record says from which iteration the last stage's preconditioner had the observation term's
+    curvature; and it reaches the optimum that the path without the continuation reaches on this model (there
+    in 37 iterations against 241 in all: the continuation's price where it is not needed)."""
     mo = small_reversed_gphdm.generate("conditional", "La", goal="Qu", steps=30)
     info = mo.info
-    assert info["converged"] and info["stop_reason"].startswith("converged: the objective changed by"), info
-    assert info["iterations"] < 200, info
-    assert isinstance(info["observation_curvature_from"], int) and 10 <= info["observation_curvature_from"] <= info["iterations"], info
+    assert info["converged"] and info["stop_reason"].startswith("converged"), info
+    assert len(info["stages"]) >= 3 and all(st["converged"] for st in info["stages"]), info["stages"]
+    assert info["iterations"] < 400, info
+    first_of_last = info["iterations"] - info["stages"][-1]["iterations"]
+    assert isinstance(info["observation_curvature_from"], int), info
+    assert first_of_last <= info["observation_curvature_from"] <= info["iterations"], info
     assert "observation term's diagonal blocks" in info["preconditioner"], info
+    direct = small_reversed_gphdm.generate("conditional", "La", goal="Qu", steps=30, continuation=False).info
+    assert direct["converged"] and direct["stop_reason"].startswith("converged: the objective changed by"), direct
+    assert info["objective"] == pytest.approx(direct["objective"], rel=1e-6), (info["objective"], direct["objective"])

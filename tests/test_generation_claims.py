@@ -104,14 +104,10 @@ def test_pullback_decoded_jerk_below_the_geodesic(figures):
     assert all(v < g for _, _, g, v in rows), rows
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "4 of 5 reach the rule within the default 1,000-iteration cap (2026-12-19, the two-stage preconditioner: "
-    "La->St in 510 iterations, Ri->PS 647, ET->LD 259, St->ET 347); PE->MW still changes by 1.6e-4 (relative) "
-    "per 10 iterations at 1,000. With the dynamics curvature alone and the former 200-iteration cap: 0 of 5 "
-    "(La->St's objective 278 at 200 against 5,539 at its convergence). Not fixed"))
 def test_conditional_reaches_its_rule(figures):
     """Every conditional path of the claims stops because the objective's change met the rule, within the
-    default iteration cap."""
+    default iteration cap (before the dynamics-noise continuation, 2026-12-19: 4 of 5; PE->MW still changed by
+    1.6e-4 per 10 iterations at 1,000)."""
     rows = [(a, b, info["iterations"], info["stop_reason"]) for (m, a, b), (_, _, info, _) in figures.items()
             if m == "conditional"]
     print("\nconditional: (pair, iterations, stop reason):", rows)
@@ -119,12 +115,13 @@ def test_conditional_reaches_its_rule(figures):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with the converging optimizer (2026-12-19: two-stage preconditioner, 1,000-iteration cap; 4 of 5 paths "
-    "converged) it holds on 4 of 5 (La->St -416 against the geodesic's -2606, ET->LD -806 / -2028, PE->MW "
-    "-3859 / -10859, St->ET -5115 / -6147) and fails on Ri->PS (-709 against -188): the claim is judged on the "
-    "retimed motion (timing='data'), whose spacing is not the one the optimizer chose, and on Ri->PS the "
-    "geodesic's per-step density is already the highest of the five; the joint objective the paths maximize is "
-    "higher than at the former cap on every pair. Not fixed"))
+    "with every path converged (2026-12-20: the dynamics-noise continuation; 5 of 5 by the rule in 303-589 "
+    "iterations) it holds on 2 of 5 (La->St -1559 against the geodesic's -2481, ET->LD -523 / -2938) and fails on "
+    "Ri->PS (-1656 / -298), PE->MW (-17700 / -11090) and St->ET (-11460 / -7660); before the continuation (4 of 5 "
+    "converged, 2026-12-19, on the claims model of that day) it held on 4 of 5. The claim is judged on the retimed "
+    "motion (timing='data'), whose spacing is not the one the optimizer chose, and per step, where the path's "
+    "joint objective also has the observation term (the same converged paths are nearer the data than the "
+    "geodesic on 4 of 5: test_conditional_stays_near_the_data). Not fixed"))
 def test_conditional_follows_the_dynamics_better_than_the_geodesic(figures):
     """Both motions retimed alike (timing='data'), so the conditional path's own spacing, which its optimizer
     chose for this density, is given up: not a claim that holds by construction. It failed on 2 of 5 with
@@ -136,11 +133,12 @@ def test_conditional_follows_the_dynamics_better_than_the_geodesic(figures):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with both motions retimed alike (timing='data') and the converging optimizer (2026-12-19: two-stage "
-    "preconditioner, 1,000-iteration cap) it holds on 3 of 5 and fails on ET->LD and PE->MW (mean distance to the "
-    "data 0.0710 and 0.1306 against the geodesic's 0.0516 and 0.1305; at the former 200-iteration cap with the "
-    "dynamics curvature alone it failed on Ri->PS, PE->MW and St->ET): the dynamics prior pulls some paths "
-    "along the training flow and off the data between the two classes. Not fixed"))
+    "with both motions retimed alike (timing='data') and every path converged (2026-12-20, the dynamics-noise "
+    "continuation) it holds on 4 of 5 and fails on La->St (mean distance to the data 0.0681 against the "
+    "geodesic's 0.0667); before the continuation (2026-12-19) on 3 of 5 (ET->LD and PE->MW failed), at the "
+    "former 200-iteration cap with the dynamics curvature alone it failed on Ri->PS, PE->MW and St->ET: the "
+    "dynamics prior pulls some paths along the training flow and off the data between the two classes. Not "
+    "fixed"))
 def test_conditional_stays_near_the_data(figures):
     rows = _report(figures, "conditional", "data_distance")
     assert all(v <= g for _, _, g, v in rows), rows

@@ -67,11 +67,13 @@ def _gram_pair(kernel, X: torch.Tensor, Z: torch.Tensor):
     return 0.5 * (Kxx + Kxx.T), K[:, n:]
 
 
-def conditional_dynamics_log_prob(model, X: torch.Tensor):
+def conditional_dynamics_log_prob(model, X: torch.Tensor, posterior=None):
     """(log N(X~*; conditional mean, covariance) summed over the latent dimensions, the volume terms) of the
     M - 1 local steps of a path X [M, A] under the dynamics prior conditioned on the training latents
-    (the second term of Eq. (25), Sec. IV-A; the module's docstring). Differentiable in X."""
-    post_x = model.dynamics_posterior()
+    (the second term of Eq. (25), Sec. IV-A; the module's docstring). Differentiable in X. ``posterior``: the
+    dynamics posterior to condition on (default the model's; :func:`conditional_path`'s continuation passes
+    one with a larger noise)."""
+    post_x = model.dynamics_posterior() if posterior is None else posterior
     M = model.manifold
     Xin = X[:-1]
     steps = local_steps(M, Xin, X[1:])
@@ -86,19 +88,19 @@ def conditional_dynamics_log_prob(model, X: torch.Tensor):
     return dyn, M.volume_log_ratio(r).sum()
 
 
-def dynamics_curvature_of_path(model, X: torch.Tensor) -> torch.Tensor:
-    """J_r' diag(1 / var) J_r [T D, T D] (point-major, the points' local charts): a Gauss-Newton
-    approximation of the negated conditional dynamics density's Hessian, for the step residuals
-    r_t = x~_{t+1} - m~(x_t) of a path X [T, A] (J_r by autograd: r_t depends on points t and t + 1 only, so
-    2 D backward passes give it; var the steps' predictive variances, noise included)."""
+def _step_residual_jacobian(model, X: torch.Tensor, post_x):
+    """(J [T - 1, D, T D], k(X_in, X_in), k(X_in, inputs)) for a path X [T, A], X_in = X[:-1]: the Jacobian of
+    the step residuals r_t = x~_{t+1} - m~(x_t) in the points' local charts (point-major), by autograd (r_t
+    depends on points t and t + 1 only, so 2 D backward passes give it), and the Gram matrices at X_in
+    (detached)."""
     M = model.manifold
     T, D = X.shape[0], model.latent_dim
     V = M.basis(X)
     u = torch.zeros(T, D, dtype=X.dtype, device=X.device, requires_grad=True)
     with torch.enable_grad():
         P = M.exp(X.detach(), torch.einsum("tad,td->ta", V.detach(), u))
-        mean, var = model.dynamics_step(P[:-1], differentiable=True)
-        r = local_steps(M, P[:-1], P[1:]) - mean  # [T - 1, D]
+        Kss, kx = _gram_pair(model.kernel_x, P[:-1], post_x.inputs)
+        r = local_steps(M, P[:-1], P[1:]) - post_x.mean(P[:-1], kx)  # [T - 1, D]
         Jr = torch.zeros(T - 1, D, T, D, dtype=X.dtype, device=X.device)
         rows = torch.arange(T - 1, device=X.device)
         for d in range(D):
@@ -109,9 +111,43 @@ def dynamics_curvature_of_path(model, X: torch.Tensor) -> torch.Tensor:
                 (g,) = torch.autograd.grad(r[sel, d].sum(), [u], retain_graph=True)
                 for t in sel.tolist():
                     Jr[t, d, t:t + 2] = g[t:t + 2]
-    Jr = Jr.reshape((T - 1) * D, T * D)
-    w = (1.0 / var.detach()).reshape(-1, 1)
-    return Jr.T @ (w * Jr)
+    return Jr.reshape(T - 1, D, T * D), Kss.detach(), kx.detach()
+
+
+def dynamics_curvature_of_path(model, X: torch.Tensor, posterior=None) -> torch.Tensor:
+    """J_r' diag(1 / var) J_r [T D, T D] (point-major, the points' local charts): a Gauss-Newton
+    approximation of the negated conditional dynamics density's Hessian, for the step residuals
+    r_t = x~_{t+1} - m~(x_t) of a path X [T, A] (:func:`_step_residual_jacobian`), var the steps'
+    predictive variances, noise included (each step on its own; :func:`dynamics_gauss_newton` keeps their
+    joint covariance)."""
+    post_x = model.dynamics_posterior() if posterior is None else posterior
+    J, _, kx = _step_residual_jacobian(model, X, post_x)
+    var = post_x.variance(X[:-1].detach(), kx) + post_x.noise  # [T - 1, D]
+    return torch.einsum("sdi,sd,sdj->ij", J, 1.0 / var, J)
+
+
+def dynamics_gauss_newton(model, X: torch.Tensor, posterior=None) -> torch.Tensor:
+    """sum_d J_d' Sigma_d^-1 J_d [T D, T D] (point-major, the points' local charts): the Gauss-Newton
+    approximation of the negated conditional dynamics density's Hessian at a path X [T, A] with the steps'
+    joint conditional covariance Sigma_d (the covariance of :func:`conditional_dynamics_log_prob`, held
+    fixed; J_d the step residuals' Jacobian of dimension d, :func:`_step_residual_jacobian`).
+
+    Unlike the per-step variances of :func:`dynamics_curvature_of_path`, it keeps the correlation of
+    neighbouring steps, which is near 1 where the path leaves the data and the noise is small next to the
+    kernel's outputscale (the steps' prior covariance is then almost all of Sigma_d). Measured on the
+    generation benchmark's 3-D reversed model (noise at its floor, 10 far pairs, with the noise
+    continuation of :func:`conditional_path`): its last stage took 29-486 iterations, against 105-637 with
+    the per-step variances on the two pairs measured both ways."""
+    post_x = model.dynamics_posterior() if posterior is None else posterior
+    J, Kss, kx = _step_residual_jacobian(model, X, post_x)
+    Xin = X[:-1].detach()
+    eye = torch.eye(Xin.shape[0], dtype=X.dtype, device=X.device)
+    H = X.new_zeros(J.shape[-1], J.shape[-1])
+    for d, cov in enumerate(post_x.covariance(Xin, Kss, kx)):
+        L, _ = cholesky_with_jitter(0.5 * (cov + cov.T) + post_x.noise[d] * eye, "conditional dynamics covariance")
+        W = torch.linalg.solve_triangular(L, J[:, d], upper=False)
+        H = H + W.T @ W
+    return H
 
 
 def observation_log_prob(model, X: torch.Tensor) -> torch.Tensor:
@@ -166,10 +202,11 @@ def observation_curvature_blocks(model, X: torch.Tensor, free_idx: torch.Tensor,
     return Q @ torch.diag_embed(w.clamp_min(0.0)) @ Q.transpose(1, 2)
 
 
-def conditional_objective(model, X: torch.Tensor, parts: bool = False):
-    """log p(Y* | X*, Y, X) + log p(X* | X) (up to constants of X*) for a path X [M, A]."""
+def conditional_objective(model, X: torch.Tensor, parts: bool = False, dynamics_posterior=None):
+    """log p(Y* | X*, Y, X) + log p(X* | X) (up to constants of X*) for a path X [M, A] (``dynamics_posterior``:
+    as in :func:`conditional_dynamics_log_prob`)."""
     obs = observation_log_prob(model, X)
-    dyn, vol = conditional_dynamics_log_prob(model, X)
+    dyn, vol = conditional_dynamics_log_prob(model, X, dynamics_posterior)
     total = obs + dyn + vol
     if parts:
         return total, {"observation": float(obs.detach()), "dynamics": float(dyn.detach()), "volume": float(vol.detach())}
@@ -211,9 +248,42 @@ def _fixed_points(model, start, goal, steps: int, via) -> dict:
     return fixed
 
 
+#: The dynamics-noise continuation of :func:`conditional_path`: its first stage's noise is the variance of
+#: the training steps (per latent dimension), each next stage's this factor smaller, down to the model's own.
+CONTINUATION_FACTOR = 10.0
+#: The objective-change rule of the continuation's earlier stages (relative, over WINDOW iterations); the last
+#: stage, the model's own objective, has the caller's ``ftol``.
+CONTINUATION_FTOL = 1e-4
+
+
+def continuation_noises(model) -> list[torch.Tensor]:
+    """The dynamics noise variances [D] of the continuation's stages before the model's own (possibly none):
+    per latent dimension d, max(sigma_d^2, v_d / 10^k) for k = 0, 1, ... (v_d the variance of dimension d of the
+    training steps, sigma_d^2 the model's noise), as long as some dimension is still above its noise by more
+    than the factor 10 (CONTINUATION_FACTOR); the stage after the last is the model's noise."""
+    post_x = model.dynamics_posterior()
+    noise = post_x.noise.detach()
+    v = post_x.targets.detach().var(0)
+    stages, level = [], v.clone()
+    while bool((level > CONTINUATION_FACTOR * noise).any()):
+        stages.append(torch.maximum(level, noise))
+        level = level / CONTINUATION_FACTOR
+    return stages
+
+
+def _dynamics_posterior_with_noise(model, noise: torch.Tensor):
+    """The dynamics prior's posterior given the training latents, with the noise variances ``noise`` [D] in place
+    of the model's (the same GP, kernel and steps)."""
+    with torch.no_grad():
+        X = model.latent
+        X_in = X[model.step_src]
+        steps = local_steps(model.manifold, X_in, X[model.step_dst])
+        return model.gp_x.posterior(model.kernel_x, X_in, steps, noise, "dynamics kernel matrix (continuation)")
+
+
 def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
                      iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL, return_info: bool = False,
-                     precondition: bool = True):
+                     precondition: bool = True, continuation: bool = True):
     """The conditionally optimized path [steps, A] from ``start`` to ``goal`` (both kept exactly).
 
     ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
@@ -221,12 +291,24 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     which a via point lies on the motion's path but not necessarily at its index (``motion.latent_raw`` keeps
     this path; ``timing="raw"`` keeps the indices). The free points start on the geodesics through the
     fixed ones and are optimized with L-BFGS in their local charts (:mod:`gphdm.generation._path_optimizer`):
-    at most ``iterations`` iterations, converged once the objective changes by less than ``ftol``
-    (relative) over 10 iterations.
+    at most ``iterations`` iterations in all, converged once the model's objective changes by less than
+    ``ftol`` (relative) over 10 iterations.
+
+    ``continuation`` (default True): where the model's dynamics noise is small next to the variance of its
+    training steps (a noise at its floor, sigma^2 = 1e-4 of the steps' variance, is common), the dynamics
+    density is nearly a hard constraint off the data and the path creeps: the path is first optimized under
+    the same dynamics prior with larger noises (:func:`continuation_noises`: from the steps' variance down by
+    10 per stage, each stage to a relative change of ``CONTINUATION_FTOL`` (1e-4), started from the last),
+    then under the model's own, which alone gives the result, its rule and ``converged``; a model whose
+    noise is within 10x of the steps' variance has no earlier stage. Measured on the generation benchmark's
+    3-D reversed model (noise 2.6e-7, 2,200-21,600x below the steps' variance; 10 far pairs, 40 points):
+    without it 4 of 10 reached the rule within 1,000 iterations; with it (and :func:`dynamics_gauss_newton`)
+    10 of 10, at higher objectives where both converged (e.g. LD -> ET 5,503 against 2,373 at the cap
+    without). ``info["stages"]`` records each stage's noise, iterations and stop.
 
     ``precondition`` (default True): L-BFGS's initial inverse Hessian is the inverse of a curvature of the
     objective on the free points, rebuilt every 5 iterations, in two stages. First the dynamics term's
-    Gauss-Newton curvature (:func:`dynamics_curvature_of_path`: its steps are the soft directions along
+    Gauss-Newton curvature (:func:`dynamics_gauss_newton`: its steps are the soft directions along
     the path, variance ~ the dynamics noise); once the objective's relative change over 10 iterations is
     at most ``OBSERVATION_CURVATURE_AFTER`` (1e-3), also the observation term's diagonal blocks
     (:func:`observation_curvature_blocks`), the stiff directions off the data and onto a neighbour, which
@@ -235,9 +317,9 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     on 0 of 10 pairs within 200 iterations (~450 on one pair that was let run); both from the start, on
     10 of 10 but at lower objectives (the points snap onto the data before the dynamics have ordered
     them: 5,490 on average against 5,604); in two stages, 10 of 10 at the higher ones. False: the scalar
-    scaling. With ``return_info``, also a dict of the objective's terms, the iterations run, whether it
-    converged and why it stopped, the preconditioner and the iteration from which it had both terms
-    (``observation_curvature_from``; None if never).
+    scaling. With ``return_info``, also a dict of the objective's terms, the iterations run (all stages),
+    whether it converged and why it stopped, the preconditioner and the iteration (counted over all stages)
+    from which the last stage had both terms (``observation_curvature_from``; None if never).
     """
     if not model.dynamics:
         raise GPHDMError(
@@ -255,36 +337,77 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
         value, parts = conditional_objective(model, X0, parts=True)
         info = {"objective": float(value.detach()), "iterations": 0, "converged": free_idx.numel() == 0,
                 "returned_start": True, "stop_reason": "no free points" if free_idx.numel() == 0 else
-                "iterations=0: the starting path", **parts}
+                "iterations=0: the starting path", "stages": [], **parts}
         return (X0, info) if return_info else X0
-    stage = {"from": None}
-    settled = StoppingRule(ftol=OBSERVATION_CURVATURE_AFTER, gtol=0.0, window=WINDOW, scale=1e-300)
+    own = model.dynamics_posterior()
+    noises = continuation_noises(model) if continuation else []
+    plan = [(_dynamics_posterior_with_noise(model, n), n, CONTINUATION_FTOL) for n in noises]
+    plan.append((own, own.noise.detach(), ftol))
+    D = model.latent_dim
+    cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1)
 
-    def curvature(P, history):
-        D = model.latent_dim
-        cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1).to(P.device)
-        with torch.no_grad():
-            H = dynamics_curvature_of_path(model, P)[cols][:, cols]
-        if stage["from"] is None and settled.converged(history, math.inf) is not None:
-            stage["from"] = len(history) - 1
-        if stage["from"] is None:
-            return H
-        return H + torch.block_diag(*observation_curvature_blocks(model, P, free_idx.to(P.device)))
+    def run_stage(post_x, X_start, stage_ftol, budget):
+        stage = {"from": None}
+        settled = StoppingRule(ftol=OBSERVATION_CURVATURE_AFTER, gtol=0.0, window=WINDOW, scale=1e-300)
 
+        def curvature(P, history):
+            with torch.no_grad():
+                H = dynamics_gauss_newton(model, P, post_x)[cols.to(P.device)][:, cols.to(P.device)]
+            if stage["from"] is None and settled.converged(history, math.inf) is not None:
+                stage["from"] = len(history) - 1
+            if stage["from"] is None:
+                return H
+            return H + torch.block_diag(*observation_curvature_blocks(model, P, free_idx.to(P.device)))
+
+        X, info = minimize_path(model.manifold, X_start, free_idx,
+                                lambda P: -conditional_objective(model, P, dynamics_posterior=post_x), budget,
+                                ftol=stage_ftol, curvature=curvature if precondition else None,
+                                refresh=CONDITIONAL_REFRESH)
+        info.pop("history")
+        return X, info, stage["from"]
+
+    X, used, records, events, observation_from = X0, 0, [], {}, None
+    counted = ("evaluations", "nonfinite_trials", "restarts", "nondescent_restarts", "pairs_skipped",
+               "wolfe_curvature_unmet", "preconditioner_failures")
     with contextlib.ExitStack() as frozen:  # the kernels' splines built once per call, not per evaluation
         for kernel in (model.kernel_y, model.kernel_x):
             frozen.enter_context(kernel.fixed_hyperparameters())
-        X, info = minimize_path(model.manifold, X0, free_idx, lambda P: -conditional_objective(model, P), iterations,
-                                ftol=ftol, curvature=curvature if precondition else None, refresh=CONDITIONAL_REFRESH)
+        for k, (post_x, noise, stage_ftol) in enumerate(plan):
+            if used >= iterations:  # the budget ended in an earlier stage: the model's objective never optimized
+                info = {"converged": False,
+                        "stop_reason": f"max_iterations {iterations} reached in the continuation's stage {k} of "
+                                       f"{len(plan)}, before the model's own objective was optimized"}
+                break
+            X, info, from_ = run_stage(post_x, X, stage_ftol, iterations - used)
+            records.append({"noise": [float(v) for v in noise.reshape(-1)], "iterations": info["iterations"],
+                            "converged": info["converged"], "stop_reason": info["stop_reason"]})
+            for key in counted:
+                events[key] = events.get(key, 0) + int(info.get(key, 0))
+            if k == len(plan) - 1 and from_ is not None:
+                observation_from = used + from_
+            used += info["iterations"]
+    info.update(events)
+    info["iterations"] = used
+    info["returned_start"] = used == 0
+    info["stages"] = records
+    if noises:
+        info["continuation"] = (f"{len(noises)} stage(s) with the dynamics noise raised (from the training steps' "
+                                f"variance down by {CONTINUATION_FACTOR:g} per stage, each to a relative change of "
+                                f"{CONTINUATION_FTOL:g}), then the model's own noise")
+    else:
+        info["continuation"] = ("none (off)" if not continuation else
+                                "none (the model's dynamics noise is within 10x of its steps' variance)")
+    if not precondition:
+        info.pop("preconditioner_failures", None)
     if precondition:
-        info["preconditioner"] = (f"the dynamics' Gauss-Newton curvature, then also the observation term's diagonal "
-                                  f"blocks (from a relative change of {OBSERVATION_CURVATURE_AFTER:g} over {WINDOW} "
-                                  f"iterations), rebuilt every {CONDITIONAL_REFRESH} iterations")
-        info["observation_curvature_from"] = stage["from"]
+        info["preconditioner"] = (f"the dynamics' Gauss-Newton curvature (the steps' joint covariance), then also the "
+                                  f"observation term's diagonal blocks (from a relative change of "
+                                  f"{OBSERVATION_CURVATURE_AFTER:g} over {WINDOW} iterations), rebuilt every "
+                                  f"{CONDITIONAL_REFRESH} iterations")
+        info["observation_curvature_from"] = observation_from
     else:
         info["preconditioner"] = "none (scalar L-BFGS scaling)"
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
-        info.pop("history")
         return X, {"objective": float(value.detach()), **info, **parts}
     return X
