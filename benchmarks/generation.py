@@ -133,6 +133,15 @@ def _msj_with(model, motion, timing: str) -> float:
     return motion_quality(model, again)["decoded_msj"]
 
 
+def _iterations(info: dict) -> str:
+    """The iterations of a motion's optimizer, and each stage's where it ran in stages."""
+    if "iterations" not in info:
+        return "n/a"
+    stages = info.get("stages") or []
+    per = " (" + " + ".join(str(st["iterations"]) for st in stages) + ")" if len(stages) > 1 else ""
+    return f"{info['iterations']}{per}"
+
+
 def _root_point(model):
     return model.dataset.taxonomy.root
 
@@ -149,6 +158,7 @@ def run(args):
     rep.add("Models: " + "; ".join(notes) + f". torch threads: {torch.get_num_threads()}.")
     rows, claims = [], []
     full_mean = []  # (model name, start class) whose mean rollout ran the full STEPS["mean"] points
+    converged = {}  # (model name, method): [converged, paths]
     for name, model in models.items():
         pairs = far_pairs(model, n_pairs)
         methods = ("pullback", "conditional", "mean")
@@ -174,7 +184,11 @@ def run(args):
                                  common.fmt_g(qq["data_distance"]), f"{100 * qq['outside_range']:.1f}",
                                  common.fmt_g(qq["start_pose_ratio"]), common.fmt_g(qq["goal_pose_ratio"]),
                                  common.fmt_g(qq["dynamics_logpdf"]), common.fmt_g(qq.get("dtw_to_class", math.nan)),
-                                 f"{s:.2f}", str(inf.get("converged"))])
+                                 f"{s:.2f}", str(inf.get("converged")), _iterations(inf)])
+                    if kind != "geodesic":
+                        done = converged.setdefault((name, kind), [0, 0])
+                        done[0] += bool(inf.get("converged"))
+                        done[1] += 1
                 if method == "pullback":
                     checks = (("variance below the geodesic's", q["var_mean"] < g["var_mean"]),
                               ("decoded MSJ below the geodesic's", q["decoded_msj"] < g["decoded_msj"]))
@@ -194,12 +208,16 @@ def run(args):
             if total:
                 claims.append([name, method, what, f"{hit} / {total}", ", ".join(where) or "-"])
     rep.table(["model", "pair", "method", "points", "MSJ raw", "MSJ uniform", "MSJ data", "mean var", "dist. to data", "outside %", "start/spread",
-               "goal/spread", "dyn. logpdf/step", "DTW to class", "seconds", "converged"], rows,
+               "goal/spread", "dyn. logpdf/step", "DTW to class", "seconds", "converged", "iterations"], rows,
               caption="Each method beside the plain geodesic between the same end points (for mean prediction: from "
                       "the start class to the rest class). Decoded MSJ with each time axis (gphdm.generation.timing: "
                       "the method's own spacing, constant decoded speed, the training motions' speed profile); every "
                       "other figure and the claims with the default, data. DTW: to the training motions that start at "
                       "the class.")
+    rep.table(["model", "method", "converged (by the method's own rule)"],
+              [[n, m, f"{c} / {t}"] for (n, m), (c, t) in converged.items()],
+              caption="Iterations: the optimizer's, all stages together; for the conditional path with the dynamics-"
+                      "noise continuation also each stage's (gphdm.generation.conditional.conditional_path).")
     rep.table(["model", "method", "claim (paper Sec. V-B)", "holds on", "fails on"], claims)
 
     # timings: medians after a warm-up, end to end: pullback and conditional on the first (built-in) model;
