@@ -920,7 +920,8 @@ def test_conditional_continuation_is_recorded_and_ends_at_the_models_objective()
     _, off = conditional_path(m, s, g, steps=12, return_info=True, continuation=False)
     assert len(off["stages"]) == 1 and off["continuation"] == "none (off)"
     _, short = conditional_path(m, s, g, steps=12, return_info=True, iterations=3)
-    assert short["iterations"] <= 3 and short["converged"] is False
+    assert all(st["iterations"] <= 3 for st in short["stages"]) and len(short["stages"]) == len(stages), short["stages"]
+    assert short["converged"] is False and short["stages"][-1]["stop_reason"].startswith("max_iterations 3"), short
 
 
 @pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])

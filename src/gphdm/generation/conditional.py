@@ -254,6 +254,11 @@ CONTINUATION_FACTOR = 10.0
 #: The objective-change rule of the continuation's earlier stages (relative, over WINDOW iterations); the last
 #: stage, the model's own objective, has the caller's ``ftol``.
 CONTINUATION_FTOL = 1e-4
+#: The cap on each earlier stage's iterations (the last stage has the caller's ``iterations``): a stage that
+#: reaches it hands its path on unconverged (its record says so). Measured on the benchmark's three 1,338-1,346
+#: point models, the earlier stages took 20-260 iterations; on the 19,860-sample sparse model the fourth took
+#: 641-656 of the 1,000 that the stages then shared, and the model's own stage never ran.
+CONTINUATION_STAGE_ITERATIONS = 300
 
 
 def continuation_noises(model) -> list[torch.Tensor]:
@@ -291,8 +296,9 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     which a via point lies on the motion's path but not necessarily at its index (``motion.latent_raw`` keeps
     this path; ``timing="raw"`` keeps the indices). The free points start on the geodesics through the
     fixed ones and are optimized with L-BFGS in their local charts (:mod:`gphdm.generation._path_optimizer`):
-    at most ``iterations`` iterations in all, converged once the model's objective changes by less than
-    ``ftol`` (relative) over 10 iterations.
+    at most ``iterations`` iterations on the model's objective (and at most ``CONTINUATION_STAGE_ITERATIONS``
+    (300), and ``iterations``, in each earlier stage of the continuation), converged once the model's objective
+    changes by less than ``ftol`` (relative) over 10 iterations.
 
     ``continuation`` (default True): where the model's dynamics noise is small next to the variance of its
     training steps (a noise at its floor, sigma^2 = 1e-4 of the steps' variance, is common), the dynamics
@@ -373,17 +379,14 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
         for kernel in (model.kernel_y, model.kernel_x):
             frozen.enter_context(kernel.fixed_hyperparameters())
         for k, (post_x, noise, stage_ftol) in enumerate(plan):
-            if used >= iterations:  # the budget ended in an earlier stage: the model's objective never optimized
-                info = {"converged": False,
-                        "stop_reason": f"max_iterations {iterations} reached in the continuation's stage {k} of "
-                                       f"{len(plan)}, before the model's own objective was optimized"}
-                break
-            X, info, from_ = run_stage(post_x, X, stage_ftol, iterations - used)
+            last = k == len(plan) - 1
+            budget = iterations if last else min(iterations, CONTINUATION_STAGE_ITERATIONS)
+            X, info, from_ = run_stage(post_x, X, stage_ftol, budget)
             records.append({"noise": [float(v) for v in noise.reshape(-1)], "iterations": info["iterations"],
                             "converged": info["converged"], "stop_reason": info["stop_reason"]})
             for key in counted:
                 events[key] = events.get(key, 0) + int(info.get(key, 0))
-            if k == len(plan) - 1 and from_ is not None:
+            if last and from_ is not None:
                 observation_from = used + from_
             used += info["iterations"]
     info.update(events)
