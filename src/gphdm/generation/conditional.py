@@ -133,8 +133,8 @@ def dynamics_gauss_newton(model, X: torch.Tensor, posterior=None) -> torch.Tenso
     fixed; J_d the step residuals' Jacobian of dimension d, :func:`_step_residual_jacobian`).
 
     Unlike the per-step variances of :func:`dynamics_curvature_of_path`, it keeps the correlation of
-    neighbouring steps, which is near 1 where the path leaves the data and the noise is small next to the
-    kernel's outputscale (the steps' prior covariance is then almost all of Sigma_d). Measured on the
+    neighbouring steps, which the kernel makes strong between nearby path points away from the data when the
+    noise is small next to the kernel's outputscale (the steps' prior covariance is then most of Sigma_d). Measured on the
     generation benchmark's 3-D reversed model (noise at its floor, 10 far pairs, with the noise
     continuation of :func:`conditional_path`): its last stage took 29-486 iterations, against 105-637 with
     the per-step variances on the two pairs measured both ways."""
@@ -396,12 +396,11 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     if noises:
         info["continuation"] = (f"{len(noises)} stage(s) with the dynamics noise raised (from the training steps' "
                                 f"variance down by {CONTINUATION_FACTOR:g} per stage, each to a relative change of "
-                                f"{CONTINUATION_FTOL:g}), then the model's own noise")
+                                f"{CONTINUATION_FTOL:g} or {CONTINUATION_STAGE_ITERATIONS} iterations), then the "
+                                f"model's own noise")
     else:
         info["continuation"] = ("none (off)" if not continuation else
                                 "none (the model's dynamics noise is within 10x of its steps' variance)")
-    if not precondition:
-        info.pop("preconditioner_failures", None)
     if precondition:
         info["preconditioner"] = (f"the dynamics' Gauss-Newton curvature (the steps' joint covariance), then also the "
                                   f"observation term's diagonal blocks (from a relative change of "
@@ -409,6 +408,7 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
                                   f"{CONDITIONAL_REFRESH} iterations")
         info["observation_curvature_from"] = observation_from
     else:
+        info.pop("preconditioner_failures", None)
         info["preconditioner"] = "none (scalar L-BFGS scaling)"
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
