@@ -684,6 +684,28 @@ def test_generate_says_in_one_line_where_a_mean_rollout_came_to_rest(tiny_model,
     assert "from class " in lines[0]
 
 
+def test_generate_says_in_one_line_that_a_conditional_path_ran_in_stages(tiny_model, tmp_path, capsys):
+    """With the model's dynamics noise at its floor the conditional path runs through the noise continuation,
+    and generate says so in one line, naming the stages' noises; the motion's info lists them."""
+    import math
+
+    from gphdm.generation import Motion
+
+    m = gphdm.load(tiny_model)
+    with torch.no_grad():
+        m.dynamics_noise.raw.fill_(math.log(1e-14))
+    floor = tmp_path / "floor.pt"
+    m.save(floor)
+    out = tmp_path / "c.npz"
+    code, _, err = run_main(["generate", str(floor), "--method", "conditional", "--start", "La", "--goal", "St",
+                             "--steps", "8", "--out", str(out)], capsys)
+    assert code == 0, err
+    lines = [ln for ln in err.splitlines() if "stages" in ln]
+    stages = Motion.load(out).info["stages"]
+    assert len(stages) >= 3 and len(lines) == 1, (stages, err)
+    assert f"note: the path was optimized in {len(stages)} stages, the first {len(stages) - 1} with" in lines[0], lines
+
+
 def test_train_with_a_coarse_stage_prints_one_line_per_stage(tmp_path, small_data):
     out = tmp_path / "m.pt"
     r = cli("train", "--data", small_data, "--iterations", "4", "--coarse", "3", "--out", out)

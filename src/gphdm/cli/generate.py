@@ -120,6 +120,12 @@ def cmd_generate(args, signals) -> int:
     if motion.info.get("frechet_unconverged"):
         log(f"note: {motion.info['frechet_unconverged']} class point(s) (Frechet means) stopped at their iteration cap, "
             f"last step {motion.info['frechet_last_step']:.2g}")
+    stages = motion.info.get("stages") or []
+    if len(stages) > 1:
+        early = sum(not st["converged"] for st in stages[:-1])
+        log(f"note: the path was optimized in {len(stages)} stages, the first {len(stages) - 1} with the dynamics "
+            f"noise raised (from {max(stages[0]['noise']):.2g} down to the model's {max(stages[-1]['noise']):.2g}); "
+            f"the motion is the last stage's" + (f"; {early} earlier stage(s) stopped at their cap" if early else ""))
     if motion.info.get("preconditioner_failures"):
         log(f"note: {motion.info['preconditioner_failures']} rebuild(s) of the path optimizer's preconditioner failed; "
             "the scalar L-BFGS scaling was used until the next")
