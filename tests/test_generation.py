@@ -862,29 +862,33 @@ def test_dynamics_gauss_newton_is_j_sigma_inverse_j_with_the_joint_covariance(ge
     assert gap > (1e-2 if floor else 0.0), gap
 
 
-def test_continuation_noises_step_down_from_the_steps_variance_to_the_models_noise():
-    """The stages' noises: the training steps' variance first (per dimension), each next 10x smaller, never
-    below the model's noise, the last still above 10x the noise in some dimension; none for a model whose noise
-    is within 10x of the steps' variance."""
+@pytest.mark.parametrize("factor", [None, 3.0])
+def test_continuation_noises_step_down_from_the_steps_variance_to_the_models_noise(factor):
+    """The stages' noises: the training steps' variance first (per dimension), each next ``factor`` smaller (10 by
+    default), never below the model's noise, the last still above ``factor`` x the noise in some dimension; none
+    for a model whose noise is within that of the steps' variance; a factor of at most 1 refused."""
     from gphdm.generation.conditional import CONTINUATION_FACTOR, continuation_noises
     from gphdm.models.dynamics import local_steps
 
     m = _floor_noise_copy(tiny_model("hyperbolic", 2))
+    F = CONTINUATION_FACTOR if factor is None else factor
     X = m.latent
     v = local_steps(m.manifold, X[m.step_src], X[m.step_dst]).var(0)
     noise = m.noise_x.detach()
-    stages = continuation_noises(m)
-    assert len(stages) == math.ceil(math.log10(float((v / noise).max())) - 1 - 1e-12), (stages, v / noise)
+    stages = continuation_noises(m) if factor is None else continuation_noises(m, factor)
+    assert len(stages) == math.ceil(math.log(float((v / noise).max())) / math.log(F) - 1 - 1e-12), (stages, v / noise)
     torch.testing.assert_close(stages[0], torch.maximum(v, noise))
     for a, b in zip(stages, stages[1:]):
-        torch.testing.assert_close(b, torch.maximum(a / CONTINUATION_FACTOR, noise))
-    assert bool((stages[-1] > CONTINUATION_FACTOR * noise).any())
-    assert bool((stages[-1] / CONTINUATION_FACTOR <= CONTINUATION_FACTOR * noise).all())
+        torch.testing.assert_close(b, torch.maximum(a / F, noise))
+    assert bool((stages[-1] > F * noise).any())
+    assert bool((stages[-1] / F <= F * noise).all())
     soft = _floor_noise_copy(tiny_model("hyperbolic", 2))
     with torch.no_grad():
-        soft.dynamics_noise.raw.fill_(float(torch.log(v.max() / 5)))
+        soft.dynamics_noise.raw.fill_(float(torch.log(v.max() * 2 / F)))
     soft.invalidate()
-    assert continuation_noises(soft) == []
+    assert continuation_noises(soft, F) == []
+    with pytest.raises(GPHDMError, match="continuation factor must be above 1"):
+        continuation_noises(m, 1.0)
 
 
 def test_dynamics_posterior_with_the_models_noise_is_the_models():
@@ -919,6 +923,9 @@ def test_conditional_continuation_is_recorded_and_ends_at_the_models_objective()
     assert info["objective"] == pytest.approx(float(conditional_objective(m, X)), rel=1e-12)
     _, off = conditional_path(m, s, g, steps=12, return_info=True, continuation=False)
     assert len(off["stages"]) == 1 and off["continuation"] == "none (off)"
+    _, finer = conditional_path(m, s, g, steps=12, return_info=True, continuation=3.0, iterations=5)
+    assert len(finer["stages"]) == len(continuation_noises(m, 3.0)) + 1 > len(stages), finer["stages"]
+    assert "down by 3 per stage" in finer["continuation"]
     _, short = conditional_path(m, s, g, steps=12, return_info=True, iterations=3)
     assert all(st["iterations"] <= 3 for st in short["stages"]) and len(short["stages"]) == len(stages), short["stages"]
     assert short["converged"] is False and short["stages"][-1]["stop_reason"].startswith("max_iterations 3"), short

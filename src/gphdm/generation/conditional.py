@@ -261,18 +261,21 @@ CONTINUATION_FTOL = 1e-4
 CONTINUATION_STAGE_ITERATIONS = 300
 
 
-def continuation_noises(model) -> list[torch.Tensor]:
+def continuation_noises(model, factor: float = CONTINUATION_FACTOR) -> list[torch.Tensor]:
     """The dynamics noise variances [D] of the continuation's stages before the model's own (possibly none):
-    per latent dimension d, max(sigma_d^2, v_d / 10^k) for k = 0, 1, ... (v_d the variance of dimension d of the
-    training steps, sigma_d^2 the model's noise), as long as some dimension is still above its noise by more
-    than the factor 10 (CONTINUATION_FACTOR); the stage after the last is the model's noise."""
+    per latent dimension d, max(sigma_d^2, v_d / factor^k) for k = 0, 1, ... (v_d the variance of dimension d of
+    the training steps, sigma_d^2 the model's noise), as long as some dimension is still above its noise by
+    more than ``factor`` (default CONTINUATION_FACTOR, 10); the stage after the last is the model's noise."""
+    factor = number(factor, "continuation factor")
+    if not factor > 1.0:
+        raise GPHDMError(f"continuation factor must be above 1 (a factor by which the noise falls per stage), got {factor:g}")
     post_x = model.dynamics_posterior()
     noise = post_x.noise.detach()
     v = post_x.targets.detach().var(0)
     stages, level = [], v.clone()
-    while bool((level > CONTINUATION_FACTOR * noise).any()):
+    while bool((level > factor * noise).any()):
         stages.append(torch.maximum(level, noise))
-        level = level / CONTINUATION_FACTOR
+        level = level / factor
     return stages
 
 
@@ -288,7 +291,7 @@ def _dynamics_posterior_with_noise(model, noise: torch.Tensor):
 
 def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
                      iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL, return_info: bool = False,
-                     precondition: bool = True, continuation: bool = True):
+                     precondition: bool = True, continuation: bool | float = True):
     """The conditionally optimized path [steps, A] from ``start`` to ``goal`` (both kept exactly).
 
     ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
@@ -310,7 +313,11 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     3-D reversed model (noise 2.6e-7, 2,200-21,600x below the steps' variance; 10 far pairs, 40 points):
     without it 4 of 10 reached the rule within 1,000 iterations; with it (and :func:`dynamics_gauss_newton`)
     10 of 10, at higher objectives where both converged (e.g. LD -> ET 5,503 against 2,373 at the cap
-    without). ``info["stages"]`` records each stage's noise, iterations and stop.
+    without). ``info["stages"]`` records each stage's noise, iterations and stop. A number instead of True is the
+    factor between stages: on the 19,860-sample sparse model of ``benchmarks/sparse.py`` (3 far pairs) 3 brought
+    3 of 3 to the rule (7.6-16.0 s) where 10 brought 1 of 3; on the built-in 2-D model it ended ET -> FH at -189,582
+    (1,281 with 10) and Qu -> PF at -110,827 (its other eight pairs 2,349-3,523); on the 3-D reversed model 10 of
+    10 with either.
 
     ``precondition`` (default True): L-BFGS's initial inverse Hessian is the inverse of a curvature of the
     objective on the free points, rebuilt every 5 iterations, in two stages. First the dynamics term's
@@ -346,7 +353,8 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
                 "iterations=0: the starting path", "stages": [], **parts}
         return (X0, info) if return_info else X0
     own = model.dynamics_posterior()
-    noises = continuation_noises(model) if continuation else []
+    factor = CONTINUATION_FACTOR if continuation is True else continuation
+    noises = continuation_noises(model, factor) if continuation is not False else []
     plan = [(_dynamics_posterior_with_noise(model, n), n, CONTINUATION_FTOL) for n in noises]
     plan.append((own, own.noise.detach(), ftol))
     D = model.latent_dim
@@ -395,12 +403,12 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     info["stages"] = records
     if noises:
         info["continuation"] = (f"{len(noises)} stage(s) with the dynamics noise raised (from the training steps' "
-                                f"variance down by {CONTINUATION_FACTOR:g} per stage, each to a relative change of "
+                                f"variance down by {factor:g} per stage, each to a relative change of "
                                 f"{CONTINUATION_FTOL:g} or {CONTINUATION_STAGE_ITERATIONS} iterations), then the "
                                 f"model's own noise")
     else:
-        info["continuation"] = ("none (off)" if not continuation else
-                                "none (the model's dynamics noise is within 10x of its steps' variance)")
+        info["continuation"] = ("none (off)" if continuation is False else
+                                f"none (the model's dynamics noise is within {factor:g}x of its steps' variance)")
     if precondition:
         info["preconditioner"] = (f"the dynamics' Gauss-Newton curvature (the steps' joint covariance), then also the "
                                   f"observation term's diagonal blocks (from a relative change of "
