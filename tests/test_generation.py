@@ -896,8 +896,8 @@ def test_dynamics_posterior_with_the_models_noise_is_the_models():
     from gphdm.generation.conditional import _dynamics_posterior_with_noise
 
     m = tiny_model("hyperbolic", 2)
-    post = _dynamics_posterior_with_noise(m, m.noise_x.detach())
     own = m.dynamics_posterior()
+    post, _ = _dynamics_posterior_with_noise(m, own, m.noise_x.detach())
     x = m.latent[::7]
     torch.testing.assert_close(post.mean(x), own.mean(x), rtol=1e-10, atol=1e-12)
     torch.testing.assert_close(post.variance(x), own.variance(x), rtol=1e-8, atol=1e-14)

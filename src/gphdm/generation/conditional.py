@@ -29,7 +29,7 @@ from gphdm.generation._path_optimizer import FTOL, WINDOW, chart_points, minimiz
 from gphdm._validate import integer, number
 from gphdm.errors import GPHDMError
 from gphdm.models.dynamics import local_steps
-from gphdm.models.gp import cholesky_with_jitter
+from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.optim.driver import StoppingRule
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "initial_path", "DEFAULT_ITERATIONS"]
@@ -114,13 +114,13 @@ def _step_residual_jacobian(model, X: torch.Tensor, post_x):
     return Jr.reshape(T - 1, D, T * D), Kss.detach(), kx.detach()
 
 
-def dynamics_curvature_of_path(model, X: torch.Tensor, posterior=None) -> torch.Tensor:
+def dynamics_curvature_of_path(model, X: torch.Tensor) -> torch.Tensor:
     """J_r' diag(1 / var) J_r [T D, T D] (point-major, the points' local charts): a Gauss-Newton
     approximation of the negated conditional dynamics density's Hessian, for the step residuals
     r_t = x~_{t+1} - m~(x_t) of a path X [T, A] (:func:`_step_residual_jacobian`), var the steps'
     predictive variances, noise included (each step on its own; :func:`dynamics_gauss_newton` keeps their
     joint covariance)."""
-    post_x = model.dynamics_posterior() if posterior is None else posterior
+    post_x = model.dynamics_posterior()
     J, _, kx = _step_residual_jacobian(model, X, post_x)
     var = post_x.variance(X[:-1].detach(), kx) + post_x.noise  # [T - 1, D]
     return torch.einsum("sdi,sd,sdj->ij", J, 1.0 / var, J)
@@ -279,14 +279,14 @@ def continuation_noises(model, factor: float = CONTINUATION_FACTOR) -> list[torc
     return stages
 
 
-def _dynamics_posterior_with_noise(model, noise: torch.Tensor):
-    """The dynamics prior's posterior given the training latents, with the noise variances ``noise`` [D] in place
-    of the model's (the same GP, kernel and steps)."""
-    with torch.no_grad():
-        X = model.latent
-        X_in = X[model.step_src]
-        steps = local_steps(model.manifold, X_in, X[model.step_dst])
-        return model.gp_x.posterior(model.kernel_x, X_in, steps, noise, "dynamics kernel matrix (continuation)")
+def _dynamics_posterior_with_noise(model, own, noise: torch.Tensor):
+    """(posterior, jitter): the dynamics prior's posterior given the training latents with the noise variances
+    ``noise`` [D] in place of the model's (the same GP, kernel and training steps: ``own.targets``, of the model's
+    posterior ``own``), and the largest Cholesky jitter its factorizations needed (0.0 if none)."""
+    with torch.no_grad(), record_jitter() as jitter:
+        X_in = model.latent[model.step_src]
+        post = model.gp_x.posterior(model.kernel_x, X_in, own.targets, noise, "dynamics kernel matrix (continuation)")
+    return post, jitter.max
 
 
 def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
@@ -313,7 +313,8 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     3-D reversed model (noise 2.6e-7, 2,200-21,600x below the steps' variance; 10 far pairs, 40 points):
     without it 4 of 10 reached the rule within 1,000 iterations; with it (and :func:`dynamics_gauss_newton`)
     10 of 10, at higher objectives where both converged (e.g. LD -> ET 5,503 against 2,373 at the cap
-    without). ``info["stages"]`` records each stage's noise, iterations and stop. A number instead of True is the
+    without). ``info["stages"]`` records each stage's noise, iterations and stop (and the jitter its posterior
+    needed, where one did). A number instead of True is the
     factor between stages: on the 19,860-sample sparse model of ``benchmarks/sparse.py`` (3 far pairs) 3 brought
     3 of 3 to the rule (7.6-16.0 s) where 10 brought 1 of 3; on the built-in 2-D model it ended ET -> FH at -189,582
     (1,281 with 10) and Qu -> PF at -110,827 (its other eight pairs 2,349-3,523); on the 3-D reversed model 10 of
@@ -355,8 +356,8 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     own = model.dynamics_posterior()
     factor = CONTINUATION_FACTOR if continuation is True else continuation
     noises = continuation_noises(model, factor) if continuation is not False else []
-    plan = [(_dynamics_posterior_with_noise(model, n), n, CONTINUATION_FTOL) for n in noises]
-    plan.append((own, own.noise.detach(), ftol))
+    plan = [(*_dynamics_posterior_with_noise(model, own, n), n, CONTINUATION_FTOL) for n in noises]
+    plan.append((own, 0.0, own.noise.detach(), ftol))
     D = model.latent_dim
     cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1)
 
@@ -386,12 +387,14 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     with contextlib.ExitStack() as frozen:  # the kernels' splines built once per call, not per evaluation
         for kernel in (model.kernel_y, model.kernel_x):
             frozen.enter_context(kernel.fixed_hyperparameters())
-        for k, (post_x, noise, stage_ftol) in enumerate(plan):
+        for k, (post_x, jitter, noise, stage_ftol) in enumerate(plan):
             last = k == len(plan) - 1
             budget = iterations if last else min(iterations, CONTINUATION_STAGE_ITERATIONS)
             X, info, from_ = run_stage(post_x, X, stage_ftol, budget)
             records.append({"noise": [float(v) for v in noise.reshape(-1)], "iterations": info["iterations"],
                             "converged": info["converged"], "stop_reason": info["stop_reason"]})
+            if jitter:  # the raised-noise posterior's factorization needed jitter (the model's own: prediction_jitter)
+                records[-1]["jitter"] = jitter
             for key in counted:
                 events[key] = events.get(key, 0) + int(info.get(key, 0))
             if last and from_ is not None:
