@@ -1,13 +1,15 @@
 """Recognizing a held-out motion from its first frames, and completing it (issue "New motions in").
 
-    python benchmarks/recognition.py [--data builtin poses] [--fit-iterations 300] [--threads 1]
+    python benchmarks/recognition.py [--data builtin poses] [--fit-iterations 1000] [--threads 1]
 
 Protocol: two folds per dataset. Every class ends exactly two motions on both datasets (the built-in
 data and the motions towards the recorded poses); fold k holds out the k-th motion of every class (19
 motions) and trains on the other 19, so each held-out motion's class is still in the training data and
-no held-out frame shaped the model (fresh fits, shipped defaults, capped at ``--fit-iterations``; each
-fit's stop is printed). Each held-out motion is recognized from its first 10, 25, 50, 75 and 100 % of
-frames (at least 2) by :meth:`GPHDM.recognize` for a 2-D GPHDM, a 2-D GPHLVM and a 2-D GPDM, and by a
+no held-out frame shaped the model (fresh fits, shipped defaults, capped at ``--fit-iterations``, default
+fit()'s own cap; each fit's stop is printed). Each held-out motion is recognized from its first 10, 25, 50,
+75 and 100 % of frames (at least 2) by :meth:`GPHDM.recognize` (its default rule, "flow") for a 2-D GPHDM,
+a 2-D GPHLVM and a 2-D GPDM, the GPHDM's embedding also by the "forecast" rule (row "GPHDM forecast";
+:func:`gphdm.recognition.classify` on the same embedding, accuracy only), and by a
 model-free baseline: the nearest training motion under dynamic time warping (DTW, Euclidean frame cost in
 joint space) between the prefix and each training motion's prefix of the same fraction. Figures: top-1
 accuracy (chance: 1 / 19), the mean tree distance between predicted and true class, and the completion
@@ -46,7 +48,7 @@ def parser():
     p.add_argument("--data", nargs="+", choices=("builtin", "poses"), default=["builtin", "poses"],
                    help="datasets (poses needs the recorded poses beside the checkout)")
     p.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS))
-    p.add_argument("--fit-iterations", type=int, default=300, help="cap of each fold's fit (default 300)")
+    p.add_argument("--fit-iterations", type=int, default=1000, help="cap of each fold's fit (default 1000, fit()'s own)")
     p.add_argument("--models-dir", default=str(Path.home() / ".cache" / "gphdm-bench"),
                    help="where the fold models are kept (trained when missing)")
     return p
@@ -130,6 +132,7 @@ def run(args):
     fractions = (0.25, 1.0) if args.quick else FRACTIONS
     complete_at = (0.25,) if args.quick else COMPLETE_AT
     report = common.Report("Recognition from the first frames, and completion")
+    from gphdm.recognition import classify
     from gphdm.recognition.embedding import EMBED_DYNAMICS_WEIGHT
 
     report.add(f"embedding dynamics weight {EMBED_DYNAMICS_WEIGHT} (gphdm.recognition.embedding.EMBED_DYNAMICS_WEIGHT, "
@@ -141,9 +144,10 @@ def run(args):
         data = dataset(data_name, args.quick)
         tax = data.taxonomy
         n_classes = len(set(data.end_nodes))
-        hits = {m: {f: [] for f in fractions} for m in [*args.models, "DTW"]}
+        rows = [*args.models, *(["GPHDM forecast"] if "GPHDM" in args.models else []), "DTW"]
+        hits = {m: {f: [] for f in fractions} for m in rows}
         by_fold = {}  # (model, fold) -> {fraction: [hit, ...]}
-        tree = {m: {f: [] for f in fractions} for m in [*args.models, "DTW"]}
+        tree = {m: {f: [] for f in fractions} for m in rows}
         comp = {m: {f: [] for f in complete_at} for m in [*args.models, "DTW"]}
         seconds = {m: [] for m in args.models}
         capped = {m: 0 for m in args.models}  # prefix embeddings that ended at their iteration cap
@@ -180,11 +184,16 @@ def run(args):
                         hits[name][f].append(rec.predicted == truth)
                         by_fold.setdefault((name, k), {}).setdefault(f, []).append(rec.predicted == truth)
                         tree[name][f].append(tax.distance(rec.predicted, truth))
+                        if name == "GPHDM":  # the other rule on the same embedding
+                            other = classify(model, rec.embedding, "forecast").predicted
+                            hits["GPHDM forecast"][f].append(other == truth)
+                            by_fold.setdefault(("GPHDM forecast", k), {}).setdefault(f, []).append(other == truth)
+                            tree["GPHDM forecast"][f].append(tax.distance(other, truth))
                         if f in complete_at:
                             method = "mean" if model.dynamics else "geodesic"
                             rest = model.complete(Y[:T], method=method, recognition=rec).mean.numpy()
                             comp[name][f].append(rms_degrees(resample(rest, len(Y) - T + 1), Y[T - 1:].numpy()))
-        names = [*args.models, "DTW"]
+        names = rows
         report.table(["model", *[f"{int(100 * f)} %" for f in fractions]],
                      [[m, *[f"{np.mean(hits[m][f]):.2f} ({np.mean(tree[m][f]):.2f})" for f in fractions]] for m in names],
                      caption=f"{data_name}: top-1 accuracy (mean tree distance to the true class) by the fraction of "
@@ -194,7 +203,7 @@ def run(args):
                      [[m, str(k), *[f"{np.mean(v[f]):.2f}" for f in fractions]] for (m, k), v in sorted(by_fold.items())],
                      caption=f"{data_name}: top-1 accuracy per fold")
         report.table(["model", *[f"{int(100 * f)} %" for f in complete_at]],
-                     [[m, *[f"{np.mean(comp[m][f]):.2f}" for f in complete_at]] for m in names],
+                     [[m, *[f"{np.mean(comp[m][f]):.2f}" for f in complete_at]] for m in names if m in comp],
                      caption=f"{data_name}: completion error, joint RMS (degrees) of the predicted rest")
         if "GPHDM" in args.models:
             f_half, f_quarter = (0.25, 0.25) if args.quick else (0.5, 0.25)

@@ -187,13 +187,15 @@ def test_laplace_std_matches_second_differences_of_the_objective(models, data):
 
 
 # ---------------------------------------------------------------------------------------- recognition
+@pytest.mark.parametrize("rule", ["flow", "forecast"])
 @pytest.mark.parametrize("name", ["GPHDM", "GPHLVM"])
-def test_recognition_probabilities_sum_to_one_and_change_with_the_prefix(models, data, name):
+def test_recognition_probabilities_sum_to_one_and_change_with_the_prefix(models, data, name, rule):
     m = models[name]
     ds, _, second = data
     Y = ds.trajectories[second[0]]
-    few, whole = m.recognize(Y[:4]), m.recognize(Y)
+    few, whole = m.recognize(Y[:4], rule=rule), m.recognize(Y, rule=rule)
     for rec in (few, whole):
+        assert rec.info["rule"] == rule
         assert set(rec.probabilities) == set(CLASSES)
         assert sum(rec.probabilities.values()) == pytest.approx(1.0, abs=1e-12)
         assert all(p >= 0 for p in rec.probabilities.values())
@@ -201,13 +203,56 @@ def test_recognition_probabilities_sum_to_one_and_change_with_the_prefix(models,
     assert max(abs(few.probabilities[c] - whole.probabilities[c]) for c in CLASSES) > 0.05
 
 
-def test_a_held_out_motion_is_recognized_from_all_its_frames_on_most_grasps(models, data):
+@pytest.mark.parametrize("rule", ["flow", "forecast"])
+def test_a_held_out_motion_is_recognized_from_all_its_frames_on_most_grasps(models, data, rule):
     """The second motion of each grasp (never trained on), whole: its class on at least 4 of the 6 grasps
-    (measured 5 of 6 for the GPHDM; chance is 1 of 6)."""
+    (measured 6 of 6 for the GPHDM by the flow rule, 5 of 6 by the forecast rule; chance is 1 of 6)."""
     m = models["GPHDM"]
     ds, _, second = data
-    right = sum(m.recognize(ds.trajectories[i]).predicted == ds.end_nodes[i] for i in second)
+    right = sum(m.recognize(ds.trajectories[i], rule=rule).predicted == ds.end_nodes[i] for i in second)
     assert right >= 4
+
+
+@pytest.mark.parametrize("name", ["GPHDM", "GPHLVM"])
+def test_flow_density_matches_wrapped_normals_at_each_training_latent(models, name):
+    """log p(x | c) of the flow rule against an independent sum: one WrappedNormal(x^m_t, s^2 I) per training
+    latent, evaluated at x and averaged in numpy, at a random point, one far out and one on a training latent."""
+    from gphdm.distributions import WrappedNormal
+    from gphdm.recognition.recognize import flow_log_density
+
+    m = models[name]
+    M, X = m.manifold, m.latent
+    g = torch.Generator().manual_seed(3)
+    u = torch.randn(m.latent_dim, generator=g, dtype=torch.float64)
+    points = [M.exp(X[5], M.from_local(X[5], 0.3 * u)), M.exp(X[5], M.from_local(X[5], 4.0 * u / u.norm())), X[17]]
+    steps = torch.cat([M.pointwise_dist(a[:-1], a[1:]) for a in torch.split(X, m.lengths)])
+    s2 = float(steps.median()) ** 2  # the median distance between consecutive training latents
+    for x in points:
+        density, bandwidth, _ = flow_log_density(m, x)
+        assert bandwidth == pytest.approx(s2, rel=1e-12)
+        by_class = {}
+        for c, Xm in zip(m.end_nodes, torch.split(X, m.lengths)):
+            logs = np.array([float(WrappedNormal(M, xt, s2 * torch.eye(m.latent_dim, dtype=torch.float64)).log_prob(x))
+                             for xt in Xm])
+            by_class.setdefault(c, []).append(np.log(np.mean(np.exp(logs - logs.max()))) + logs.max())
+        for c, v in by_class.items():
+            v = np.array(v)
+            assert density[c] == pytest.approx(np.log(np.mean(np.exp(v - v.max()))) + v.max(), rel=1e-10, abs=1e-10)
+
+
+def test_classify_gives_recognize_s_answer_for_its_embedding_and_refuses_an_unknown_rule(models, data):
+    from gphdm.recognition import classify
+
+    m = models["GPHDM"]
+    ds, _, second = data
+    Y = ds.trajectories[second[1]][:15]
+    rec = m.recognize(Y, rule="forecast")
+    again = classify(m, rec.embedding, "forecast")
+    assert again.probabilities == rec.probabilities and again.info["forecast"] == rec.info["forecast"]
+    flow = classify(m, rec.embedding)
+    assert flow.info["rule"] == "flow" and flow.info["bandwidth"] > 0
+    with pytest.raises(GPHDMError, match="rule must be one of 'flow', 'forecast'"):
+        m.recognize(Y, rule="nearest")
 
 
 def test_complete_continues_from_the_prefix_to_its_recognized_class(models, data):
@@ -310,7 +355,10 @@ def test_cli_recognize_prints_the_top_classes_and_json(files, capsys):
     model, motion, _ = files
     assert main(["recognize", str(model), str(motion), "--fraction", "0.5", "--top", "3"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert "first" in out[0] and len([ln for ln in out if ln.startswith("  ") and "forecast" not in ln]) == 3
+    assert "first" in out[0] and len([ln for ln in out if ln.startswith("  ") and "rule:" not in ln]) == 3
+    assert "(rule: flow; kernel width" in out[-1]
+    assert main(["recognize", str(model), str(motion), "--rule", "forecast", "--top", "2"]) == 0
+    assert "(rule: forecast; the rollout:" in capsys.readouterr().out.splitlines()[-1]
     assert main(["recognize", str(model), str(motion), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["frames"] == res["of_frames"] and sum(res["probabilities"].values()) == pytest.approx(1.0)

@@ -364,9 +364,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "recognize", formatter_class=fmt, help="which class a motion (or its first frames) is heading for",
-        description="Embed the first frames of a recorded motion, forecast where they go under the dynamics "
-                    "prior, and print the classes that end a training motion, most probable first, with their "
-                    "probabilities (the rule: gphdm.recognition.recognize).")
+        description="Embed the first frames of a recorded motion and print the classes that end a training "
+                    "motion, most probable first, with their probabilities: by default the class whose training "
+                    "flow the embedded frames have joined, with --rule forecast where the dynamics prior takes "
+                    "them (the rules: gphdm.recognition.recognize).")
     p.add_argument("model", metavar="MODEL", help="a trained model file")
     p.add_argument("motion", metavar="FILE", help=motion_help)
     p.add_argument("--fraction", type=fraction, default=1.0, metavar="F",
@@ -374,6 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--observed", default=None, metavar="J1,J2",
                    help="condition on these joints only (comma-separated names; default all)")
     p.add_argument("--top", type=positive_int, default=5, metavar="K", help="classes printed (default 5)")
+    p.add_argument("--rule", choices=("flow", "forecast"), default="flow",
+                   help="flow: the class whose training flow the embedded frames have joined (default); "
+                        "forecast: where the dynamics mean takes them")
     p.add_argument("--json", action="store_true", help="print JSON (every class's probability) instead")
     _debug_option(p, top=False)
 

@@ -70,7 +70,7 @@ def cmd_recognize(args, signals) -> int:
     frames = max(1, int(math.ceil(args.fraction * T)))
     prefix = {name: values[:frames] for name, values in motion.items()}
     log = Log("recognize")
-    rec = model.recognize(prefix, observed=_observed(args.observed))
+    rec = model.recognize(prefix, observed=_observed(args.observed), rule=args.rule)
     info = rec.embedding.info
     if args.json:
         print(json.dumps(json_clean({"file": str(args.motion), "frames": frames, "of_frames": T,
@@ -81,5 +81,8 @@ def cmd_recognize(args, signals) -> int:
     print(f"{model_label(model)}: {args.motion}, first {frames} of {T} frames: {rec.predicted}")
     for c, p in rec.top(args.top):
         print(f"  {c:>12s}  {p:.3f}")
-    print(f"  (forecast: {rec.info['forecast']})")
+    if args.rule == "forecast":
+        print(f"  (rule: forecast; the rollout: {rec.info['forecast']})")
+    else:
+        print(f"  (rule: flow; kernel width {math.sqrt(rec.info['bandwidth']):.3g}, {rec.info['bandwidth_from']})")
     return 0

@@ -57,7 +57,8 @@ __all__ = ["Embedding", "embed", "embedding_objective", "DEFAULT_ITERATIONS"]
 #: beta2 of a new motion's dynamics prior (models with dynamics). The model's own, Dy/D = 12 on the hand data,
 #: with its dynamics noise at its floor (1e-4 of the step variance: the fit interpolates the training flows),
 #: makes the MAP follow whichever training flow it can and not the joints: held-out motions of the built-in
-#: data, fold 0 of benchmarks/recognition.py, recognized from half / all of their frames (19 motions): 0.32 /
+#: data, fold 0 of benchmarks/recognition.py (fits capped at 300 iterations, the forecast rule of
+#: gphdm.recognition.recognize, then the only one), recognized from half / all of their frames (19 motions): 0.32 /
 #: 0.63 with 12, 0.42 / 0.79 with 1, 0.79 / 0.89 with 0.1, 0.74 / 0.84 with 0.01, 0.74 / 0.68 with 0. Chosen
 #: there, and reported on the other fold and on the recorded-pose motions, which did not choose it.
 EMBED_DYNAMICS_WEIGHT = 0.1

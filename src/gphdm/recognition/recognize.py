@@ -1,25 +1,46 @@
 """Which class a motion is heading for, from its first frames, and the rest of it.
 
-The rule (:func:`recognize`), for a prefix of T frames:
+Two rules (:func:`recognize`'s ``rule``), for a prefix of T frames, both starting from its embedding
+(:func:`gphdm.recognition.embedding.embed`), whose last latent point is x_T; both put a uniform prior on the
+classes that end a training motion.
 
-1. Embed it (:func:`gphdm.recognition.embedding.embed`): its last latent point x_T.
-2. Forecast where it goes: from x_T, recursive mean prediction with the dynamics GP (Eq. (24), Sec. IV-A;
+``rule="flow"`` (the default): which class's training flow the embedded prefix has joined. Each class c has
+the fitted latents of its training motions m (points x^m_1..x^m_{n_m}); its density at x_T is a kernel
+density estimate with the wrapped Gaussian of Eq. (7) as the kernel,
+
+    p(x_T | c) = (1 / |M_c|) sum_{m in M_c} (1 / n_m) sum_t N_H(x_T; x^m_t, s^2 I),
+
+s the median distance between consecutive training latents (the flows' own resolution: a point between
+two of its frames is as near the flow as the frames are to each other; a model whose motions have no
+steps uses the class-layout spread tau^2 below instead, and ``info["bandwidth"]`` says which). So the class
+posterior p(c | prefix) ∝ p(x_T | c). A prefix still in the region every motion starts from spreads its
+probability over the classes; one that has turned towards a class's flow concentrates it there.
+
+``rule="forecast"``: where the dynamics say it goes.
+
+1. Forecast: from x_T, recursive mean prediction with the dynamics GP (Eq. (24), Sec. IV-A;
    :func:`gphdm.generation.mean_prediction.mean_prediction`) gives the point m_h after h more steps, and
    the step variances summed along the way give its spread S_h (diagonal, in local coordinates; each
    step's predictive variance, noise included, added as if the steps were independent and the local
    frames parallel). A rollout that comes to rest stays where it stopped, and its variance keeps growing
    by the last step's per step (``info["forecast"]`` says so). A model without dynamics has no forecast:
    m = x_T, S = 0.
-3. Score each class c that ends a training motion by the wrapped-Gaussian density of its anchored end
+2. Score each class c that ends a training motion by the wrapped-Gaussian density of its anchored end
    points a (the fitted latents of the last frames of its training motions) around the forecast at its
    horizon h_c = max(median length of its training motions - T, 0):
 
        p(c | prefix) ∝ (1 / |A_c|) sum_{a in A_c} N_H(a; m_{h_c}, diag(S_{h_c} + tau^2)),
 
-   with a uniform prior over the classes and tau^2 the spread of a class's end points: their pooled
-   variance about their class means (per latent dimension) plus (s / 2)^2, s the median distance between
-   neighbouring classes' mean end points (the resolution of the class layout: a forecast half-way to the
-   nearest other class is as likely to mean either).
+   with tau^2 the spread of a class's end points: their pooled variance about their class means (per
+   latent dimension) plus (s / 2)^2, s the median distance between neighbouring classes' mean end points
+   (the resolution of the class layout: a forecast half-way to the nearest other class is as likely to
+   mean either).
+
+Measured (``benchmarks/recognition.py``, two folds per dataset, 2-D GPHDMs at fit()'s default cap): the
+flow rule is at least as accurate as the forecast rule at every fraction of frames on both datasets, and
+better from half of a motion on; the forecast's rollout from an embedded point, under a dynamics noise at its
+floor, follows one training flow to its end and misses the classes whose flows pass near it. The figures
+are in the benchmark's results and the module's tests compare the two rules' records.
 
 :func:`complete` continues the prefix from x_T to the recognized class's point: mean prediction (the
 dynamics' own continuation, stopping once it reaches the class's neighbourhood) or any generation method.
@@ -33,6 +54,7 @@ from dataclasses import dataclass, field
 import torch
 
 from gphdm.distributions import WrappedNormal
+from gphdm._validate import choice
 from gphdm.errors import GPHDMError
 from gphdm.generation import generate
 from gphdm.generation.endpoints import frechet_mean
@@ -41,12 +63,15 @@ from gphdm.models.dynamics import local_steps
 from gphdm.recognition.embedding import Embedding, embed
 from gphdm.taxonomy import depth_first_order
 
-__all__ = ["Recognition", "recognize", "complete", "goal_classes", "RECOGNITION_ITERATIONS"]
+__all__ = ["Recognition", "recognize", "complete", "goal_classes", "flow_log_density", "classify", "RULES",
+           "RECOGNITION_ITERATIONS"]
 
 #: The cap on the prefix embedding's L-BFGS iterations when recognizing: the rule reads the embedding's last
 #: point, which settles long before the whole trajectory meets the stopping rule (an embedding stopped by
 #: the cap says so in ``info["embedding_converged"]``).
 RECOGNITION_ITERATIONS = 100
+#: The recognition rules (see the module), the default first.
+RULES = ("flow", "forecast")
 
 
 @dataclass
@@ -57,7 +82,8 @@ class Recognition:
     predicted : the most probable class
     embedding : the prefix's :class:`~gphdm.recognition.embedding.Embedding`
     horizons : dict class -> the steps forecast for it
-    info : frames, forecast (how the rollout ended), the embedding's iterations and convergence
+    info : rule, frames, the rule's record (flow: bandwidth s^2 and where it came from; forecast: how the
+        rollout ended, class_spread), the embedding's iterations and convergence
     """
 
     probabilities: dict
@@ -137,21 +163,27 @@ def _forecast(model, x: torch.Tensor, horizon: int):
     return points, torch.stack(spread), info["stop_reason"]
 
 
-def recognize(model, motion, observed=None, iterations: int = RECOGNITION_ITERATIONS, dynamics_weight=None) -> Recognition:
-    """Class probabilities of a motion or its first frames (see the module for the rule).
+def flow_log_density(model, x: torch.Tensor) -> tuple[dict, float, str]:
+    """({class: log p(x | c)}, s^2, how s was chosen) of the flow rule (see the module): the wrapped-Gaussian
+    kernel density of each class's training latents at the point x [A]."""
+    M, D = model.manifold, model.latent_dim
+    step = _median_step(model)
+    if step > 0:
+        s2, how = step ** 2, "the median distance between consecutive training latents"
+    else:
+        s2, how = _class_spread(model, goal_classes(model)), "the class-layout spread (the motions have no steps)"
+    by_class: dict[str, list[torch.Tensor]] = {}
+    for c, X in zip(model.end_nodes, torch.split(model.latent, model.lengths)):
+        d = M.dist(x[None], X)[0]
+        logk = -0.5 * d * d / s2 - 0.5 * D * math.log(2 * math.pi * s2) + M.volume_log_ratio(d)
+        by_class.setdefault(c, []).append(torch.logsumexp(logk, 0) - math.log(X.shape[0]))
+    return ({c: float(torch.logsumexp(torch.stack(v), 0)) - math.log(len(v)) for c, v in by_class.items()},
+            s2, how)
 
-    ``motion``, ``observed`` and ``dynamics_weight`` as :func:`gphdm.recognition.embedding.embed`; classes
-    are those that end a training motion.
-    """
-    model._require_fitted()
-    classes = goal_classes(model)
-    if not classes:
-        raise GPHDMError("the model's training motions end at no class: nothing to recognize")
-    emb = embed(model, motion, observed=observed, iterations=iterations, uncertainty=False,
-                dynamics_weight=dynamics_weight)
-    T = len(emb)
-    horizons = {c: max(int(round(v["length"])) - T, 0) for c, v in classes.items()}
-    points, spread, how = _forecast(model, emb.latent[-1], max(horizons.values()))
+
+def _forecast_scores(model, classes: dict, x: torch.Tensor, horizons: dict) -> tuple[dict, dict]:
+    """({class: log score}, info) of the forecast rule (see the module) from the embedded last point x."""
+    points, spread, how = _forecast(model, x, max(horizons.values()))
     tau2 = _class_spread(model, classes)
     scores = {}
     for c, v in classes.items():
@@ -159,18 +191,61 @@ def recognize(model, motion, observed=None, iterations: int = RECOGNITION_ITERAT
         cov = torch.diag(spread[h] + tau2)
         logp = WrappedNormal(model.manifold, points[h], cov).log_prob(v["anchors"])
         scores[c] = float(torch.logsumexp(logp, 0)) - math.log(v["anchors"].shape[0])
+    return scores, {"forecast": how, "class_spread": tau2}
+
+
+def recognize(model, motion, observed=None, iterations: int = RECOGNITION_ITERATIONS, dynamics_weight=None,
+              rule: str = "flow") -> Recognition:
+    """Class probabilities of a motion or its first frames (see the module for the rules): the prefix's
+    embedding, classified by :func:`classify`.
+
+    ``motion``, ``observed`` and ``dynamics_weight`` as :func:`gphdm.recognition.embedding.embed`; classes
+    are those that end a training motion. ``rule``: "flow" (default: the class whose training flow the
+    embedded prefix has joined) or "forecast" (where the dynamics mean takes it).
+    """
+    model._require_fitted()
+    rule = choice(rule, "rule", RULES)
+    _goal_classes_or_error(model)
+    emb = embed(model, motion, observed=observed, iterations=iterations, uncertainty=False,
+                dynamics_weight=dynamics_weight)
+    return classify(model, emb, rule)
+
+
+def _goal_classes_or_error(model) -> dict[str, dict]:
+    """:func:`goal_classes`, or an error when no training motion ends at a class."""
+    classes = goal_classes(model)
+    if not classes:
+        raise GPHDMError("the model's training motions end at no class: nothing to recognize")
+    return classes
+
+
+def classify(model, embedding: Embedding, rule: str = "flow") -> Recognition:
+    """The :class:`Recognition` of an embedded prefix (an :class:`~gphdm.recognition.embedding.Embedding`
+    of ``model``) by ``rule`` ("flow" or "forecast", see the module)."""
+    rule = choice(rule, "rule", RULES)
+    classes = _goal_classes_or_error(model)
+    T = len(embedding)
+    horizons = {c: max(int(round(v["length"])) - T, 0) for c, v in classes.items()}
+    info = {"rule": rule, "frames": T}
+    if rule == "flow":
+        density, s2, how = flow_log_density(model, embedding.latent[-1])
+        scores = {c: density[c] for c in classes}
+        info.update(bandwidth=s2, bandwidth_from=how)
+    else:
+        scores, more = _forecast_scores(model, classes, embedding.latent[-1], horizons)
+        info.update(more)
     top = max(scores.values())
     weights = {c: math.exp(s - top) for c, s in scores.items()}
     total = sum(weights.values())
     probs = dict(sorted(((c, w / total) for c, w in weights.items()), key=lambda kv: -kv[1]))
     predicted = next(iter(probs))
-    info = {"frames": T, "forecast": how, "class_spread": tau2, "embedding_iterations": emb.info["iterations"],
-            "embedding_converged": emb.info["converged"], "embedding_stop_reason": emb.info["stop_reason"]}
-    return Recognition(probabilities=probs, predicted=predicted, embedding=emb, horizons=horizons, info=info)
+    info.update(embedding_iterations=embedding.info["iterations"], embedding_converged=embedding.info["converged"],
+                embedding_stop_reason=embedding.info["stop_reason"])
+    return Recognition(probabilities=probs, predicted=predicted, embedding=embedding, horizons=horizons, info=info)
 
 
 def complete(model, prefix, method: str = "mean", observed=None, steps: int | None = None, recognition=None,
-             **kwargs):
+             rule: str = "flow", **kwargs):
     """The rest of a motion from its first frames: a :class:`~gphdm.generation.motion.Motion` from the
     prefix's embedded last point to its recognized class (its first point is that last point).
 
@@ -178,9 +253,9 @@ def complete(model, prefix, method: str = "mean", observed=None, steps: int | No
     dynamics) or any :func:`gphdm.generation.generate` method with the class as its goal. ``steps``:
     the points of the rest (default: the class's horizon + 1, at least 2). ``motion.info`` adds
     ``recognized``, ``probability``, ``prefix_frames`` and ``probabilities``. ``recognition``: the prefix's
-    :class:`Recognition` when the caller has it (not recomputed).
+    :class:`Recognition` when the caller has it (not recomputed); else the prefix is recognized by ``rule``.
     """
-    rec = recognition if recognition is not None else recognize(model, prefix, observed=observed)
+    rec = recognition if recognition is not None else recognize(model, prefix, observed=observed, rule=rule)
     c = rec.predicted
     n = int(steps) if steps is not None else max(rec.horizons[c], 1) + 1
     motion = generate(model, method, rec.embedding.latent[-1], goal=c, steps=n, **kwargs)
