@@ -117,6 +117,29 @@ def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, ho
     assert m.recognize(train.trajectories[0]).predicted == train.end_nodes[0]
 
 
+def test_an_embedding_of_a_motion_unlike_the_training_ones_stays_in_its_domain_and_says_so(models, data):
+    """A training motion reversed with noise of 1x its joints' spread: the GPHDM's objective rises away from the
+    training latents (measured: unbounded, the last points went 9.8 from the origin, with 3x the noise 26.1,
+    where float64 Lorentz coordinates have lost every digit); bounded, every point is finite, within the radius
+    limit, and those at it are counted."""
+    from gphdm.recognition.embedding import EMBED_RADIUS_MARGIN, embedding_radius
+
+    m = models["GPHDM"]
+    ds, _, _ = data
+    Y = ds.trajectories[0].numpy()
+    noisy = Y[::-1].copy() + np.random.default_rng(0).standard_normal(Y.shape) * Y.std(0)
+    emb = m.embed(noisy[:25], uncertainty=False)
+    M = m.manifold
+    far = M.pointwise_dist(emb.latent, M.origin(25, dtype=torch.float64))
+    limit = embedding_radius(m)
+    assert limit == pytest.approx(float(M.pointwise_dist(m.latent, M.origin(m.n_points, dtype=torch.float64)).max())
+                                  + EMBED_RADIUS_MARGIN)
+    assert torch.isfinite(emb.latent).all() and float(far.max()) <= limit
+    assert emb.info["radius_limit"] == limit
+    assert emb.info["points_at_radius_limit"] == int((far > 0.99 * limit).sum()) > 0
+    assert float(M.constraint_violation(emb.latent).max()) < 1e-6
+
+
 def test_embedding_with_half_the_joints_observed_lands_near_the_fitted_latents_and_predicts_the_rest(models, data):
     m = models["GPHDM"]
     _, train, _ = data

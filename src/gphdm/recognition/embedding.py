@@ -26,6 +26,12 @@ follows one flow measured better than the frame-wise nearest start on held-out m
 point's local chart (:func:`gphdm.generation._path_optimizer.minimize_path`, the path optimizers' rule:
 relative change below ``ftol`` over 10 iterations), preconditioned by a Gauss-Newton curvature
 (:func:`embedding_curvature`, rebuilt every 10 iterations; ``precondition=False``: the scalar scaling).
+The points stay within :func:`embedding_radius` of the origin (5 beyond the farthest training latent;
+``info["radius_limit"]``): a trial step that leaves it is shortened like a non-finite one, counted in
+``info["nonfinite_trials"]``. ``info["points_at_radius_limit"]`` counts the points that ended within 1 % of it:
+for a motion unlike every training motion the objective can rise away from the training latents (there the
+mapping and dynamics GPs' predictive variances are their priors', far less sharp than on the training
+flows), and such an embedding is not a place in the model's latent space but the edge of its domain.
 
 Uncertainty: the Laplace approximation of the objective above at the MAP, in each point's local chart
 (u_t, with x_t = Exp_{x*_t}(V u_t)): covariance H^-1, H the Hessian by central differences of the exact
@@ -62,6 +68,11 @@ __all__ = ["Embedding", "embed", "embedding_objective", "DEFAULT_ITERATIONS"]
 #: 0.63 with 12, 0.42 / 0.79 with 1, 0.79 / 0.89 with 0.1, 0.74 / 0.84 with 0.01, 0.74 / 0.68 with 0. Chosen
 #: there, and reported on the other fold and on the recorded-pose motions, which did not choose it.
 EMBED_DYNAMICS_WEIGHT = 0.1
+#: How far beyond the training latents' largest distance from the origin an embedded point may go
+#: (:func:`embedding_radius`).
+EMBED_RADIUS_MARGIN = 5.0
+#: A point within this fraction of the radius limit counts as at the limit (``info["points_at_radius_limit"]``).
+RADIUS_LIMIT_TOL = 1e-2
 #: The cap on L-BFGS iterations of an embedding.
 DEFAULT_ITERATIONS = 500
 #: Central-difference step of the Laplace Hessian, in chart units (latent distances are O(1)).
@@ -184,6 +195,22 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=
     return H + beta2 * dynamics_curvature_of_path(model, X)
 
 
+def _origin_distance(model, X: torch.Tensor) -> torch.Tensor:
+    """[T] each point's distance from the origin mu0."""
+    M = model.manifold
+    return M.pointwise_dist(X, M.origin(*X.shape[:-1], dtype=X.dtype, device=X.device))
+
+
+def embedding_radius(model) -> float:
+    """The embedding's domain: points at most this far from the origin, the training latents' largest
+    distance plus ``EMBED_RADIUS_MARGIN``. Beyond a few of the mapping GP's lengthscales from every training
+    latent the likelihood is flat and the prior pulls the points in, so no MAP lies outside; a trial step
+    that leaves it is treated as a non-finite trial (shortened). On the hyperboloid it also keeps the
+    Lorentz coordinates accurate: at distance r they are ~e^r / 2, so float64 resolves the manifold's
+    constraint to ~1e-16 e^(2 r) (a 1e-8 error at r = 10, all digits lost by r ~ 18)."""
+    return float(_origin_distance(model, model.latent).max()) + EMBED_RADIUS_MARGIN
+
+
 def _laplace(model, X: torch.Tensor, objective) -> tuple[torch.Tensor, torch.Tensor, int]:
     """(covariance [T D, T D], std [T, D], eigenvalues raised) of the Laplace approximation at X."""
     M = model.manifold
@@ -232,7 +259,12 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
     Yc = (Y - model.y_mean)[:, obs]
     t0 = time.perf_counter()
 
+    limit = embedding_radius(model)
+
     def objective(X):
+        with torch.no_grad():
+            if float(_origin_distance(model, X.detach()).max()) > limit:  # outside the domain: a non-finite trial
+                return X.new_tensor(float("nan"))
         try:
             return -embedding_objective(model, X, Yc, obs, dynamics_weight)
         except NumericalError:  # a trial point so far off that a covariance is not finite: too long a step
@@ -266,7 +298,8 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
             loglik = frame_loglik(model, X, Yc, obs)
             mean, var = model.predict(X)
     info.update(init=how, objective=value, seconds=time.perf_counter() - t0, frames=T,
-                dynamics_weight=_weights(model, dynamics_weight)[1])
+                dynamics_weight=_weights(model, dynamics_weight)[1], radius_limit=limit,
+                points_at_radius_limit=int((_origin_distance(model, X.detach()) > (1 - RADIUS_LIMIT_TOL) * limit).sum()))
     if jitter.count:
         info.update(jitter_count=jitter.count, max_jitter=jitter.max)
     return Embedding(latent=X.detach(), std=std, covariance=cov, loglik=loglik, mean=mean, var=var,
