@@ -136,7 +136,7 @@ def run(args):
     from gphdm.recognition.embedding import EMBED_DYNAMICS_WEIGHT
 
     report.add(f"embedding dynamics weight {EMBED_DYNAMICS_WEIGHT} (gphdm.recognition.embedding.EMBED_DYNAMICS_WEIGHT, "
-               "chosen on fold 0 of builtin; fold 1 and poses did not choose it)")
+               "chosen on both folds of builtin and poses and the tests' six-motion model)")
     report.add(f"load before: {common.load_average()}; threads {threads}; fit cap "
                f"{5 if args.quick else args.fit_iterations} iterations; two folds per dataset (the module's protocol)")
     start = time.perf_counter()

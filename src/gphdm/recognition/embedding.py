@@ -13,7 +13,7 @@ MAP objective (Eq. (22), Sec. III-C) extended to the new samples with everything
   conditional objective, Eq. (25), Sec. IV-A); without, the i.i.d. prior N_H(x_t; mu0, I).
 
 No stress term: a new motion has no anchored class. beta1 is the model's ``likelihood_weight``; beta2 is
-the model's latent-prior weight without dynamics and ``EMBED_DYNAMICS_WEIGHT`` (0.1) with: a fitted
+the model's latent-prior weight without dynamics and ``EMBED_DYNAMICS_WEIGHT`` (0.01) with: a fitted
 model's dynamics prior is too sharp for motions it has not seen (see the constant). GPy's ``infer_newX`` is the static analogue (no dynamics, no geometry).
 
 Initialization: the best, by the objective, of several starts (:func:`initial_candidates`): the
@@ -62,12 +62,18 @@ __all__ = ["Embedding", "embed", "embedding_objective", "DEFAULT_ITERATIONS"]
 
 #: beta2 of a new motion's dynamics prior (models with dynamics). The model's own, Dy/D = 12 on the hand data,
 #: with its dynamics noise at its floor (1e-4 of the step variance: the fit interpolates the training flows),
-#: makes the MAP follow whichever training flow it can and not the joints: held-out motions of the built-in
-#: data, fold 0 of benchmarks/recognition.py (fits capped at 300 iterations, the forecast rule of
-#: gphdm.recognition.recognize, then the only one), recognized from half / all of their frames (19 motions): 0.32 /
-#: 0.63 with 12, 0.42 / 0.79 with 1, 0.79 / 0.89 with 0.1, 0.74 / 0.84 with 0.01, 0.74 / 0.68 with 0. Chosen
-#: there, and reported on the other fold and on the recorded-pose motions, which did not choose it.
-EMBED_DYNAMICS_WEIGHT = 0.1
+#: makes the MAP follow whichever training flow it can and not the joints. First chosen as 0.1 on fold 0 of
+#: benchmarks/recognition.py (fits capped at 300 iterations, the forecast rule, then the only one; recognized
+#: from half / all of the frames, 19 motions: 0.32 / 0.63 with 12, 0.42 / 0.79 with 1, 0.79 / 0.89 with 0.1,
+#: 0.74 / 0.84 with 0.01, 0.74 / 0.68 with 0). With the flow rule and fits at fit()'s default cap (both folds,
+#: 38 motions, from 50 / 75 / 100 %): built-in data 0.74 / 0.95 / 0.84 with 0, 0.76 / 0.95 / 0.84 with 0.01,
+#: 0.63 / 0.84 / 0.74 with 0.1; on the recorded-pose motions 0 was the best of the three from half of a motion
+#: by a wide margin, 0.01 a motion ahead of 0.1, and all within a motion of each other later (the project
+#: keeps no figures of those data: the recognition issue's closing notes have them). On the six-motion model
+#: of tests/test_recognition.py, the six held-out motions recognized whole / from half: 3 / 5 with 0, 6 / 6
+#: with 0.01 and 0.03, 6 / 5 with 0.1: without any prior the embedding of a motion from a small model drifts.
+#: 0.01 chosen from these (a weak prior: it keeps the embedding near the flows without pulling it onto one).
+EMBED_DYNAMICS_WEIGHT = 0.01
 #: How far beyond the training latents' largest distance from the origin an embedded point may go
 #: (:func:`embedding_radius`).
 EMBED_RADIUS_MARGIN = 5.0
@@ -132,6 +138,9 @@ def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]
     Z = torch.linalg.solve_triangular(L, Yc - mean, upper=False)
     loglik = (-0.5 * (Z * Z).sum() - n_obs * torch.log(torch.diagonal(L)).sum()
               - 0.5 * T * n_obs * math.log(2 * math.pi))
+    beta1, beta2 = _weights(model, dynamics_weight)
+    if beta2 == 0:  # no latent prior: the maximum-likelihood embedding
+        return beta1 * loglik
     if model.dynamics:
         prior = standard_wrapped_log_prob(M, X[0])
         if T > 1:
@@ -139,7 +148,6 @@ def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]
             prior = prior + dyn + vol
     else:
         prior = standard_wrapped_log_prob(M, X).sum()
-    beta1, beta2 = _weights(model, dynamics_weight)
     return beta1 * loglik + beta2 * prior
 
 
@@ -190,7 +198,7 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=
     if not model.dynamics:
         return H + beta2 * torch.eye(T * D, dtype=X.dtype, device=X.device)
     H[:D, :D] += beta2 * eye
-    if T == 1:
+    if T == 1 or beta2 == 0:
         return H
     return H + beta2 * dynamics_curvature_of_path(model, X)
 

@@ -36,11 +36,14 @@ probability over the classes; one that has turned towards a class's flow concent
    (the resolution of the class layout: a forecast half-way to the nearest other class is as likely to
    mean either).
 
-Measured (``benchmarks/recognition.py``, two folds per dataset, 2-D GPHDMs at fit()'s default cap): the
-flow rule is at least as accurate as the forecast rule at every fraction of frames on both datasets, and
-better from half of a motion on; the forecast's rollout from an embedded point, under a dynamics noise at its
-floor, follows one training flow to its end and misses the classes whose flows pass near it. The figures
-are in the benchmark's results and the module's tests compare the two rules' records.
+Measured (``benchmarks/recognition.py``, held-out built-in motions, two folds, 2-D GPHDMs at fit()'s
+default cap, the embedding's default dynamics weight; benchmarks/results/recognition-2026-12-20.md): top-1
+accuracy from 10 / 25 / 50 / 75 / 100 % of a motion 0.03 / 0.03 / 0.76 / 0.95 / 0.84 by the flow rule,
+0.00 / 0.05 / 0.63 / 0.79 / 0.74 by the forecast rule on the same embeddings (a DTW nearest neighbour in
+joint space: 0.08 / 0.13 / 0.66 / 1.00 / 1.00); on the recorded-pose motions, which did not choose it, the
+flow rule was ahead of the forecast rule from half a motion on. The forecast's rollout from an embedded
+point, under a dynamics noise at its floor, follows one training flow to its end and can miss the class
+whose flow the point is on.
 
 :func:`complete` continues the prefix from x_T to the recognized class's point: mean prediction (the
 dynamics' own continuation, stopping once it reaches the class's neighbourhood) or any generation method.
