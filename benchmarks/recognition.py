@@ -136,7 +136,7 @@ def run(args):
     from gphdm.recognition.embedding import EMBED_DYNAMICS_WEIGHT
 
     report.add(f"embedding dynamics weight {EMBED_DYNAMICS_WEIGHT} (gphdm.recognition.embedding.EMBED_DYNAMICS_WEIGHT, "
-               "chosen on both folds of builtin and poses and the tests' six-motion model)")
+               "chosen on fold 0 of builtin at 300 iterations; see the constant for the other weights measured)")
     report.add(f"load before: {common.load_average()}; threads {threads}; fit cap "
                f"{5 if args.quick else args.fit_iterations} iterations; two folds per dataset (the module's protocol)")
     start = time.perf_counter()

@@ -100,8 +100,8 @@ def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, ho
     """The MAP of a training motion, from the automatic start and from a start moved away (every point
     shifted 0.2 the same way, then, with the embedding's default weight, each by 0.05 at random), comes back
     to the fitted latents: to within 2e-3 with the model's own dynamics weight, under which they were fitted
-    (measured 1.7e-4), and to within 2e-2 with the embedding's default, weaker one (EMBED_DYNAMICS_WEIGHT,
-    0.01: measured 1.85e-2 from either start; 5.6e-3 with the earlier 0.1). Under the model's weight the sharp dynamics prior makes the per-point noise start
+    (measured 1.7e-4), and to within 2e-2 with the embedding's default, weaker one (EMBED_DYNAMICS_WEIGHT;
+    measured 5.6e-3). Under the model's weight the sharp dynamics prior makes the per-point noise start
     converge slowly (500 iterations were not enough in a two-thread run), so that start is the shift alone."""
     m = models["GPHDM"]
     _, train, _ = data

@@ -13,7 +13,7 @@ MAP objective (Eq. (22), Sec. III-C) extended to the new samples with everything
   conditional objective, Eq. (25), Sec. IV-A); without, the i.i.d. prior N_H(x_t; mu0, I).
 
 No stress term: a new motion has no anchored class. beta1 is the model's ``likelihood_weight``; beta2 is
-the model's latent-prior weight without dynamics and ``EMBED_DYNAMICS_WEIGHT`` (0.01) with: a fitted
+the model's latent-prior weight without dynamics and ``EMBED_DYNAMICS_WEIGHT`` (0.1) with: a fitted
 model's dynamics prior is too sharp for motions it has not seen (see the constant). GPy's ``infer_newX`` is the static analogue (no dynamics, no geometry).
 
 Initialization: the best, by the objective, of several starts (:func:`initial_candidates`): the
@@ -68,12 +68,14 @@ __all__ = ["Embedding", "embed", "embedding_objective", "DEFAULT_ITERATIONS"]
 #: 0.74 / 0.84 with 0.01, 0.74 / 0.68 with 0). With the flow rule and fits at fit()'s default cap (both folds,
 #: 38 motions, from 50 / 75 / 100 %): built-in data 0.74 / 0.95 / 0.84 with 0, 0.76 / 0.95 / 0.84 with 0.01,
 #: 0.63 / 0.84 / 0.74 with 0.1; on the recorded-pose motions 0 was the best of the three from half of a motion
-#: by a wide margin, 0.01 a motion ahead of 0.1, and all within a motion of each other later (the project
+#: by a wide margin, 0.01 a motion ahead of 0.1, and all within two motions of each other later (the project
 #: keeps no figures of those data: the recognition issue's closing notes have them). On the six-motion model
 #: of tests/test_recognition.py, the six held-out motions recognized whole / from half: 3 / 5 with 0, 6 / 6
 #: with 0.01 and 0.03, 6 / 5 with 0.1: without any prior the embedding of a motion from a small model drifts.
-#: 0.01 chosen from these (a weak prior: it keeps the embedding near the flows without pulling it onto one).
-EMBED_DYNAMICS_WEIGHT = 0.01
+#: But 0.01 embeds a sparse-frame motion degenerately: the explorer test's six frames of a whole reach, on the
+#: 3-D test model, all landed within 0.002 of one point (0.16 apart with 0.1), from the nearest-frames start.
+#: So 0.1 stays, and the weight that wins the benchmark is not the default (see the recognition issue's notes).
+EMBED_DYNAMICS_WEIGHT = 0.1
 #: How far beyond the training latents' largest distance from the origin an embedded point may go
 #: (:func:`embedding_radius`).
 EMBED_RADIUS_MARGIN = 5.0

@@ -12,7 +12,8 @@ density estimate with the wrapped Gaussian of Eq. (7) as the kernel,
 
 s the median distance between consecutive training latents (the flows' own resolution: a point between
 two of its frames is as near the flow as the frames are to each other; a model whose motions have no
-steps uses the class-layout spread tau^2 below instead, and ``info["bandwidth"]`` says which). So the class
+steps uses the class-layout spread tau^2 below instead; ``info["bandwidth"]`` is s^2 and
+``info["bandwidth_from"]`` says which). So the class
 posterior p(c | prefix) ∝ p(x_T | c). A prefix still in the region every motion starts from spreads its
 probability over the classes; one that has turned towards a class's flow concentrates it there.
 
@@ -38,10 +39,10 @@ probability over the classes; one that has turned towards a class's flow concent
 
 Measured (``benchmarks/recognition.py``, held-out built-in motions, two folds, 2-D GPHDMs at fit()'s
 default cap, the embedding's default dynamics weight; benchmarks/results/recognition-2026-12-20.md): top-1
-accuracy from 10 / 25 / 50 / 75 / 100 % of a motion 0.03 / 0.03 / 0.76 / 0.95 / 0.84 by the flow rule,
-0.00 / 0.05 / 0.63 / 0.79 / 0.74 by the forecast rule on the same embeddings (a DTW nearest neighbour in
+accuracy from 10 / 25 / 50 / 75 / 100 % of a motion 0.08 / 0.11 / 0.63 / 0.84 / 0.74 by the flow rule,
+0.03 / 0.11 / 0.50 / 0.74 / 0.74 by the forecast rule on the same embeddings (a DTW nearest neighbour in
 joint space: 0.08 / 0.13 / 0.66 / 1.00 / 1.00); on the recorded-pose motions, which did not choose it, the
-flow rule was ahead of the forecast rule from half a motion on. The forecast's rollout from an embedded
+flow rule was not below the forecast rule at any fraction either. The forecast's rollout from an embedded
 point, under a dynamics noise at its floor, follows one training flow to its end and can miss the class
 whose flow the point is on.
 
@@ -56,8 +57,8 @@ from dataclasses import dataclass, field
 
 import torch
 
-from gphdm.distributions import WrappedNormal
 from gphdm._validate import choice
+from gphdm.distributions import WrappedNormal
 from gphdm.errors import GPHDMError
 from gphdm.generation import generate
 from gphdm.generation.endpoints import frechet_mean
