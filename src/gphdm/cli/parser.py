@@ -14,6 +14,7 @@ from gphdm.errors import GPHDMError
 from gphdm.generation.methods import METHODS
 from gphdm.models.gp_registry import GP_NAMES
 from gphdm.models.gphdm import BACK_CONSTRAINT_KERNELS, model_defaults
+from gphdm.recognition.recognize import RULES
 
 PROG = "gphdm"
 
@@ -375,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--observed", default=None, metavar="J1,J2",
                    help="condition on these joints only (comma-separated names; default all)")
     p.add_argument("--top", type=positive_int, default=5, metavar="K", help="classes printed (default 5)")
-    p.add_argument("--rule", choices=("flow", "forecast"), default="flow",
+    p.add_argument("--rule", choices=RULES, default=RULES[0],
                    help="flow: the class whose training flow the embedded frames have joined (default); "
                         "forecast: where the dynamics mean takes them")
     p.add_argument("--json", action="store_true", help="print JSON (every class's probability) instead")
