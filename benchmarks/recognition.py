@@ -133,10 +133,10 @@ def run(args):
     complete_at = (0.25,) if args.quick else COMPLETE_AT
     report = common.Report("Recognition from the first frames, and completion")
     from gphdm.recognition import classify
-    from gphdm.recognition.embedding import EMBED_DYNAMICS_WEIGHT
-
-    report.add(f"embedding dynamics weight {EMBED_DYNAMICS_WEIGHT} (gphdm.recognition.embedding.EMBED_DYNAMICS_WEIGHT, "
-               "chosen on fold 0 of builtin at 300 iterations; see the constant for the other weights measured)")
+    from gphdm.recognition.embedding import EMBED_DYNAMICS_WEIGHT, EMBED_STEP_NOISE
+    report.add(f"embedding prior of a new motion (models with dynamics): weight {EMBED_DYNAMICS_WEIGHT:g}, dynamics "
+               f"noise {EMBED_STEP_NOISE:g} x the training steps' variance (gphdm.recognition.embedding."
+               "EMBED_DYNAMICS_WEIGHT, EMBED_STEP_NOISE; see the constants for what else was measured)")
     report.add(f"load before: {common.load_average()}; threads {threads}; fit cap "
                f"{5 if args.quick else args.fit_iterations} iterations; two folds per dataset (the module's protocol)")
     start = time.perf_counter()

@@ -893,11 +893,11 @@ def test_continuation_noises_step_down_from_the_steps_variance_to_the_models_noi
 
 def test_dynamics_posterior_with_the_models_noise_is_the_models():
     """The continuation's posterior built with the model's own noise predicts what the model's does."""
-    from gphdm.generation.conditional import _dynamics_posterior_with_noise
+    from gphdm.generation.conditional import dynamics_posterior_with_noise
 
     m = tiny_model("hyperbolic", 2)
     own = m.dynamics_posterior()
-    post, _ = _dynamics_posterior_with_noise(m, own, m.noise_x.detach())
+    post, _ = dynamics_posterior_with_noise(m, own, m.noise_x.detach())
     x = m.latent[::7]
     torch.testing.assert_close(post.mean(x), own.mean(x), rtol=1e-10, atol=1e-12)
     torch.testing.assert_close(post.variance(x), own.variance(x), rtol=1e-8, atol=1e-14)

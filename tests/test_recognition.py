@@ -57,13 +57,16 @@ def _moved(model, X, scale, seed=0, smooth=False):
 
 
 # ---------------------------------------------------------------------------------------- the objective
-@pytest.mark.parametrize("name", ["GPHDM", "GPHLVM"])
-def test_embedding_objective_matches_an_independent_computation_for_two_frames(models, data, name):
-    """beta1 log p(Y*|X*) + beta2 log p(X*|X) at two frames, from the model's public predictions: the joint
-    predictive density by hand (mean and covariance from the GP formulas on the training data), the dynamics
-    step density from model.dynamics_step, the first point's N_H(mu0, I) from the wrapped normal."""
+@pytest.mark.parametrize("name,noise", [("GPHDM", None), ("GPHDM", "model"), ("GPHDM", 0.3), ("GPHLVM", None)])
+def test_embedding_objective_matches_an_independent_computation_for_two_frames(models, data, name, noise):
+    """beta1 log p(Y*|X*) + beta2 log p(X*|X) at two frames, from the model's kernels and training data by
+    dense solves: the joint predictive density by hand (mean and covariance from the GP formulas), the
+    dynamics step's density from the dynamics GP conditioned on the training steps with the new-motion noise
+    (default: the training steps' variance per latent dimension; "model": the fitted noise; 0.3: that
+    fraction of the steps' variance), the first point's N_H(mu0, I) from the wrapped normal."""
     from gphdm.distributions import standard_wrapped_log_prob
     from gphdm.models.dynamics import local_steps
+    from gphdm.recognition.embedding import EMBED_STEP_NOISE
 
     m = models[name]
     ds, _, second = data
@@ -71,7 +74,7 @@ def test_embedding_objective_matches_an_independent_computation_for_two_frames(m
     X = m.latents[2][[5, 9]]
     Yc = Y - m.y_mean
     # likelihood by hand: K, k*, k** from the kernel, solved densely
-    Xt = m.latent
+    Xt = m.latent.detach()
     K = m.kernel_y(Xt).detach() + m.noise_y.detach() * torch.eye(Xt.shape[0], dtype=torch.float64)
     ks = m.kernel_y(X, Xt).detach()
     mean = ks @ torch.linalg.solve(K, m.Y)
@@ -79,18 +82,53 @@ def test_embedding_objective_matches_an_independent_computation_for_two_frames(m
     mvn = torch.distributions.MultivariateNormal(torch.zeros(2, dtype=torch.float64), covariance_matrix=cov)
     loglik = sum(float(mvn.log_prob(Yc[:, j] - mean[:, j])) for j in range(Y.shape[1]))
     if m.dynamics:
+        X_in, X_out = Xt[m.step_src], Xt[m.step_dst]
+        targets = local_steps(m.manifold, X_in, X_out)  # the training steps
+        fitted = m.noise_x.detach()
+        fraction = EMBED_STEP_NOISE if noise is None else noise
+        s2 = fitted if noise == "model" else torch.maximum(fitted, fraction * targets.var(0))
+        Kx, kx = m.kernel_x(X_in).detach(), m.kernel_x(X[:1], X_in).detach()
         step = local_steps(m.manifold, X[:1], X[1:])[0]
-        smean, svar = m.dynamics_step(X[:1])
-        lp = float(torch.distributions.Normal(smean[0], svar[0].sqrt()).log_prob(step).sum())
+        lp = 0.0
+        for d in range(m.latent_dim):
+            A = Kx + s2[d] * torch.eye(X_in.shape[0], dtype=torch.float64)
+            smean = float(kx @ torch.linalg.solve(A, targets[:, d]))
+            svar = float(m.kernel_x(X[:1]).detach() - kx @ torch.linalg.solve(A, kx.T)) + float(s2[d])
+            lp += -0.5 * (float(step[d]) - smean) ** 2 / svar - 0.5 * math.log(2 * math.pi * svar)
         r = float(step.norm())
         prior = float(standard_wrapped_log_prob(m.manifold, X[0])) + lp + (m.latent_dim - 1) * math.log(r / math.sinh(r))
+        beta2, kwargs = 0.37, {"dynamics_weight": 0.37, "dynamics_noise": noise}
     else:
         prior = float(standard_wrapped_log_prob(m.manifold, X).sum())
-    beta2 = 0.37 if m.dynamics else m.resolved_dynamics_weight  # with dynamics the embedding's own weight
+        beta2, kwargs = m.resolved_dynamics_weight, {}
     expected = m.config["likelihood_weight"] * loglik + beta2 * prior
     with torch.no_grad():
-        got = float(embedding_objective(m, X, Yc, list(range(Y.shape[1])), dynamics_weight=0.37))
+        got = float(embedding_objective(m, X, Yc, list(range(Y.shape[1])), **kwargs))
     assert got == pytest.approx(expected, rel=1e-9, abs=1e-8)
+
+
+def test_the_embedding_prior_records_its_noise_and_refuses_what_a_model_cannot_use(models, data):
+    """info names the new-motion noise and where it came from; the cached posterior follows the model's own
+    (a new fraction, the same model); a dynamics weight or noise for a model without dynamics, and an unknown
+    noise word, are refused with a message that names them."""
+    from gphdm.recognition.embedding import embedding_prior
+
+    m = models["GPHDM"]
+    _, train, _ = data
+    steps_var = m.dynamics_posterior().targets.var(0)
+    emb = m.embed(train.trajectories[0][:8], uncertainty=False)
+    assert emb.info["dynamics_noise"] == pytest.approx(torch.maximum(m.noise_x.detach(), steps_var).tolist(), rel=1e-12)
+    assert emb.info["dynamics_noise_from"] == "the training steps' variance x 1"
+    a, b = embedding_prior(m, dynamics_noise=0.5), embedding_prior(m, dynamics_noise=0.25)
+    assert torch.allclose(a.noise, 2 * b.noise) and a.dynamics is not b.dynamics
+    assert embedding_prior(m, dynamics_noise="model").dynamics is m.dynamics_posterior()
+    for kwargs, needle in (({"dynamics_noise": "fitted"}, "dynamics_noise must be"),
+                           ({"dynamics_noise": -1.0}, "dynamics_noise")):
+        with pytest.raises(GPHDMError, match=needle):
+            m.embed(train.trajectories[0][:4], **kwargs)
+    for kwargs in ({"dynamics_weight": 1.0}, {"dynamics_noise": 1.0}):
+        with pytest.raises(GPHDMError, match=f"{next(iter(kwargs))} is for a model with a dynamics prior"):
+            models["GPHLVM"].embed(train.trajectories[0][:4], **kwargs)
 
 
 # ---------------------------------------------------------------------------------------- embedding
@@ -98,40 +136,54 @@ def test_embedding_objective_matches_an_independent_computation_for_two_frames(m
 @pytest.mark.parametrize("weight", ["model", "default"])
 def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, how, weight):
     """The MAP of a training motion, from the automatic start and from a start moved away (every point
-    shifted 0.2 the same way, then, with the embedding's default weight, each by 0.05 at random), comes back
-    to the fitted latents: to within 2e-3 with the model's own dynamics weight, under which they were fitted
-    (measured 1.7e-4), and to within 2e-2 with the embedding's default, weaker one (EMBED_DYNAMICS_WEIGHT;
-    measured 5.6e-3). Under the model's weight the sharp dynamics prior makes the per-point noise start
-    converge slowly (500 iterations were not enough in a two-thread run), so that start is the shift alone."""
+    shifted 0.2 the same way, then, with the embedding's default prior, each by 0.05 at random), comes back
+    to the fitted latents. Under the model's own dynamics weight and noise, under which they were fitted,
+    every point to within 2e-3 (measured 1.7e-4). Under the embedding's default prior for a new motion (weight
+    1, the noise at the training steps' variance: EMBED_STEP_NOISE) the MAP is another objective's: the median
+    point within 5e-3 (measured 0.9-2.6e-3 on the six training motions), every point within 3 of the model's
+    median steps (measured up to 2 of them, at the first frame: every motion starts at the rest pose, where
+    the mapping GP cannot tell the motions' first points apart and the weak prior does not pin them). Under
+    the model's weight the sharp dynamics prior makes the per-point noise start converge slowly (500
+    iterations were not enough in a two-thread run), so that start is the shift alone."""
     m = models["GPHDM"]
+    M = m.manifold
     _, train, _ = data
     X = m.latents[0]
     shifted = _moved(m, X, 0.2, smooth=True)
     init = None if how == "automatic" else shifted if weight == "model" else _moved(m, shifted, 0.05, seed=1)
     if init is not None:
-        assert float(m.manifold.pointwise_dist(init, X).min()) > 0.1
-    beta2, tol = (m.resolved_dynamics_weight, 2e-3) if weight == "model" else (None, 2e-2)
-    emb = m.embed(train.trajectories[0], init=init, uncertainty=False, dynamics_weight=beta2)
+        assert float(M.pointwise_dist(init, X).min()) > 0.1
+    own = {"dynamics_weight": m.resolved_dynamics_weight, "dynamics_noise": "model"}
+    emb = m.embed(train.trajectories[0], init=init, uncertainty=False, **(own if weight == "model" else {}))
     assert emb.info["converged"], emb.info["stop_reason"]
-    assert float(m.manifold.pointwise_dist(emb.latent, X).max()) < tol
+    off = M.pointwise_dist(emb.latent, X)
+    if weight == "model":
+        assert float(off.max()) < 2e-3
+    else:
+        step = float(M.pointwise_dist(m.latent[m.step_src], m.latent[m.step_dst]).median())
+        assert float(off.median()) < 5e-3 and float(off.max()) < 3 * step
     assert m.recognize(train.trajectories[0]).predicted == train.end_nodes[0]
 
 
 def test_an_embedding_of_a_motion_unlike_the_training_ones_stays_in_its_domain_and_says_so(models, data):
-    """A training motion reversed with noise of 1x its joints' spread: the GPHDM's objective rises away from the
-    training latents (measured: unbounded, the last points went 9.8 from the origin, with 3x the noise 26.1,
-    where float64 Lorentz coordinates have lost every digit); bounded, every point is finite, within the radius
-    limit, and those at it are counted."""
+    """A training motion reversed with noise of 1x its joints' spread, embedded under the model's fitted dynamics
+    noise at the weight 0.1 (the embedding's default before the new-motion noise): the objective rises away
+    from the training latents (measured: unbounded, the last points went 9.8 from the origin, with 3x the noise
+    26.1, where float64 Lorentz coordinates have lost every digit); bounded, every point is finite, within the
+    radius limit, and those at it are counted. Under the default new-motion prior the same motion stays inside
+    (measured 7.2 from the origin, the limit 8.3)."""
     from gphdm.recognition.embedding import EMBED_RADIUS_MARGIN, embedding_radius
 
     m = models["GPHDM"]
     ds, _, _ = data
     Y = ds.trajectories[0].numpy()
     noisy = Y[::-1].copy() + np.random.default_rng(0).standard_normal(Y.shape) * Y.std(0)
-    emb = m.embed(noisy[:25], uncertainty=False)
+    emb = m.embed(noisy[:25], uncertainty=False, dynamics_noise="model", dynamics_weight=0.1)
     M = m.manifold
     far = M.pointwise_dist(emb.latent, M.origin(25, dtype=torch.float64))
     limit = embedding_radius(m)
+    default = m.embed(noisy[:25], uncertainty=False)
+    assert default.info["points_at_radius_limit"] == 0
     assert limit == pytest.approx(float(M.pointwise_dist(m.latent, M.origin(m.n_points, dtype=torch.float64)).max())
                                   + EMBED_RADIUS_MARGIN)
     assert torch.isfinite(emb.latent).all() and float(far.max()) <= limit
@@ -141,6 +193,9 @@ def test_an_embedding_of_a_motion_unlike_the_training_ones_stays_in_its_domain_a
 
 
 def test_embedding_with_half_the_joints_observed_lands_near_the_fitted_latents_and_predicts_the_rest(models, data):
+    """Every other joint observed, under the model's own dynamics weight and noise (those its latents were
+    fitted under), from a start shifted 0.2: the MAP within 5e-3 of the fitted latents, the hidden joints
+    predicted to under 1 degree RMS."""
     m = models["GPHDM"]
     _, train, _ = data
     names = list(m.dataset.joint_names)
@@ -148,7 +203,7 @@ def test_embedding_with_half_the_joints_observed_lands_near_the_fitted_latents_a
     X = m.latents[3]
     init = _moved(m, X, 0.2, smooth=True)
     emb = m.embed(train.trajectories[3], observed=observed, init=init, uncertainty=False,
-                  dynamics_weight=m.resolved_dynamics_weight)
+                  dynamics_weight=m.resolved_dynamics_weight, dynamics_noise="model")
     assert emb.observed == observed
     assert float(m.manifold.pointwise_dist(emb.latent, X).max()) < 5e-3
     # the unobserved joints are predicted: close to the recorded ones (RMS under 1 degree)
@@ -411,3 +466,22 @@ def test_cli_errors_are_one_line_exit_2(files, tmp_path, capsys, argv, needle):
     assert main(argv) == 2
     line = _one_error(capsys.readouterr().err)
     assert needle in line
+
+
+def test_embedding_notes_say_each_thing_that_went_differently():
+    """Each record an embedding can carry (not converged, jitter in its factorizations or its new-motion dynamics
+    prior, points at the radius limit, clamped Laplace eigenvalues) gives its own line; a clean one none."""
+    from gphdm.cli.recognize import embedding_notes
+
+    lines = []
+    embedding_notes(lines.append, {"converged": True}, "embedding")
+    assert lines == []
+    embedding_notes(lines.append, {"converged": False, "stop_reason": "iteration cap (100)", "jitter_count": 2,
+                                   "max_jitter": 1e-8, "dynamics_prior_jitter": 1e-9,
+                                   "dynamics_noise_from": "the training steps' variance x 1",
+                                   "points_at_radius_limit": 3, "radius_limit": 8.3, "hessian_clamped": 1}, "embedding")
+    assert len(lines) == 5
+    for needle in ("did not converge: iteration cap (100)", "Cholesky jitter 1e-08 (2 time(s))",
+                   "dynamics prior (the dynamics GP at the training steps' variance x 1) needed Cholesky jitter 1e-09",
+                   "3 point(s) of the embedding ended at the edge", "1 eigenvalue(s) of the Laplace Hessian"):
+        assert sum(needle in line for line in lines) == 1, needle

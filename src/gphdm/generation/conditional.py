@@ -32,7 +32,8 @@ from gphdm.models.dynamics import local_steps
 from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.optim.driver import StoppingRule
 
-__all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "initial_path", "DEFAULT_ITERATIONS"]
+__all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "dynamics_posterior_with_noise",
+           "initial_path", "DEFAULT_ITERATIONS"]
 
 #: The cap on L-BFGS iterations. Measured 2026-12-19 (40-point paths, far class pairs): on the generation
 #: benchmark's 2-D model with reversed motions (1,338 points) 10 of 10 reach the rule in 108-187 iterations;
@@ -114,13 +115,13 @@ def _step_residual_jacobian(model, X: torch.Tensor, post_x):
     return Jr.reshape(T - 1, D, T * D), Kss.detach(), kx.detach()
 
 
-def dynamics_curvature_of_path(model, X: torch.Tensor) -> torch.Tensor:
+def dynamics_curvature_of_path(model, X: torch.Tensor, posterior=None) -> torch.Tensor:
     """J_r' diag(1 / var) J_r [T D, T D] (point-major, the points' local charts): a Gauss-Newton
     approximation of the negated conditional dynamics density's Hessian, for the step residuals
     r_t = x~_{t+1} - m~(x_t) of a path X [T, A] (:func:`_step_residual_jacobian`), var the steps'
     predictive variances, noise included (each step on its own; :func:`dynamics_gauss_newton` keeps their
-    joint covariance)."""
-    post_x = model.dynamics_posterior()
+    joint covariance). ``posterior``: the dynamics posterior (default the model's)."""
+    post_x = model.dynamics_posterior() if posterior is None else posterior
     J, _, kx = _step_residual_jacobian(model, X, post_x)
     var = post_x.variance(X[:-1].detach(), kx) + post_x.noise  # [T - 1, D]
     return torch.einsum("sdi,sd,sdj->ij", J, 1.0 / var, J)
@@ -279,13 +280,14 @@ def continuation_noises(model, factor: float = CONTINUATION_FACTOR) -> list[torc
     return stages
 
 
-def _dynamics_posterior_with_noise(model, own, noise: torch.Tensor):
+def dynamics_posterior_with_noise(model, own, noise: torch.Tensor, what: str = "continuation"):
     """(posterior, jitter): the dynamics prior's posterior given the training latents with the noise variances
     ``noise`` [D] in place of the model's (the same GP, kernel and training steps: ``own.targets``, of the model's
-    posterior ``own``), and the largest Cholesky jitter its factorizations needed (0.0 if none)."""
+    posterior ``own``), and the largest Cholesky jitter its factorizations needed (0.0 if none). ``what`` names
+    the use in an error message."""
     with torch.no_grad(), record_jitter() as jitter:
         X_in = model.latent[model.step_src]
-        post = model.gp_x.posterior(model.kernel_x, X_in, own.targets, noise, "dynamics kernel matrix (continuation)")
+        post = model.gp_x.posterior(model.kernel_x, X_in, own.targets, noise, f"dynamics kernel matrix ({what})")
     return post, jitter.max
 
 
@@ -356,7 +358,7 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     own = model.dynamics_posterior()
     factor = CONTINUATION_FACTOR if continuation is True else continuation
     noises = continuation_noises(model, factor) if continuation is not False else []
-    plan = [(*_dynamics_posterior_with_noise(model, own, n), n, CONTINUATION_FTOL) for n in noises]
+    plan = [(*dynamics_posterior_with_noise(model, own, n), n, CONTINUATION_FTOL) for n in noises]
     plan.append((own, 0.0, own.noise.detach(), ftol))
     D = model.latent_dim
     cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1)

@@ -9,20 +9,25 @@ MAP objective (Eq. (22), Sec. III-C) extended to the new samples with everything
   predictive density of the observed columns (Sigma_Y the [T, T] predictive covariance, noise included;
   the GP posterior of Sec. II);
 - log p(X* | X): with dynamics, the new trajectory's first point under N_H(x_1; mu0, I) and its T - 1
-  local steps under the dynamics prior conditioned on the training latents (the second term of the
-  conditional objective, Eq. (25), Sec. IV-A); without, the i.i.d. prior N_H(x_t; mu0, I).
+  local steps under the dynamics GP conditioned on the training latents (the second term of the
+  conditional objective, Eq. (25), Sec. IV-A), with the noise of a motion the model has not seen
+  (:func:`embedding_prior`): per latent dimension d, sigma*_d^2 = max(sigma_d^2, f v_d), v_d the variance
+  of the training steps, f = ``EMBED_STEP_NOISE`` (1). The fitted sigma_d^2 is the training motions' own
+  noise about their flows, which the fit drives to its floor; under it a new motion would have to follow
+  one training flow exactly (see the constant for what that cost). Without dynamics, the i.i.d. prior
+  N_H(x_t; mu0, I).
 
 No stress term: a new motion has no anchored class. beta1 is the model's ``likelihood_weight``; beta2 is
-the model's latent-prior weight without dynamics and ``EMBED_DYNAMICS_WEIGHT`` (0.1) with: a fitted
-model's dynamics prior is too sharp for motions it has not seen (see the constant). GPy's ``infer_newX`` is the static analogue (no dynamics, no geometry).
+the model's latent-prior weight without dynamics and ``EMBED_DYNAMICS_WEIGHT`` (1) with. GPy's
+``infer_newX`` is the static analogue (no dynamics, no geometry).
 
 Initialization: the best, by the objective, of several starts (:func:`initial_candidates`): the
 back-constraint map at the new frames when the model has a data-kernel map and every joint is observed (at
 a training motion it gives the fitted latents exactly); each frame's nearest training frame (Euclidean, on
 the observed joints) and its fitted latent; and each training trajectory's latents at the frames that
-dynamic time warping pairs with the new ones. The dynamics prior of a fitted model is sharp (its noise near
-its floor), so the objective has many local maxima, one near each training motion's flow; a start that
-follows one flow measured better than the frame-wise nearest start on held-out motions. The optimizer is L-BFGS in each
+dynamic time warping pairs with the new ones. The objective can have several local maxima, one near each
+training motion's flow (many under the model's own, sharp dynamics noise); a start that follows one flow
+measured better than the frame-wise nearest start on held-out motions. The optimizer is L-BFGS in each
 point's local chart (:func:`gphdm.generation._path_optimizer.minimize_path`, the path optimizers' rule:
 relative change below ``ftol`` over 10 iterations), preconditioned by a Gauss-Newton curvature
 (:func:`embedding_curvature`, rebuilt every 10 iterations; ``precondition=False``: the scalar scaling).
@@ -44,6 +49,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+import weakref
 from dataclasses import dataclass, field
 
 import torch
@@ -52,30 +58,37 @@ from gphdm._validate import integer, number
 from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.generation._path_optimizer import FTOL, minimize_path
-from gphdm.generation.conditional import conditional_dynamics_log_prob, dynamics_curvature_of_path
+from gphdm.generation.conditional import (conditional_dynamics_log_prob, dynamics_curvature_of_path,
+                                         dynamics_posterior_with_noise)
 from gphdm.generation.pullback import jacobian_mean
 from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.recognition.alignment import dtw
 from gphdm.recognition.motion_input import motion_matrix
 
-__all__ = ["Embedding", "embed", "embedding_objective", "DEFAULT_ITERATIONS"]
+__all__ = ["Embedding", "EmbeddingPrior", "embed", "embedding_objective", "embedding_prior", "DEFAULT_ITERATIONS"]
 
-#: beta2 of a new motion's dynamics prior (models with dynamics). The model's own, Dy/D = 12 on the hand data,
-#: with its dynamics noise at its floor (1e-4 of the step variance: the fit interpolates the training flows),
-#: makes the MAP follow whichever training flow it can and not the joints. First chosen as 0.1 on fold 0 of
-#: benchmarks/recognition.py (fits capped at 300 iterations, the forecast rule, then the only one; recognized
-#: from half / all of the frames, 19 motions: 0.32 / 0.63 with 12, 0.42 / 0.79 with 1, 0.79 / 0.89 with 0.1,
-#: 0.74 / 0.84 with 0.01, 0.74 / 0.68 with 0). With the flow rule and fits at fit()'s default cap (both folds,
-#: 38 motions, from 50 / 75 / 100 %): built-in data 0.74 / 0.95 / 0.84 with 0, 0.76 / 0.95 / 0.84 with 0.01,
-#: 0.63 / 0.84 / 0.74 with 0.1; on the recorded-pose motions 0 was the best of the three from half of a motion
-#: by a wide margin, 0.01 a motion ahead of 0.1, and all within two motions of each other later (the project
-#: keeps no figures of those data: the recognition issue's closing notes have them). On the six-motion model
-#: of tests/test_recognition.py, the six held-out motions recognized whole / from half: 3 / 5 with 0, 6 / 6
-#: with 0.01 and 0.03, 6 / 5 with 0.1: without any prior the embedding of a motion from a small model drifts.
-#: But 0.01 embeds a sparse-frame motion degenerately: the explorer test's six frames of a whole reach, on the
-#: 3-D test model, all landed within 0.002 of one point (0.16 apart with 0.1), from the nearest-frames start.
-#: So 0.1 stays, and the weight that wins the benchmark is not the default (see the recognition issue's notes).
-EMBED_DYNAMICS_WEIGHT = 0.1
+#: The new motion's dynamics noise variance in each latent dimension, as a fraction of the variance of the
+#: training steps in that dimension (never below the model's fitted noise). The fitted noise is the noise of
+#: the training motions about their own flows, which the fit drives to its floor (1e-4 of the step variance:
+#: the dynamics GP interpolates its steps; docs/training.md), so under it a new motion's steps must follow
+#: some training flow almost exactly, and its MAP is pulled onto the wrong one. With the noise at the steps'
+#: variance the prior says what a model can say of a motion it has not seen: steps near the dynamics' mean,
+#: of the training steps' size. Chosen on benchmarks/recognition.py (flow rule, fits at fit()'s default cap,
+#: 38 held-out motions, top-1 from 25 / 50 / 75 / 100 %): built-in data 0.03 / 0.76 / 0.95 / 0.87 with 1,
+#: 0.00 / 0.82 / 0.95 / 0.74 with 0.1, 0.03 / 0.82 / 0.95 / 0.84 with 0.01, against the fitted noise with
+#: the weight 0.1 of before (0.11 / 0.63 / 0.84 / 0.74); a DTW nearest neighbour 0.13 / 0.66 / 1.00 / 1.00. On
+#: data the choice did not see: the built-in data drawn with seed 1 (fresh fold fits), 0.16 / 0.74 / 0.82 /
+#: 0.74 with 1, 0.16 / 0.74 / 0.89 / 0.74 with 3, 0.11 / 0.58 / 0.95 / 0.74 with 0.1, against 0.03 / 0.45 /
+#: 0.89 / 0.89 before (DTW 0.18 / 0.55 / 0.95 / 1.00); on the recorded-pose motions 1 was the best of the three
+#: from half a motion by a wide margin and above DTW (the project keeps no figures of those data: the
+#: recognition issue's closing notes have them). So a new motion's noise helps from half a motion on every
+#: set; from the whole motion it was better on one draw of the built-in data (0.87 against 0.74) and worse on
+#: the other (0.74 against 0.89). The fitted noise stays available (``dynamics_noise="model"``).
+EMBED_STEP_NOISE = 1.0
+#: beta2 of a new motion's dynamics prior (models with dynamics), under the noise above. The model's own beta2
+#: (Dy/D = 12 on the hand data) balances the Dy joint columns of the likelihood against the D latent columns
+#: of the training steps; a new motion's prior is a proper density of its steps, weighted 1 like its likelihood.
+EMBED_DYNAMICS_WEIGHT = 1.0
 #: How far beyond the training latents' largest distance from the origin an embedded point may go
 #: (:func:`embedding_radius`).
 EMBED_RADIUS_MARGIN = 5.0
@@ -117,20 +130,75 @@ class Embedding:
         return f"<Embedding: {len(self)} frames, {len(self.observed)} joints observed, {state}>"
 
 
-def _weights(model, dynamics_weight):
-    """(beta1, beta2) of an embedding: the model's likelihood weight; with dynamics, ``dynamics_weight``
-    (None: EMBED_DYNAMICS_WEIGHT), without, the model's latent-prior weight."""
+@dataclass(frozen=True)
+class EmbeddingPrior:
+    """The terms' weights and the dynamics posterior of an embedding's objective (:func:`embedding_prior`).
+
+    likelihood_weight, prior_weight : beta1 and beta2
+    dynamics : the dynamics posterior a new motion's steps are conditioned on (None without dynamics)
+    noise : [D] its noise variances (None without dynamics)
+    noise_from : what they are ("the training steps' variance x f" or "the model's fitted noise")
+    jitter : the largest Cholesky jitter its factorization needed (0.0 if none)
+    """
+
+    likelihood_weight: float
+    prior_weight: float
+    dynamics: object | None = None
+    noise: torch.Tensor | None = None
+    noise_from: str | None = None
+    jitter: float = 0.0
+
+
+#: model -> (the model's dynamics posterior, fraction, posterior with the new-motion noise, noise, jitter): the
+#: posterior with the new-motion noise is one factorization per model and noise, rebuilt when the model's
+#: own posterior is (its parameters changed).
+_NEW_MOTION_POSTERIORS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _new_motion_dynamics(model, fraction: float):
+    """(posterior, noise [D], jitter): the dynamics posterior with the noise max(sigma_d^2, fraction v_d),
+    v_d the variance of the training steps in dimension d (cached per model and fraction)."""
+    own = model.dynamics_posterior()
+    hit = _NEW_MOTION_POSTERIORS.get(model)
+    if hit is not None and hit[0] is own and hit[1] == fraction:
+        return hit[2:]
+    noise = torch.maximum(own.noise.detach(), fraction * own.targets.detach().var(0))
+    post, jitter = dynamics_posterior_with_noise(model, own, noise, "a new motion's dynamics prior")
+    _NEW_MOTION_POSTERIORS[model] = (own, fraction, post, noise, jitter)
+    return post, noise, jitter
+
+
+def embedding_prior(model, dynamics_weight=None, dynamics_noise=None) -> EmbeddingPrior:
+    """The :class:`EmbeddingPrior` of an embedding: beta1 the model's likelihood weight; with dynamics, beta2 =
+    ``dynamics_weight`` (None: EMBED_DYNAMICS_WEIGHT) and the dynamics posterior with the noise
+    ``dynamics_noise``: a fraction of the training steps' variance per latent dimension (None:
+    EMBED_STEP_NOISE; never below the model's noise) or "model" (the model's fitted noise); without dynamics,
+    beta2 the model's latent-prior weight (the arguments must then be left None)."""
+    beta1 = model.config["likelihood_weight"]
     if not model.dynamics:
-        return model.config["likelihood_weight"], model.resolved_dynamics_weight
+        for value, name in ((dynamics_weight, "dynamics_weight"), (dynamics_noise, "dynamics_noise")):
+            if value is not None:
+                raise GPHDMError(f"{name} is for a model with a dynamics prior; {model.name} has none")
+        return EmbeddingPrior(beta1, model.resolved_dynamics_weight)
     beta2 = EMBED_DYNAMICS_WEIGHT if dynamics_weight is None else number(dynamics_weight, "dynamics_weight", allow_zero=True)
-    return model.config["likelihood_weight"], beta2
+    if isinstance(dynamics_noise, str):
+        if dynamics_noise != "model":
+            raise GPHDMError(f'dynamics_noise must be a fraction of the training steps\' variance or "model", '
+                             f"got {dynamics_noise!r}")
+        own = model.dynamics_posterior()
+        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise")
+    fraction = EMBED_STEP_NOISE if dynamics_noise is None else number(dynamics_noise, "dynamics_noise")
+    post, noise, jitter = _new_motion_dynamics(model, fraction)
+    return EmbeddingPrior(beta1, beta2, post, noise, f"the training steps' variance x {fraction:g}", jitter)
 
 
-def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int], dynamics_weight=None) -> torch.Tensor:
+def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int], dynamics_weight=None,
+                        dynamics_noise=None, prior: EmbeddingPrior | None = None) -> torch.Tensor:
     """beta1 log p(Y*_O | X*, X, Y) + beta2 log p(X* | X) (the module's docstring) at latents X [T, A] for
-    centered observed columns Yc [T, |O|]; beta2 = ``dynamics_weight`` (None: EMBED_DYNAMICS_WEIGHT) with
-    dynamics. Differentiable in X."""
+    centered observed columns Yc [T, |O|]; the weights and the dynamics noise from ``prior`` or, without it,
+    :func:`embedding_prior` of ``dynamics_weight`` and ``dynamics_noise``. Differentiable in X."""
     M = model.manifold
+    prior = embedding_prior(model, dynamics_weight, dynamics_noise) if prior is None else prior
     post = model.posterior()
     T, n_obs = X.shape[0], len(obs)
     ks = post.cross(X)
@@ -140,17 +208,17 @@ def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]
     Z = torch.linalg.solve_triangular(L, Yc - mean, upper=False)
     loglik = (-0.5 * (Z * Z).sum() - n_obs * torch.log(torch.diagonal(L)).sum()
               - 0.5 * T * n_obs * math.log(2 * math.pi))
-    beta1, beta2 = _weights(model, dynamics_weight)
+    beta1, beta2 = prior.likelihood_weight, prior.prior_weight
     if beta2 == 0:  # no latent prior: the maximum-likelihood embedding
         return beta1 * loglik
     if model.dynamics:
-        prior = standard_wrapped_log_prob(M, X[0])
+        latent_prior = standard_wrapped_log_prob(M, X[0])
         if T > 1:
-            dyn, vol = conditional_dynamics_log_prob(model, X)
-            prior = prior + dyn + vol
+            dyn, vol = conditional_dynamics_log_prob(model, X, posterior=prior.dynamics)
+            latent_prior = latent_prior + dyn + vol
     else:
-        prior = standard_wrapped_log_prob(M, X).sum()
-    return beta1 * loglik + beta2 * prior
+        latent_prior = standard_wrapped_log_prob(M, X).sum()
+    return beta1 * loglik + beta2 * latent_prior
 
 
 def frame_loglik(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int]) -> torch.Tensor:
@@ -183,7 +251,7 @@ def initial_candidates(model, Y: torch.Tensor, obs: list[int]) -> list[tuple[tor
     return out
 
 
-def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=None) -> torch.Tensor:
+def embedding_curvature(model, X: torch.Tensor, obs: list[int], prior: EmbeddingPrior) -> torch.Tensor:
     """A Gauss-Newton approximation [T D, T D] of the negated objective's Hessian in the points' local charts
     (point-major), L-BFGS's initial inverse Hessian: the likelihood's Fisher information of the mean,
     beta1 blockdiag(mu_J,O^T mu_J,O / v_t) (mu_J the mean's Jacobian, :func:`jacobian_mean`; v_t the
@@ -191,7 +259,7 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=
     (:func:`gphdm.generation.conditional.dynamics_curvature_of_path`) and beta2 I for the first point's N_H(mu0, I);
     without dynamics, beta2 I per point."""
     T, D = X.shape[0], model.latent_dim
-    beta1, beta2 = _weights(model, dynamics_weight)
+    beta1, beta2 = prior.likelihood_weight, prior.prior_weight
     mu = jacobian_mean(model, X)
     v = model.predict(X, include_noise=True)[1]
     J = mu[:, obs, :]
@@ -202,7 +270,7 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], dynamics_weight=
     H[:D, :D] += beta2 * eye
     if T == 1 or beta2 == 0:
         return H
-    return H + beta2 * dynamics_curvature_of_path(model, X)
+    return H + beta2 * dynamics_curvature_of_path(model, X, posterior=prior.dynamics)
 
 
 def _origin_distance(model, X: torch.Tensor) -> torch.Tensor:
@@ -250,7 +318,8 @@ def _laplace(model, X: torch.Tensor, objective) -> tuple[torch.Tensor, torch.Ten
 
 
 def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL,
-          uncertainty: bool = True, init=None, precondition: bool = True, dynamics_weight=None) -> Embedding:
+          uncertainty: bool = True, init=None, precondition: bool = True, dynamics_weight=None,
+          dynamics_noise=None) -> Embedding:
     """The latent trajectory of a new motion [T, Dy] (raw joint angles, as the training data), see the module.
 
     ``motion``: a [T, Dy] array or tensor in the model's joint order, a [T, len(observed)] one in the
@@ -258,7 +327,10 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
     on (names; default all); the others are predicted (``.mean``). ``uncertainty=False`` skips the
     Laplace covariance (2 T D gradient evaluations). ``init``: starting latents [T, A] instead of the
     automatic ones (``info["init"]`` says which were used). ``dynamics_weight``: beta2 of the new motion's
-    dynamics prior (default EMBED_DYNAMICS_WEIGHT; ``model.resolved_dynamics_weight`` is the model's own).
+    dynamics prior (default EMBED_DYNAMICS_WEIGHT; ``model.resolved_dynamics_weight`` is the model's own);
+    ``dynamics_noise``: its noise, a fraction of the training steps' variance (default EMBED_STEP_NOISE) or
+    "model" (the model's fitted noise): :func:`embedding_prior`; ``info["dynamics_noise"]`` and
+    ``info["dynamics_noise_from"]`` say which.
     Jitter added to a covariance while embedding is
     counted in ``info`` (``jitter_count``, ``max_jitter``).
     """
@@ -270,13 +342,14 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
     t0 = time.perf_counter()
 
     limit = embedding_radius(model)
+    prior = embedding_prior(model, dynamics_weight, dynamics_noise)
 
     def objective(X):
         with torch.no_grad():
             if float(_origin_distance(model, X.detach()).max()) > limit:  # outside the domain: a non-finite trial
                 return X.new_tensor(float("nan"))
         try:
-            return -embedding_objective(model, X, Yc, obs, dynamics_weight)
+            return -embedding_objective(model, X, Yc, obs, prior=prior)
         except NumericalError:  # a trial point so far off that a covariance is not finite: too long a step
             return X.new_tensor(float("nan"))
 
@@ -297,19 +370,23 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
                                  f"got shape {tuple(X0.shape)}")
         T = X0.shape[0]
         X, info = minimize_path(model.manifold, X0, torch.arange(T, device=X0.device), objective, iterations, ftol=ftol,
-                                curvature=(lambda P, history: embedding_curvature(model, P, obs, dynamics_weight)) if precondition else None)
+                                curvature=(lambda P, history: embedding_curvature(model, P, obs, prior)) if precondition else None)
         info.pop("history", None)
         cov = std = None
         if uncertainty:
             cov, std, raised = _laplace(model, X, objective)
             info["hessian_clamped"] = raised
         with torch.no_grad():
-            value = float(embedding_objective(model, X, Yc, obs, dynamics_weight))
+            value = float(embedding_objective(model, X, Yc, obs, prior=prior))
             loglik = frame_loglik(model, X, Yc, obs)
             mean, var = model.predict(X)
     info.update(init=how, objective=value, seconds=time.perf_counter() - t0, frames=T,
-                dynamics_weight=_weights(model, dynamics_weight)[1], radius_limit=limit,
+                dynamics_weight=prior.prior_weight, radius_limit=limit,
                 points_at_radius_limit=int((_origin_distance(model, X.detach()) > (1 - RADIUS_LIMIT_TOL) * limit).sum()))
+    if prior.noise is not None:
+        info.update(dynamics_noise=[float(v) for v in prior.noise], dynamics_noise_from=prior.noise_from)
+    if prior.jitter:  # the new-motion dynamics posterior's factorization needed jitter
+        info["dynamics_prior_jitter"] = prior.jitter
     if jitter.count:
         info.update(jitter_count=jitter.count, max_jitter=jitter.max)
     return Embedding(latent=X.detach(), std=std, covariance=cov, loglik=loglik, mean=mean, var=var,

@@ -38,11 +38,12 @@ probability over the classes; one that has turned towards a class's flow concent
    mean either).
 
 Measured (``benchmarks/recognition.py``, held-out built-in motions, two folds, 2-D GPHDMs at fit()'s
-default cap, the embedding's default dynamics weight; benchmarks/results/recognition-2026-12-20.md): top-1
-accuracy from 10 / 25 / 50 / 75 / 100 % of a motion 0.08 / 0.11 / 0.63 / 0.84 / 0.74 by the flow rule,
-0.03 / 0.11 / 0.50 / 0.74 / 0.74 by the forecast rule on the same embeddings (a DTW nearest neighbour in
-joint space: 0.08 / 0.13 / 0.66 / 1.00 / 1.00); on the recorded-pose motions, which did not choose it, the
-flow rule was not below the forecast rule at any fraction either. The forecast's rollout from an embedded
+default cap, the embedding's default prior for a new motion; benchmarks/results/recognition-2026-12-20-noise.md):
+top-1 accuracy from 10 / 25 / 50 / 75 / 100 % of a motion 0.05 / 0.03 / 0.76 / 0.95 / 0.87 by the flow rule,
+0.05 / 0.05 / 0.68 / 0.79 / 0.71 by the forecast rule on the same embeddings (a DTW nearest neighbour in
+joint space: 0.08 / 0.13 / 0.66 / 1.00 / 1.00); the same held with the embedding's earlier prior (the
+fitted dynamics noise, weight 0.1: 0.63 against 0.50 from half a motion; benchmarks/results/recognition-2026-12-20.md)
+and on the recorded-pose motions, which did not choose the rule. The forecast's rollout from an embedded
 point, under a dynamics noise at its floor, follows one training flow to its end and can miss the class
 whose flow the point is on.
 
@@ -199,11 +200,12 @@ def _forecast_scores(model, classes: dict, x: torch.Tensor, horizons: dict) -> t
 
 
 def recognize(model, motion, observed=None, iterations: int = RECOGNITION_ITERATIONS, dynamics_weight=None,
-              rule: str = "flow") -> Recognition:
+              rule: str = "flow", dynamics_noise=None) -> Recognition:
     """Class probabilities of a motion or its first frames (see the module for the rules): the prefix's
     embedding, classified by :func:`classify`.
 
-    ``motion``, ``observed`` and ``dynamics_weight`` as :func:`gphdm.recognition.embedding.embed`; classes
+    ``motion``, ``observed``, ``dynamics_weight`` and ``dynamics_noise`` as
+    :func:`gphdm.recognition.embedding.embed`; classes
     are those that end a training motion. ``rule``: "flow" (default: the class whose training flow the
     embedded prefix has joined) or "forecast" (where the dynamics mean takes it).
     """
@@ -211,7 +213,7 @@ def recognize(model, motion, observed=None, iterations: int = RECOGNITION_ITERAT
     rule = choice(rule, "rule", RULES)
     _goal_classes_or_error(model)
     emb = embed(model, motion, observed=observed, iterations=iterations, uncertainty=False,
-                dynamics_weight=dynamics_weight)
+                dynamics_weight=dynamics_weight, dynamics_noise=dynamics_noise)
     return classify(model, emb, rule)
 
 
