@@ -96,6 +96,31 @@ def folds(data) -> list[tuple[list[int], list[int]]]:
     return out
 
 
+def class_signal(data, fraction: float, shuffles: int = 200) -> tuple[float, float, float, float]:
+    """How much of the class the joint angles carry at ``fraction`` of a motion, with no model: (leave-one-out
+    1-NN accuracy over all motions on the frame at that fraction, told the fraction; the ratio of the
+    between-class to the within-class scatter of those frames; the same with the labels shuffled, mean over
+    ``shuffles`` permutations; the frames' mean distance from their motion's first frame, degrees)."""
+    labels = np.array(data.end_nodes)
+    F = np.stack([Y.numpy()[prefix_length(len(Y), fraction) - 1] for Y in data.trajectories])
+    first = np.stack([Y.numpy()[0] for Y in data.trajectories])
+    D = np.linalg.norm(F[:, None] - F[None], axis=-1)
+    np.fill_diagonal(D, np.inf)
+
+    def ratio(lab):
+        between = within = 0.0
+        for c in set(lab):
+            Fc = F[lab == c]
+            between += len(Fc) * float(((Fc.mean(0) - F.mean(0)) ** 2).sum())
+            within += float(((Fc - Fc.mean(0)) ** 2).sum())
+        return between / within
+
+    rng = np.random.default_rng(0)
+    shuffled = float(np.mean([ratio(rng.permutation(labels)) for _ in range(shuffles)]))
+    return (float((labels[D.argmin(1)] == labels).mean()), ratio(labels), shuffled,
+            math.degrees(float(np.linalg.norm(F - first, axis=1).mean())))
+
+
 def dataset(name: str, quick: bool):
     from gphdm.datasets import from_grasp_poses, hand_grasps
 
@@ -205,6 +230,14 @@ def run(args):
         report.table(["model", *[f"{int(100 * f)} %" for f in complete_at]],
                      [[m, *[f"{np.mean(comp[m][f]):.2f}" for f in complete_at]] for m in names if m in comp],
                      caption=f"{data_name}: completion error, joint RMS (degrees) of the predicted rest")
+        signal = {f: class_signal(data, f) for f in fractions}
+        report.table(["", *[f"{int(100 * f)} %" for f in fractions]],
+                     [["1-NN on the frame (told the fraction)", *[f"{signal[f][0]:.2f}" for f in fractions]],
+                      ["between / within-class scatter", *[f"{signal[f][1]:.2f}" for f in fractions]],
+                      ["the same, labels shuffled", *[f"{signal[f][2]:.2f}" for f in fractions]],
+                      ["distance from the first frame (degrees)", *[f"{signal[f][3]:.1f}" for f in fractions]]],
+                     caption=f"{data_name}: how much of the class the joint angles carry at each fraction, no model "
+                             "(the frame at the fraction of every motion; 1-NN leave-one-out over all motions)")
         if "GPHDM" in args.models:
             f_half, f_quarter = (0.25, 0.25) if args.quick else (0.5, 0.25)
             acc = {m: {f: float(np.mean(hits[m][f])) for f in fractions} for m in names}
