@@ -485,3 +485,28 @@ def test_embedding_notes_say_each_thing_that_went_differently():
                    "dynamics prior (the dynamics GP at the training steps' variance x 1) needed Cholesky jitter 1e-09",
                    "3 point(s) of the embedding ended at the edge", "1 eigenvalue(s) of the Laplace Hessian"):
         assert sum(needle in line for line in lines) == 1, needle
+
+
+def test_a_model_with_one_training_step_embeds_under_its_fitted_noise_and_says_so():
+    """One training motion of two frames has one step and no steps' variance (torch's var of one row is NaN,
+    which made the new-motion prior's factorization fail as "parameters diverged"): the embedding falls back
+    to the fitted noise and its record says why; the conditional path's continuation has no stage, silently
+    of torch warnings."""
+    import warnings
+
+    from gphdm.datasets.dataset import Dataset, ShortTrajectoryWarning
+    from gphdm.generation.conditional import continuation_noises, training_steps_variance
+
+    ds = hand_grasps(per_grasp=1)
+    Y = ds.trajectories[0]
+    with pytest.warns(ShortTrajectoryWarning):  # two frames: its jerk is undefined, and the dataset says so
+        one = Dataset([Y[[0, -1]]], None, [ds.end_nodes[0]], ds.taxonomy, ds.joint_names)
+    m = gphdm.GPHDM(2).fit(one, iterations=3, progress=False, threads=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert torch.equal(training_steps_variance(m.dynamics_posterior()), torch.zeros(2, dtype=torch.float64))
+        assert continuation_noises(m) == []
+    emb = m.embed(Y[:4], uncertainty=False)
+    assert torch.isfinite(emb.latent).all()
+    assert emb.info["dynamics_noise"] == pytest.approx(m.noise_x.detach().tolist(), rel=1e-12)
+    assert emb.info["dynamics_noise_from"].startswith("the model's fitted noise (one training step")

@@ -33,7 +33,7 @@ from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.optim.driver import StoppingRule
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "dynamics_posterior_with_noise",
-           "initial_path", "DEFAULT_ITERATIONS"]
+           "training_steps_variance", "initial_path", "DEFAULT_ITERATIONS"]
 
 #: The cap on L-BFGS iterations. Measured 2026-12-19 (40-point paths, far class pairs): on the generation
 #: benchmark's 2-D model with reversed motions (1,338 points) 10 of 10 reach the rule in 108-187 iterations;
@@ -262,6 +262,13 @@ CONTINUATION_FTOL = 1e-4
 CONTINUATION_STAGE_ITERATIONS = 300
 
 
+def training_steps_variance(posterior) -> torch.Tensor:
+    """[D] the variance of the training steps (a dynamics posterior's targets) in each latent dimension; 0 when
+    there is a single step (no spread to take)."""
+    steps = posterior.targets.detach()
+    return steps.var(0) if steps.shape[0] > 1 else torch.zeros_like(steps[0])
+
+
 def continuation_noises(model, factor: float = CONTINUATION_FACTOR) -> list[torch.Tensor]:
     """The dynamics noise variances [D] of the continuation's stages before the model's own (possibly none):
     per latent dimension d, max(sigma_d^2, v_d / factor^k) for k = 0, 1, ... (v_d the variance of dimension d of
@@ -272,7 +279,7 @@ def continuation_noises(model, factor: float = CONTINUATION_FACTOR) -> list[torc
         raise GPHDMError(f"continuation factor must be above 1 (a factor by which the noise falls per stage), got {factor:g}")
     post_x = model.dynamics_posterior()
     noise = post_x.noise.detach()
-    v = post_x.targets.detach().var(0)
+    v = training_steps_variance(post_x)
     stages, level = [], v.clone()
     while bool((level > factor * noise).any()):
         stages.append(torch.maximum(level, noise))

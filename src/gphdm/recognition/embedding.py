@@ -59,7 +59,7 @@ from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.generation._path_optimizer import FTOL, minimize_path
 from gphdm.generation.conditional import (conditional_dynamics_log_prob, dynamics_curvature_of_path,
-                                         dynamics_posterior_with_noise)
+                                         dynamics_posterior_with_noise, training_steps_variance)
 from gphdm.generation.pullback import jacobian_mean
 from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.recognition.alignment import dtw
@@ -162,7 +162,7 @@ def _new_motion_dynamics(model, fraction: float):
     hit = _NEW_MOTION_POSTERIORS.get(model)
     if hit is not None and hit[0] is own and hit[1] == fraction:
         return hit[2:]
-    noise = torch.maximum(own.noise.detach(), fraction * own.targets.detach().var(0))
+    noise = torch.maximum(own.noise.detach(), fraction * training_steps_variance(own))
     post, jitter = dynamics_posterior_with_noise(model, own, noise, "a new motion's dynamics prior")
     _NEW_MOTION_POSTERIORS[model] = (own, fraction, post, noise, jitter)
     return post, noise, jitter
@@ -188,6 +188,10 @@ def embedding_prior(model, dynamics_weight=None, dynamics_noise=None) -> Embeddi
         own = model.dynamics_posterior()
         return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise")
     fraction = EMBED_STEP_NOISE if dynamics_noise is None else number(dynamics_noise, "dynamics_noise")
+    if model.dynamics_posterior().targets.shape[0] < 2:  # one training step: no spread to take
+        own = model.dynamics_posterior()
+        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise (one training step: "
+                              "no steps' variance to take)")
     post, noise, jitter = _new_motion_dynamics(model, fraction)
     return EmbeddingPrior(beta1, beta2, post, noise, f"the training steps' variance x {fraction:g}", jitter)
 
