@@ -318,17 +318,26 @@ def test_flow_density_matches_wrapped_normals_at_each_training_latent(models, na
             assert density[c] == pytest.approx(np.log(np.mean(np.exp(v - v.max()))) + v.max(), rel=1e-10, abs=1e-10)
 
 
-def test_classify_gives_recognize_s_answer_for_its_embedding_and_refuses_an_unknown_rule(models, data):
+def test_classify_scores_the_embedding_it_is_given_and_refuses_an_unknown_rule(models, data):
+    """classify() reads the caller's embedding: the same prefix's embedding with its last point moved onto the
+    end of another class's training motion is recognized as that class by the flow rule (its density peaks
+    on its training latents), and the forecast rule changes its answer too; an unknown rule is refused."""
+    import dataclasses
+
     from gphdm.recognition import classify
 
     m = models["GPHDM"]
-    ds, _, second = data
+    ds, train, second = data
     Y = ds.trajectories[second[1]][:15]
     rec = m.recognize(Y, rule="forecast")
-    again = classify(m, rec.embedding, "forecast")
-    assert again.probabilities == rec.probabilities and again.info["forecast"] == rec.info["forecast"]
     flow = classify(m, rec.embedding)
     assert flow.info["rule"] == "flow" and flow.info["bandwidth"] > 0
+    for i, c in enumerate(train.end_nodes):
+        if c in (flow.predicted, rec.predicted):
+            continue
+        moved = dataclasses.replace(rec.embedding, latent=torch.cat([rec.embedding.latent[:-1], m.latents[i][-1:]]))
+        assert classify(m, moved).predicted == c
+        assert classify(m, moved, "forecast").probabilities != rec.probabilities
     with pytest.raises(GPHDMError, match="rule must be one of 'flow', 'forecast'"):
         m.recognize(Y, rule="nearest")
 
