@@ -34,6 +34,20 @@ def test_points_on_manifold_and_far_distances(lorentz):
     assert torch.allclose(d, torch.acosh(x[:, 0]), rtol=1e-12)
 
 
+@pytest.mark.parametrize("lo,hi", [(0.0, 1e-6), (0.0, 3.0), (10.0, 15.0)])
+def test_origin_distance_is_the_closed_form_over_any_batch_shape(lorentz, lo, hi):
+    """origin_distance: arccosh(x0) on the hyperboloid (log(x0 + sqrt(x0^2 - 1)), the form exact near 1 through
+    the spatial norm: asinh(|x_spatial|)), |x| in Euclidean space; the batch's shape is kept."""
+    M = lorentz
+    x = far_points(M, 60, lo, hi).reshape(3, 4, 5, -1)
+    got = M.origin_distance(x)
+    assert got.shape == (3, 4, 5)
+    assert torch.allclose(got, torch.asinh(x[..., 1:].norm(dim=-1)), rtol=1e-10, atol=1e-15)
+    E = Euclidean(M.dim)
+    y = torch.randn(3, 4, M.dim, dtype=F64) * hi
+    assert torch.allclose(E.origin_distance(y), y.norm(dim=-1), rtol=1e-12, atol=1e-15)
+
+
 @pytest.mark.parametrize("lo,hi,tol", [(0.0, 3.0, 1e-9), (10.0, 15.0, 1e-6)])
 def test_exp_log_inverse(lorentz, lo, hi, tol):
     M = lorentz

@@ -51,8 +51,8 @@ def _spline_coeffs(model, X: torch.Tensor, train: torch.Tensor):
         return None
     M = model.manifold
     with torch.no_grad():
-        rx = M.pointwise_dist(X, M.origin(X.shape[0], dtype=X.dtype, device=X.device)).max()
-        rt = M.pointwise_dist(train, M.origin(train.shape[0], dtype=train.dtype, device=train.device)).max()
+        rx = M.origin_distance(X).max()
+        rt = M.origin_distance(train).max()
         top = float(rx + rt) + 1.0
     with torch.no_grad():
         return k.spline(top).detach()
@@ -212,8 +212,7 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
     coeffs = _spline_coeffs(model, path0, train)
     # radius that the spline covers (a path wandering further would need a new spline)
     with torch.no_grad():
-        o = M.origin(1, dtype=path0.dtype, device=path0.device)
-        covered = float(M.pointwise_dist(train, o.expand_as(train)).max()) + 1.0
+        covered = float(M.origin_distance(train).max()) + 1.0
         if lam is None:
             G0 = expected_metric(model, path0[:-1], coeffs)
             scale = float(torch.diagonal(G0, dim1=-2, dim2=-1).sum(-1).mean()) / model.latent_dim

@@ -287,8 +287,8 @@ class StationaryKernel(nn.Module):
         if self.profile.closed_form:
             return 0.0
         with torch.no_grad():  # an upper bound on the largest distance, by the triangle inequality
-            d = self.manifold.pointwise_dist(X, self.manifold.origin(X.shape[0], dtype=X.dtype, device=X.device))
-            e = self.manifold.pointwise_dist(Z, self.manifold.origin(Z.shape[0], dtype=Z.dtype, device=Z.device))
+            d = self.manifold.origin_distance(X)
+            e = self.manifold.origin_distance(Z)
             return float(d.max() + e.max()) if d.numel() and e.numel() else 0.0
 
     # -- Gram matrices ------------------------------------------------------------------------

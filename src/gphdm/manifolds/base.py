@@ -158,6 +158,10 @@ class Manifold(abc.ABC):
         """Geodesic distance between matching points (batched over leading axes)."""
         return self.dist_from_half_chordal_sq(self.half_chordal_sq_pointwise(x, z).clamp_min(0.0))
 
+    def origin_distance(self, x: torch.Tensor) -> torch.Tensor:
+        """Geodesic distance of each point from the origin mu0 (batched over leading axes)."""
+        return self.pointwise_dist(x, self.origin(*x.shape[:-1], dtype=x.dtype, device=x.device))
+
     # -- maps ---------------------------------------------------------------------------------
     @abc.abstractmethod
     def exp(self, x: torch.Tensor, u: torch.Tensor) -> torch.Tensor:

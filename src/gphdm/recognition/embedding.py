@@ -277,12 +277,6 @@ def embedding_curvature(model, X: torch.Tensor, obs: list[int], prior: Embedding
     return H + beta2 * dynamics_curvature_of_path(model, X, posterior=prior.dynamics)
 
 
-def _origin_distance(model, X: torch.Tensor) -> torch.Tensor:
-    """[T] each point's distance from the origin mu0."""
-    M = model.manifold
-    return M.pointwise_dist(X, M.origin(*X.shape[:-1], dtype=X.dtype, device=X.device))
-
-
 def embedding_radius(model) -> float:
     """The embedding's domain: points at most this far from the origin, the training latents' largest
     distance plus ``EMBED_RADIUS_MARGIN``. Beyond a few of the mapping GP's lengthscales from every training
@@ -290,7 +284,7 @@ def embedding_radius(model) -> float:
     that leaves it is treated as a non-finite trial (shortened). On the hyperboloid it also keeps the
     Lorentz coordinates accurate: at distance r they are ~e^r / 2, so float64 resolves the manifold's
     constraint to ~1e-16 e^(2 r) (a 1e-8 error at r = 10, all digits lost by r ~ 18)."""
-    return float(_origin_distance(model, model.latent).max()) + EMBED_RADIUS_MARGIN
+    return float(model.manifold.origin_distance(model.latent).max()) + EMBED_RADIUS_MARGIN
 
 
 def _laplace(model, X: torch.Tensor, objective) -> tuple[torch.Tensor, torch.Tensor, int]:
@@ -350,7 +344,7 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
 
     def objective(X):
         with torch.no_grad():
-            if float(_origin_distance(model, X.detach()).max()) > limit:  # outside the domain: a non-finite trial
+            if float(model.manifold.origin_distance(X.detach()).max()) > limit:  # outside the domain: a non-finite trial
                 return X.new_tensor(float("nan"))
         try:
             return -embedding_objective(model, X, Yc, obs, prior=prior)
@@ -386,7 +380,7 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
             mean, var = model.predict(X)
     info.update(init=how, objective=value, seconds=time.perf_counter() - t0, frames=T,
                 dynamics_weight=prior.prior_weight, radius_limit=limit,
-                points_at_radius_limit=int((_origin_distance(model, X.detach()) > (1 - RADIUS_LIMIT_TOL) * limit).sum()))
+                points_at_radius_limit=int((model.manifold.origin_distance(X.detach()) > (1 - RADIUS_LIMIT_TOL) * limit).sum()))
     if prior.noise is not None:
         info.update(dynamics_noise=[float(v) for v in prior.noise], dynamics_noise_from=prior.noise_from)
     if prior.jitter:  # the new-motion dynamics posterior's factorization needed jitter
