@@ -231,7 +231,7 @@ def pullback_geodesic(model, start: torch.Tensor, goal: torch.Tensor, steps: int
         c = state["coeffs"]
         if c is not None:
             with torch.no_grad():
-                r = float(M.pointwise_dist(path, o.expand_as(path)).max())
+                r = float(M.origin_distance(path).max())
             if r + covered > float(c.shape[0] * model.kernel_y.profile.h):
                 state["coeffs"] = _spline_coeffs(model, path, train)
 
