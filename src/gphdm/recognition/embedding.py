@@ -181,15 +181,14 @@ def embedding_prior(model, dynamics_weight=None, dynamics_noise=None) -> Embeddi
                 raise GPHDMError(f"{name} is for a model with a dynamics prior; {model.name} has none")
         return EmbeddingPrior(beta1, model.resolved_dynamics_weight)
     beta2 = EMBED_DYNAMICS_WEIGHT if dynamics_weight is None else number(dynamics_weight, "dynamics_weight", allow_zero=True)
+    own = model.dynamics_posterior()
     if isinstance(dynamics_noise, str):
         if dynamics_noise != "model":
             raise GPHDMError(f'dynamics_noise must be a fraction of the training steps\' variance or "model", '
                              f"got {dynamics_noise!r}")
-        own = model.dynamics_posterior()
         return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise")
     fraction = EMBED_STEP_NOISE if dynamics_noise is None else number(dynamics_noise, "dynamics_noise")
-    if model.dynamics_posterior().targets.shape[0] < 2:  # one training step: no spread to take
-        own = model.dynamics_posterior()
+    if own.targets.shape[0] < 2:  # one training step: no spread to take
         return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise (one training step: "
                               "no steps' variance to take)")
     post, noise, jitter = _new_motion_dynamics(model, fraction)
