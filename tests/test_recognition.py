@@ -518,4 +518,10 @@ def test_a_model_with_one_training_step_embeds_under_its_fitted_noise_and_says_s
     emb = m.embed(Y[:4], uncertainty=False)
     assert torch.isfinite(emb.latent).all()
     assert emb.info["dynamics_noise"] == pytest.approx(m.noise_x.detach().tolist(), rel=1e-12)
-    assert emb.info["dynamics_noise_from"].startswith("the model's fitted noise (one training step")
+    assert emb.info["dynamics_noise_from"] == "the model's fitted noise"
+    assert emb.info["dynamics_noise_fallback"] == "the model has one training step: no steps' variance to take"
+    from gphdm.cli.recognize import embedding_notes
+
+    lines = []
+    embedding_notes(lines.append, emb.info, "embedding")
+    assert [line for line in lines if "dynamics prior uses the model's fitted noise: the model has one training step"]

@@ -33,6 +33,8 @@ def embedding_notes(log, info: dict, what: str) -> None:
         log(f"warning: the {what} did not converge: {info.get('stop_reason')}")
     if info.get("jitter_count"):
         log(f"note: the {what} needed Cholesky jitter {info['max_jitter']:.2g} ({info['jitter_count']} time(s))")
+    if info.get("dynamics_noise_fallback"):
+        log(f"note: the new motion's dynamics prior uses {info['dynamics_noise_from']}: {info['dynamics_noise_fallback']}")
     if info.get("dynamics_prior_jitter"):
         log(f"note: the new motion's dynamics prior (the dynamics GP at {info['dynamics_noise_from']}) needed "
             f"Cholesky jitter {info['dynamics_prior_jitter']:.2g}")

@@ -139,6 +139,7 @@ class EmbeddingPrior:
     noise : [D] its noise variances (None without dynamics)
     noise_from : what they are ("the training steps' variance x f" or "the model's fitted noise")
     jitter : the largest Cholesky jitter its factorization needed (0.0 if none)
+    fallback : why the noise asked for could not be used and the fitted one was (None if it could)
     """
 
     likelihood_weight: float
@@ -147,6 +148,7 @@ class EmbeddingPrior:
     noise: torch.Tensor | None = None
     noise_from: str | None = None
     jitter: float = 0.0
+    fallback: str | None = None
 
 
 #: model -> (the model's dynamics posterior, fraction, posterior with the new-motion noise, noise, jitter): the
@@ -189,8 +191,8 @@ def embedding_prior(model, dynamics_weight=None, dynamics_noise=None) -> Embeddi
         return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise")
     fraction = EMBED_STEP_NOISE if dynamics_noise is None else number(dynamics_noise, "dynamics_noise")
     if own.targets.shape[0] < 2:  # one training step: no spread to take
-        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise (one training step: "
-                              "no steps' variance to take)")
+        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise",
+                              fallback="the model has one training step: no steps' variance to take")
     post, noise, jitter = _new_motion_dynamics(model, fraction)
     return EmbeddingPrior(beta1, beta2, post, noise, f"the training steps' variance x {fraction:g}", jitter)
 
@@ -382,6 +384,8 @@ def embed(model, motion, observed=None, iterations: int = DEFAULT_ITERATIONS, ft
                 points_at_radius_limit=int((model.manifold.origin_distance(X.detach()) > (1 - RADIUS_LIMIT_TOL) * limit).sum()))
     if prior.noise is not None:
         info.update(dynamics_noise=[float(v) for v in prior.noise], dynamics_noise_from=prior.noise_from)
+    if prior.fallback:
+        info["dynamics_noise_fallback"] = prior.fallback
     if prior.jitter:  # the new-motion dynamics posterior's factorization needed jitter
         info["dynamics_prior_jitter"] = prior.jitter
     if jitter.count:
