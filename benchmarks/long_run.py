@@ -12,6 +12,7 @@ draws the objective and its terms against the iteration from such a file (``--fr
     python benchmarks/long_run.py --from long-run.json --plot docs/images/long-run.png
     python benchmarks/long_run.py --cap 1500 --noise-floors 1e-4,1e-4 --out F.json   # GPyTorch's floors
     python benchmarks/long_run.py --cap 3000 --coarse 3 --out F.json   # coarse to fine, then all points
+    python benchmarks/long_run.py --cap 12000 --out F.json --save M.pt    # to the rule; the model kept
 
 ``--noise-floors Y,X`` replaces the noise floors (sigma^2 = floor + exp(raw); gphdm's are 1e-4 of each GP's
 target variance, gphdm.models.gphdm.NOISE_FLOOR) by these absolute ones for the likelihood (Y) and the
@@ -49,7 +50,8 @@ def set_noise_floors(model, floor_y: float, floor_x: float | None) -> None:
     model.invalidate()
 
 
-def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, floors=None, coarse=None) -> dict:
+def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, floors=None, coarse=None,
+             save=None) -> dict:
     import torch
 
     import gphdm
@@ -90,6 +92,8 @@ def long_run(dataset, bc: str, cap: int, every: int, out=None, threads=None, flo
               "machine": common.machine_line("cpu")}
     if out:
         Path(out).write_text(json.dumps(result))
+    if save:
+        model.save(save)
     return result
 
 
@@ -126,7 +130,7 @@ def run(args) -> list[common.Report]:
 
         data = hand_grasps(per_grasp=1).subset(range(3)) if args.quick else hand_grasps(seed=0)
         result = long_run(data, args.bc, 20 if args.quick else args.cap, 5 if args.quick else args.every,
-                          args.out, args.threads, args.noise_floors, args.coarse)
+                          args.out, args.threads, args.noise_floors, args.coarse, args.save)
     if args.plot:
         plot(result, args.plot)
     rows = result["rows"]
@@ -164,6 +168,7 @@ def parser():
     p.add_argument("--cap", type=int, default=8000, help="iterations at most (default 8000)")
     p.add_argument("--every", type=int, default=100, help="record every this many iterations (default 100)")
     p.add_argument("--out", default=None, help="write the records (JSON) here")
+    p.add_argument("--save", default=None, metavar="PT", help="save the fitted model here (gphdm.load reads it)")
     p.add_argument("--from", dest="from_json", default=None, help="read the records from this JSON instead of fitting")
     p.add_argument("--plot", default=None, help="draw the curve into this PNG")
     p.add_argument("--noise-floors", default=None, type=floors, metavar="Y,X",
