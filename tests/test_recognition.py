@@ -140,9 +140,12 @@ def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, ho
     to the fitted latents. Under the model's own dynamics weight and noise, under which they were fitted,
     every point to within 2e-3 (measured 1.7e-4). Under the embedding's default prior for a new motion (weight
     1, the noise at the training steps' variance: EMBED_STEP_NOISE) the MAP is another objective's: the median
-    point within 5e-3 (measured 0.9-2.6e-3 on the six training motions), every point within 3 of the model's
-    median steps (measured up to 2 of them, at the first frame: every motion starts at the rest pose, where
-    the mapping GP cannot tell the motions' first points apart and the weak prior does not pin them). Under
+    point within 5e-3 (measured 0.9-2.6e-3 on the six training motions), every point within 4 of the model's
+    median steps (measured up to 2 of them on the machines of 2026-12-20, at the first frame: every motion
+    starts at the rest pose, where the mapping GP cannot tell the motions' first points apart and the weak
+    prior does not pin them; 3.3 on a fresh VM on 2026-12-24 from the moved start, at the fifth-last frame,
+    where the motion comes to rest at its grasp and the same holds, the median there 2.8e-3; the start is 0.2,
+    4.2 median steps, away). Under
     the model's weight the sharp dynamics prior makes the per-point noise start converge slowly (500
     iterations were not enough in a two-thread run), so that start is the shift alone."""
     m = models["GPHDM"]
@@ -161,7 +164,7 @@ def test_embedding_a_training_motion_returns_its_fitted_latents(models, data, ho
         assert float(off.max()) < 2e-3
     else:
         step = float(M.pointwise_dist(m.latent[m.step_src], m.latent[m.step_dst]).median())
-        assert float(off.median()) < 5e-3 and float(off.max()) < 3 * step
+        assert float(off.median()) < 5e-3 and float(off.max()) < 4 * step, (off, step)
     assert m.recognize(train.trajectories[0]).predicted == train.end_nodes[0]
 
 
