@@ -151,9 +151,10 @@ def test_conditional_stays_near_the_data(figures):
     0.1157, St->ET 0.0694 / 0.0615). So this paper claim is not a property of the method on this model: the
     test asserts what held on every machine measured, and fails where the conditional path does worse than
     that (0 or 1 of 5). Before the continuation (2026-12-19) it held on 3 of 5 (ET->LD and
-    PE->MW failed), which this test would fail; at the former 200-iteration cap with the dynamics curvature
-    alone it failed on Ri->PS, PE->MW and St->ET: the dynamics prior pulls some paths along the training
-    flow and off the data between the two classes."""
+    PE->MW failed); at the former 200-iteration cap with the dynamics curvature alone on 2 of 5 (it failed on
+    Ri->PS, PE->MW and St->ET: the dynamics prior pulls some paths along the training flow and off the data
+    between the two classes). Both would pass this bound: that is how little a claim that moves with the
+    machine can be asserted on a capped model."""
     rows = _report(figures, "conditional", "data_distance")
     assert len(rows) == 5
     assert sum(v <= g for _, _, g, v in rows) >= 2, rows
