@@ -184,6 +184,8 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.coarse is not None and args.noise_floors is not None:
         p.error("--coarse and --noise-floors do not combine (the floors are moved on a set-up model)")
+    if args.save and args.from_json:
+        p.error("--save keeps a model this run fits; with --from nothing is fitted")
     common.emit(run(args), "cpu")
 
 
