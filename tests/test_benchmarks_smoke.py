@@ -104,3 +104,43 @@ def test_run_all_quick_subset(capsys):
     assert run_all.main(["--quick", "--only", "kernels", "--repeats", "1"]) == 0
     out = capsys.readouterr().out
     assert "## Summary of targets" in out and "H^2 / H^3" in out
+
+
+def test_long_run_floor_continuation_ends_on_the_shipped_objective(tmp_path):
+    """benchmarks/long_run.py --floor-continuation: each stage's floors, the iterations counted over the stages,
+    and the last stage on gphdm's own floors and noise priors, so that its objective is the shipped objective
+    (a freshly set-up model's floors and priors) at its point."""
+    import long_run
+
+    import gphdm
+    from gphdm.datasets import hand_grasps
+
+    data = hand_grasps(per_grasp=1).subset(range(3))
+    result = long_run.long_run(data, "none", cap=14, every=1, continuation=[(100.0, 4), (10.0, 4)], threads=1,
+                               save=tmp_path / "m.pt")
+    stages = result["stages"]
+    assert [s["floor_multiple"] for s in stages] == [100.0, 10.0, 1.0]
+    assert [s["iterations"] for s in stages] == [4, 4, 6]  # the last stage: what the cap leaves
+    assert [r["iteration"] for r in result["rows"]] == list(range(1, 15))
+    assert [r["stage"] for r in result["rows"]] == [100.0] * 4 + [10.0] * 4 + [1.0] * 6
+    fresh = gphdm.GPHDM(2).setup(data, seed=0)
+    assert result["noise_floors"] == {"y": float(fresh.likelihood_noise.floor), "x": float(fresh.dynamics_noise.floor)}
+    model = gphdm.load(tmp_path / "m.pt")
+    for name in ("likelihood_noise", "dynamics_noise"):
+        ours, theirs = getattr(model, name), getattr(fresh, name)
+        assert float(ours.floor) == float(theirs.floor) and float(ours.prior_loc) == float(theirs.prior_loc), name
+    fresh.load_state_dict(model.state_dict())
+    with torch.no_grad():
+        objective = -float(fresh.loss())
+    assert objective == pytest.approx(stages[-1]["objective"], rel=1e-10)
+
+
+def test_long_run_rejects_an_increasing_continuation():
+    import argparse
+
+    import long_run
+
+    with pytest.raises(argparse.ArgumentTypeError, match="decreasing"):
+        long_run.continuation_plan("10:5,100:5")
+    with pytest.raises(argparse.ArgumentTypeError, match="above 1"):
+        long_run.continuation_plan("1:5")
