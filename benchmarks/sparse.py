@@ -127,10 +127,13 @@ def big(args, rep: common.Report) -> None:
                f"minutes", f"{status(model)} in {minutes:.1f} min (objective {info['final_objective']:.3f})",
                bool(info["converged"]) and minutes <= 15)
     hist = model.history
-    marks = [h for h in hist if h["iteration"] in (1, 50, 100, 200, 300, 500, 700, 1000, 2000) or h is hist[-1]]
+    wanted = {1, 50, 100, 200, 300, 500, 700} | set(range(1000, info["iterations"] + 1, 1000))
+    marks = [h for h in hist if h["iteration"] in wanted or h is hist[0] or h is hist[-1]]
+    kept = "" if not hist or hist[0]["iteration"] <= 1 else (
+        f"; a model file keeps the last {len(hist):,} iterations' records, so the table starts at {hist[0]['iteration']:,}")
     rep.table(["iteration", "objective", "stress"], [[h["iteration"], f"{h['objective']:.3f}", f"{h.get('stress', float('nan')):.4f}"]
                                                     for h in marks],
-              caption=f"The large fit's objective by iteration ({status(model)}).")
+              caption=f"The large fit's objective by iteration ({status(model)}{kept}).")
     from generation import far_pairs
 
     pairs = far_pairs(model, args.pairs if not args.quick else 1)
