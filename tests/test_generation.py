@@ -858,7 +858,7 @@ def test_dynamics_gauss_newton_is_j_sigma_inverse_j_with_the_joint_covariance(ge
     got = dynamics_gauss_newton(m, X)
     assert torch.allclose(got, expected, rtol=1e-7, atol=1e-7 * float(expected.abs().max()))
     per_step = dynamics_curvature_of_path(m, X)
-    gap = float((per_step - got).abs().max() / got.abs().max())
+    gap = float(((per_step - got).abs().max() / got.abs().max()).detach())
     assert gap > (1e-2 if floor else 0.0), gap
 
 
