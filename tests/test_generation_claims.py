@@ -1,6 +1,6 @@
 """The paper's Sec. V-B claims about generation, checked as a user would, on a model trained with the
-shipped defaults to convergence (fit()'s own cap), against the plain geodesic as a baseline that the
-methods can lose to (issue "Generation that is measured"):
+shipped fit to the training stopping rule, against the plain geodesic as a baseline that the methods can
+lose to (issues "Generation that is measured" and "Generated motions a robot could play"):
 
 - the pullback geodesic has a lower mean predictive variance and a lower decoded (joint-space) jerk than
   the plain geodesic between the same class points, and each of its ends decodes nearer its own class's
@@ -11,8 +11,14 @@ methods can lose to (issue "Generation that is measured"):
   reversed one, grasp back to rest): its DTW distance to the motions that start at the class is below the
   plain geodesic's from the class to the rest class.
 
-The model (tests/trained.py, "gphdm-2d-reversed-default"): eight grasps spread over the taxonomy, one
-motion each and its reverse, as the paper's Fig. 6 model. Every figure is printed (``pytest -s``).
+The model (tests/trained.py, "gphdm-2d-reversed-converged"): eight grasps spread over the taxonomy, one
+motion each and its reverse, as the paper's Fig. 6 model, fitted to the stopping rule (7,596 iterations,
+objective 170.042 on the 2026-12-24 VM; until then these tests ran on the same model at fit()'s default
+cap of 1,000 iterations, 163.165, a fit in mid-creep whose claims moved with the machine's rounding: the
+figures of those days are in each test's docstring). Every figure is printed (``pytest -s``). The
+conditional path's figures also move with torch's thread count on one machine (the optimizer reaches
+different local optima on St->ET: dynamics log-density -10,920 with this suite's threads, -4,020 with one
+thread; data distance 0.0396 and 0.0965), so its tests bound what held under both.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import pytest
 
 from gphdm.metrics import motion_quality
 
-NAME = "gphdm-2d-reversed-default"
+NAME = "gphdm-2d-reversed-converged"
 PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("St", "ET")]
 STEPS = {"pullback": 50, "conditional": 40, "mean": 50}
 
@@ -80,32 +86,43 @@ def test_pullback_ends_decode_to_the_class_poses(trained_models, figures):
 
 
 def test_pullback_variance_below_the_geodesic(figures):
-    """The pullback path's mean predictive variance is below the geodesic's on at least 4 of the 5 pairs (both
-    motions retimed alike, timing='data').
+    """The pullback path's mean predictive variance is below the geodesic's on all 5 pairs (both motions
+    retimed alike, timing='data').
 
-    Not asserted on all 5: the claims model is a fit at its 1,000-iteration cap (the training issue) whose
-    figures move with the machine's rounding. On the machines of 2026-12-17 to 2026-12-20 it failed on St->ET
-    only (6.93e-5 against the geodesic's 6.76e-5); on a fresh VM on 2026-12-24 (the model retrained there) it
-    held on all 5 (St->ET 3.56e-5 against 4.29e-5), so a strict "fails on St->ET" xfail XPASSed there. With the
+    On the model at the rule (2026-12-24) by 2x to 13x (St->ET 1.65e-4 against 6.76e-4, ET->LD 2.83e-5 against
+    3.80e-4). On the former claims model, a fit at its 1,000-iteration cap whose figures moved with the
+    machine's rounding, it was asserted on 4 of 5: on the machines of 2026-12-17 to 2026-12-20 it failed on
+    St->ET only (6.93e-5 against the geodesic's 6.76e-5); on a fresh VM on 2026-12-24 it held on all 5 (St->ET
+    3.56e-5 against 4.29e-5). With the
     methods' raw spacing it failed on Ri->PS and St->ET (1.6e-3 and 1.3e-4 against 1.2e-3 and 6.1e-5): with the
     likelihood noise at its floor the mean interpolates the data and the decoded speed is lowest where the
     mean relaxes to the data mean, away from the data; the expected metric's variance term penalizes the
     change of the variance along the path, not its level."""
     rows = _report(figures, "pullback", "var_mean")
     assert len(rows) == 5
-    assert sum(v < g for _, _, g, v in rows) >= 4, rows
+    assert all(v < g for _, _, g, v in rows), rows
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with both motions retimed alike (timing='data') it holds on ET->LD only (decoded MSJ 3.45e-4 against the "
-    "geodesic's 3.51e-4; St->ET 8.506e-4 against 8.502e-4; La->St, Ri->PS, PE->MW 6.6e-4 to 1.1e-3 against "
-    "7.8e-6 to 5.4e-4); with the raw spacing it failed on all 5 (8e-4 to 0.21 against 2e-5 to 6e-4). Retiming "
-    "removes the spacing artefact (the raw MSJ up to 0.21), and what is left is the path itself: it follows "
-    "the latent trajectories, which a near-optimal GPHDM makes jagged, where the geodesic decodes to a smooth "
-    "blend. Not fixed (candidate: the spline weight)"))
+    "on the model at the rule (2026-12-24) it holds on 4 of 5 (decoded MSJ 4.4e-4 to 1.6e-3 against the "
+    "geodesic's 5.9e-4 to 3.4e-3; La->St by 11 %) and fails on St->ET (1.22e-3 against 5.39e-4). On the former "
+    "claims model at its 1,000-iteration cap it held on ET->LD only (3.45e-4 against 3.51e-4; St->ET 8.506e-4 "
+    "against 8.502e-4; La->St, Ri->PS, PE->MW 6.6e-4 to 1.1e-3 against 7.8e-6 to 5.4e-4); with the raw spacing "
+    "on none (8e-4 to 0.21 against 2e-5 to 6e-4). What fails is the path itself: it follows the latent "
+    "trajectories where the geodesic decodes to a smooth blend. Not fixed (candidate: the spline weight)"))
 def test_pullback_decoded_jerk_below_the_geodesic(figures):
     rows = _report(figures, "pullback", "decoded_msj")
     assert all(v < g for _, _, g, v in rows), rows
+
+
+def test_pullback_decoded_jerk_below_the_geodesic_on_most_pairs(figures):
+    """The claim of the strict xfail above, on at least 3 of the 5 pairs: measured 4 of 5 on the model at the
+    rule (the margins: La->St 11 %, PE->MW 28 %, Ri->PS and ET->LD 2x), one pair below that as a bound for the
+    one machine measured. It would fail on the former capped model (1 of 5) and on a path no smoother than the
+    geodesic's (0 of 5)."""
+    rows = _report(figures, "pullback", "decoded_msj")
+    assert len(rows) == 5
+    assert sum(v < g for _, _, g, v in rows) >= 3, rows
 
 
 def test_conditional_reaches_its_rule(figures):
@@ -119,6 +136,10 @@ def test_conditional_reaches_its_rule(figures):
 
 
 @pytest.mark.xfail(strict=True, reason=(
+    "on the model at the rule (2026-12-24; every path converged, 131-345 iterations) it holds on 2 of 5 (ET->LD "
+    "-380 against the geodesic's -2945, PE->MW -2278 / -11160) with this suite's threads, 3 of 5 with one thread "
+    "(St->ET -4020 / -7583, against -10920 with the suite's), and fails on La->St (-2280 / -1538) and Ri->PS "
+    "(-3149 / -1726). On the former claims model at its 1,000-iteration cap: "
     "with every path converged (2026-12-20: the dynamics-noise continuation; 5 of 5 by the rule in 303-589 "
     "iterations) it holds on 2 of 5 (La->St -1559 against the geodesic's -2481, ET->LD -523 / -2938) and fails on "
     "Ri->PS (-1656 / -298), PE->MW (-17700 / -11090) and St->ET (-11460 / -7660); on a fresh VM on 2026-12-24 (the "
@@ -139,11 +160,15 @@ def test_conditional_follows_the_dynamics_better_than_the_geodesic(figures):
 
 
 def test_conditional_stays_near_the_data(figures):
-    """The conditional path's mean distance to the training latents is at most the geodesic's on at least 2
+    """The conditional path's mean distance to the training latents is at most the geodesic's on at least 3
     of the 5 pairs (both motions retimed alike, timing='data', every path converged).
 
-    How many of the 5 is decided by the rounding of the claims model, a fit at its 1,000-iteration cap (the
-    training issue), which machines end differently: on 2026-12-20 (CI's machine and the development VM then)
+    On the model at the rule (2026-12-24) it held on 5 of 5 with this suite's threads and on 4 of 5 with one
+    thread (St->ET 0.0396 and 0.0965 against the geodesic's 0.0803: the optimizer ends in different optima
+    there); the others by 15 % (PE->MW 0.0854 / 0.0999) to 4x (La->St 0.0202 / 0.0788). Bounded at 3, one below
+    the least measured, on the one machine measured. On the former claims model, a fit at its 1,000-iteration
+    cap, how many of the 5 was decided by its rounding, which machines ended differently (asserted on 2 then):
+    on 2026-12-20 (CI's machine and the development VM then)
     it held on 4 of 5 and failed on La->St (0.0681 against the geodesic's 0.0667); on a fresh VM on
     2026-12-24 (the same code, the model retrained there) on 5 of 5, with ET->LD a tie to four digits
     (0.04915 against 0.04916), La->St 0.0532 against 0.0670; on a second fresh VM that day on 2 of 5 (Ri->PS
@@ -157,11 +182,13 @@ def test_conditional_stays_near_the_data(figures):
     machine can be asserted on a capped model."""
     rows = _report(figures, "conditional", "data_distance")
     assert len(rows) == 5
-    assert sum(v <= g for _, _, g, v in rows) >= 2, rows
+    assert sum(v <= g for _, _, g, v in rows) >= 3, rows
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "fails on all 5 pairs, retimed alike (timing='data': DTW 0.081-0.47 against the geodesic's 0.042-0.12; "
+    "fails on all 5 pairs on the model at the rule (2026-12-24; DTW 0.110-0.78 against the geodesic's "
+    "0.037-0.107, PE->MW nearest: 0.1101 / 0.1074) as on the former capped model, "
+    "retimed alike (timing='data': DTW 0.081-0.47 against the geodesic's 0.042-0.12; "
     "with the raw spacing 0.11-0.43 against 0.034-0.15): "
     "a class point is where the arriving and the departing motions are both at rest, so the first-order "
     "dynamics' mean steps start near zero and the rollout is slow (on the benchmark's reversed 2-D model, "

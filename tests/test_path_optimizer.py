@@ -97,7 +97,7 @@ def test_failed_preconditioner_builds_are_counted():
     assert float(objective(path)) < float(objective(base)) and info["converged"]
 
 
-CLAIMS_MODEL = "gphdm-2d-reversed-default"
+CLAIMS_MODEL = "gphdm-2d-reversed-converged"
 
 
 PULLBACK_PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("St", "ET")]
@@ -105,7 +105,7 @@ PULLBACK_PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("St",
 
 @pytest.fixture(scope="module")
 def pullback_rows(trained_models):
-    """On the generation claims' model (tests/trained.py, fit()'s default cap), the pullback geodesic of the
+    """On the generation claims' model (tests/trained.py, fitted to the training rule), the pullback geodesic of the
     shipped defaults against the same optimizer with the scalar L-BFGS scaling, from the same plain geodesic,
     on five far pairs: [(a, b, (objective, iterations, failures) preconditioned, (...) scalar)], the
     objective being E + lam E_spline."""
@@ -131,7 +131,9 @@ def test_preconditioned_pullback_is_sooner_on_every_pair_and_at_most_25_percent_
     """The preconditioned run needs fewer iterations on every pair, without a failed curvature build, and
     ends at most 25 % higher than the scalar one. Not "no higher", nor "no higher on three of five" (this
     test's former claim): the two runs reach different local minima, and which one moves with rounding-level
-    changes of the model. Measured 2026-12-20 on this model, retrained after the stress term's one-pass loop
+    changes of the model. On the claims model fitted to the rule (2026-12-24): no higher on 3 of 5 (St -> ET
+    0.741 against 0.801; La -> St and Ri -> PS lower by 4e-5 and 2e-5), PE -> MW 14 % higher (0.866 against
+    0.759), ET -> LD 2.7 %; 26-52 iterations against 140-242. Measured 2026-12-20 on the model then (at its 1,000-iteration cap), retrained after the stress term's one-pass loop
     (values equal to 2e-15): no higher on 2 of 5; PE -> MW 0.902 preconditioned against 0.729 scalar, both
     converged, ends 1.2 apart in the latent space, and with ftol 1e-9 the preconditioned one stays at 0.9017
     (not an early stop); St -> ET 3.2 % higher, La -> St 0.4 % higher. On the models of 2026-12-17 and before:

@@ -25,12 +25,15 @@ import gphdm
 SRC = pathlib.Path(gphdm.__file__).resolve().parent
 JOINTS = 24  # of the built-in data
 # Every test model is trained with the shipped fit at fit()'s default cap (no budget of the suite's own), on
-# subsets of the built-in data that CI affords on 2 cores; its record says whether it converged.
+# subsets of the built-in data that CI affords on 2 cores; its record says whether it converged. One is trained
+# to the stopping rule instead: the generation claims' model (a cap that the rule reaches first).
 
 
 # eight grasps spread over the taxonomy (La, ET, PE, St, LD, MW, PS, Ri) and their reversed motions, in
 # hand_grasps(per_grasp=1, reverse=True)'s order (the 19 forward motions, then the 19 reversed ones)
 CLAIM_MOTIONS = [0, 1, 3, 5, 9, 10, 14, 18, 19, 20, 22, 24, 28, 29, 33, 37]
+#: The claims model's cap on iterations: above where it reaches the stopping rule (7,596), not a budget.
+CLAIMS_CAP = 12000
 
 
 # Table I at the shipped defaults on what CI affords (tests/test_fidelity.py): the eight grasps' forward motions
@@ -59,10 +62,13 @@ RECIPES = {
     # with the reversed motions (grasp back to rest), as the paper's Sec. V-B
     "gphdm-2d-reversed": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), subset=GENERATION_MOTIONS_REVERSED),
     "gphdm-3d-reversed": dict(_recipe(3, "hyperbolic", True, per_grasp=1, reverse=True), subset=GENERATION_MOTIONS_REVERSED),
-    # the generation claims (tests/test_generation_claims.py) at the shipped default: trained to
-    # convergence under fit()'s own cap, on what CI affords (eight grasps, one motion each and its reverse)
-    "gphdm-2d-reversed-default": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), subset=CLAIM_MOTIONS,
-                                      dynamics_weight="balanced"),
+    # the generation claims (tests/test_generation_claims.py), on what CI affords (eight grasps, one motion each
+    # and its reverse), fitted to the training stopping rule: at fit()'s default cap (1,000 iterations) it was
+    # a fit in mid-creep (163.165) whose claims moved with the machine's rounding; the rule is reached at
+    # iteration 7,596 (170.042; 388 s on one core of the 2026-12-24 VM), under a cap of 12,000 so that a
+    # machine that ends elsewhere still stops (its record then says so, and the claims tests print it)
+    "gphdm-2d-reversed-converged": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), subset=CLAIM_MOTIONS,
+                                        dynamics_weight="balanced", iterations=CLAIMS_CAP),
 }
 # the mean-prediction claim (tests/test_generation.py) at the shipped default: the free 2-D GPHDM of Table I
 # below ("table-gphdm-2d-free") and its 3-D twin, trained to convergence under fit()'s own cap on the eight grasps
@@ -78,7 +84,7 @@ for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euc
             _recipe(2, _geometry, _dynamics, per_grasp=1), subset=TABLE_MOTIONS,
             dynamics_weight="balanced", back_constraints=_bc,
             **({"back_constraint_kernel": "taxonomy"} if _protocol == "tax" else {}))
-# rough single-core cost, to start the longest fits first
+# rough single-core cost per 1,000 iterations, to start the longest fits first
 _COST = {"hyperbolic": 3.0, "euclidean": 1.0}
 
 _TRAIN = """
@@ -118,7 +124,7 @@ def ensure(names, workers: int = 2) -> dict:
     paths = {n: folder / f"{n}-{cache_key(RECIPES[n])}.pt" for n in names}
     retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
     todo = sorted((n for n, p in paths.items() if retrain or not _loads(p)),
-                  key=lambda n: -_COST[RECIPES[n]["geometry"]] * RECIPES[n]["latent_dim"])
+                  key=lambda n: -_COST[RECIPES[n]["geometry"]] * RECIPES[n]["latent_dim"] * (RECIPES[n]["iterations"] or 1000))
     running: dict = {}
     failures = []
     while todo or running:
