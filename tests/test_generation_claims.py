@@ -63,6 +63,14 @@ def _report(figures, method, field):
     return rows
 
 
+def test_claims_model_reached_the_training_rule(trained_models):
+    """The premise of every claim here: the model stopped by the training rule, not at its cap (tests/trained.py
+    caps it at 12,000 iterations; on the 2026-12-24 VM the rule stopped it at 7,596). A machine whose fit ends at
+    the cap fails here, so that its claims are read as a capped model's."""
+    info = trained_models[NAME].fit_info
+    assert info["converged"] and info["stop_reason"].startswith("converged"), info["stop_reason"]
+
+
 def test_pullback_ends_decode_to_the_class_poses(trained_models, figures):
     """Each decoded end is nearer its class's training poses (their mean) than any other class's: on this
     data a class's poses coincide (its motion's end and its reverse's start), so there is no spread to
