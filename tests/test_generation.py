@@ -920,7 +920,7 @@ def test_conditional_continuation_is_recorded_and_ends_at_the_models_objective()
     assert info["iterations"] == sum(st["iterations"] for st in stages)
     assert info["converged"] == stages[-1]["converged"] and info["stop_reason"] == stages[-1]["stop_reason"]
     assert "stage(s) with the dynamics noise raised" in info["continuation"]
-    assert info["objective"] == pytest.approx(float(conditional_objective(m, X)), rel=1e-12)
+    assert info["objective"] == pytest.approx(float(conditional_objective(m, X).detach()), rel=1e-12)
     _, off = conditional_path(m, s, g, steps=12, return_info=True, continuation=False)
     assert len(off["stages"]) == 1 and off["continuation"] == "none (off)"
     _, finer = conditional_path(m, s, g, steps=12, return_info=True, continuation=3.0, iterations=5)
