@@ -101,8 +101,7 @@ def test_pullback_variance_below_the_geodesic(figures):
     3.80e-4). On the former claims model, a fit at its 1,000-iteration cap whose figures moved with the
     machine's rounding, it was asserted on 4 of 5: on the machines of 2026-12-17 to 2026-12-20 it failed on
     St->ET only (6.93e-5 against the geodesic's 6.76e-5); on a fresh VM on 2026-12-24 it held on all 5 (St->ET
-    3.56e-5 against 4.29e-5). With the
-    methods' raw spacing it failed on Ri->PS and St->ET (1.6e-3 and 1.3e-4 against 1.2e-3 and 6.1e-5): with the
+    3.56e-5 against 4.29e-5). With the methods' raw spacing it failed on Ri->PS and St->ET (1.6e-3 and 1.3e-4 against 1.2e-3 and 6.1e-5): with the
     likelihood noise at its floor the mean interpolates the data and the decoded speed is lowest where the
     mean relaxes to the data mean, away from the data; the expected metric's variance term penalizes the
     change of the variance along the path, not its level."""
@@ -181,13 +180,11 @@ def test_conditional_stays_near_the_data(figures):
     2026-12-24 (the same code, the model retrained there) on 5 of 5, with ET->LD a tie to four digits
     (0.04915 against 0.04916), La->St 0.0532 against 0.0670; on a second fresh VM that day on 2 of 5 (Ri->PS
     0.0882 against 0.1146, ET->LD 0.0540 against 0.0564; failing La->St 0.0940 / 0.0670, PE->MW 0.1231 /
-    0.1157, St->ET 0.0694 / 0.0615). So this paper claim is not a property of the method on this model: the
-    test asserts what held on every machine measured, and fails where the conditional path does worse than
-    that (0 or 1 of 5). Before the continuation (2026-12-19) it held on 3 of 5 (ET->LD and
-    PE->MW failed); at the former 200-iteration cap with the dynamics curvature alone on 2 of 5 (it failed on
-    Ri->PS, PE->MW and St->ET: the dynamics prior pulls some paths along the training flow and off the data
-    between the two classes). Both would pass this bound: that is how little a claim that moves with the
-    machine can be asserted on a capped model."""
+    0.1157, St->ET 0.0694 / 0.0615): on a capped model this claim moved with the machine. Before the
+    continuation (2026-12-19) it held on 3 of 5 (ET->LD and PE->MW failed), which this bound passes; at the
+    former 200-iteration cap with the dynamics curvature alone on 2 of 5 (it failed on Ri->PS, PE->MW and
+    St->ET: the dynamics prior pulls some paths along the training flow and off the data between the two
+    classes), which it fails, as it fails anything at 0 to 2 of 5."""
     rows = _report(figures, "conditional", "data_distance")
     assert len(rows) == 5
     assert sum(v <= g for _, _, g, v in rows) >= 3, rows

@@ -21,6 +21,7 @@ import time
 import torch
 
 import gphdm
+from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
 SRC = pathlib.Path(gphdm.__file__).resolve().parent
 JOINTS = 24  # of the built-in data
@@ -124,7 +125,7 @@ def ensure(names, workers: int = 2) -> dict:
     paths = {n: folder / f"{n}-{cache_key(RECIPES[n])}.pt" for n in names}
     retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
     todo = sorted((n for n, p in paths.items() if retrain or not _loads(p)),
-                  key=lambda n: -_COST[RECIPES[n]["geometry"]] * RECIPES[n]["latent_dim"] * (RECIPES[n]["iterations"] or 1000))
+                  key=lambda n: -_COST[RECIPES[n]["geometry"]] * RECIPES[n]["latent_dim"] * (RECIPES[n]["iterations"] or DEFAULT_MAX_ITERATIONS))
     running: dict = {}
     failures = []
     while todo or running:
