@@ -186,9 +186,11 @@ def run(args):
                                  common.fmt_g(qq["dynamics_logpdf"]), common.fmt_g(qq.get("dtw_to_class", math.nan)),
                                  f"{s:.2f}", str(inf.get("converged")), _iterations(inf)])
                     if kind != "geodesic":
-                        done = converged.setdefault((name, kind), [0, 0])
+                        done = converged.setdefault((name, kind), [0, 0, 0, 0.0])
                         done[0] += bool(inf.get("converged"))
                         done[1] += 1
+                        done[2] += bool(inf.get("off_data_points"))
+                        done[3] = max(done[3], float(inf.get("farthest_from_data", 0.0)))
                 if method == "pullback":
                     checks = (("variance below the geodesic's", q["var_mean"] < g["var_mean"]),
                               ("decoded MSJ below the geodesic's", q["decoded_msj"] < g["decoded_msj"]))
@@ -214,10 +216,14 @@ def run(args):
                       "the method's own spacing, constant decoded speed, the training motions' speed profile); every "
                       "other figure and the claims with the default, data. DTW: to the training motions that start at "
                       "the class.")
-    rep.table(["model", "method", "converged (by the method's own rule)"],
-              [[n, m, f"{c} / {t}"] for (n, m), (c, t) in converged.items()],
+    rep.table(["model", "method", "converged (by the method's own rule)", "paths off the data", "farthest from the data"],
+              [[n, m, f"{c} / {t}", f"{off} / {t}" if m == "conditional" else "n/a",
+                common.fmt_g(far) if m == "conditional" else "n/a"] for (n, m), (c, t, off, far) in converged.items()],
               caption="Iterations: the optimizer's, all stages together; for the conditional path with the dynamics-"
-                      "noise continuation also each stage's (gphdm.generation.conditional.conditional_path).")
+                      "noise continuation also each stage's (gphdm.generation.conditional.conditional_path). Paths off "
+                      "the data: conditional paths with a point where the dynamics GP's variance is above half its "
+                      "prior (gphdm.generation.conditional.off_data); farthest: the largest distance of such a path's "
+                      "point to its nearest training latent.")
     rep.table(["model", "method", "claim (paper Sec. V-B)", "holds on", "fails on"], claims)
 
     # timings: medians after a warm-up, end to end: pullback and conditional on the first (built-in) model;

@@ -706,6 +706,26 @@ def test_generate_says_in_one_line_that_a_conditional_path_ran_in_stages(tiny_mo
     assert f"note: the path was optimized in {len(stages)} stages, the first {len(stages) - 1} with" in lines[0], lines
 
 
+def test_generate_says_in_one_line_that_a_conditional_path_left_the_data(tiny_model, tmp_path, capsys):
+    """A conditional path with points where the dynamics GP is near its prior (the tiny model's La -> St has them:
+    its 4 motions leave most of the disk empty) gets one note naming how many and how far; the motion's info has
+    the figures. A geodesic, which has no such report, gets none."""
+    from gphdm.generation import Motion
+
+    out = tmp_path / "c.npz"
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "conditional", "--start", "La", "--goal", "St",
+                             "--steps", "8", "--out", str(out)], capsys)
+    assert code == 0, err
+    info = Motion.load(out).info
+    lines = [ln for ln in err.splitlines() if "off the data" in ln]
+    assert info["off_data_points"] >= 1 and len(lines) == 1, (info, err)
+    assert f"note: {info['off_data_points']} of 8 path points lie off the data" in lines[0], lines
+    assert f"up to {info['farthest_from_data']:.3g} from the nearest training latent" in lines[0], lines
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--start", "La", "--goal", "St",
+                             "--steps", "8", "--out", str(tmp_path / "g.npz")], capsys)
+    assert code == 0 and "off the data" not in err, err
+
+
 def test_train_with_a_coarse_stage_prints_one_line_per_stage(tmp_path, small_data):
     out = tmp_path / "m.pt"
     r = cli("train", "--data", small_data, "--iterations", "4", "--coarse", "3", "--out", out)

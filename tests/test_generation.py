@@ -932,6 +932,57 @@ def test_conditional_continuation_is_recorded_and_ends_at_the_models_objective()
 
 
 @pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
+def test_off_data_counts_the_points_where_the_dynamics_gp_is_near_its_prior(geometry):
+    """gphdm.generation.conditional.off_data against an independent computation: the dynamics GP's posterior
+    variance by a dense solve against the training steps' kernel matrix (one per latent dimension, its own noise),
+    the distance to the nearest training latent from the Lorentz inner product (arccosh) or the Euclidean norm.
+    Training latents are on the data; points moved 0.01 off them too; points moved 8 away (several of the
+    dynamics kernel's lengthscales) are off it."""
+    from gphdm.generation.conditional import OFF_DATA_VARIANCE, off_data
+
+    m = tiny_model(geometry, 2)
+    M = m.manifold
+    lat = m.latent.detach()
+    g = torch.Generator().manual_seed(5)
+    base = lat[::23][:6]
+    dirs = torch.randn(base.shape[0], 2, generator=g, dtype=torch.float64)
+    dirs = dirs / dirs.norm(dim=1, keepdim=True)
+    near = M.exp(base, M.from_local(base, 0.01 * dirs))
+    far = M.exp(base[:3], M.from_local(base[:3], 8.0 * dirs[:3]))
+    X = torch.cat([base, near, far])
+    got = off_data(m, X)
+
+    Xin = lat[m.step_src]
+    with torch.no_grad():
+        K, k, kxx = m.kernel_x(Xin, Xin), m.kernel_x(X, Xin), m.kernel_x(X, X).diagonal()
+        noise = m.noise_x.detach()
+        var = torch.stack([kxx - (k * torch.linalg.solve(K + float(n) * torch.eye(K.shape[0], dtype=K.dtype), k.T).T).sum(1)
+                           for n in noise], -1)
+    expected_off = (var > OFF_DATA_VARIANCE * kxx[:, None]).any(-1)
+    assert not bool(expected_off[:12].any()) and bool(expected_off[12:].all()), var / kxx[:, None]
+    if geometry == "hyperbolic":
+        inner = -X[:, None, 0] * lat[None, :, 0] + (X[:, None, 1:] * lat[None, :, 1:]).sum(-1)
+        dist = torch.arccosh((-inner).clamp_min(1.0))
+    else:
+        dist = (X[:, None, :] - lat[None, :, :]).norm(dim=-1)
+    assert got["off_data_points"] == int(expected_off.sum()) == 3, got
+    assert got["farthest_from_data"] == pytest.approx(float(dist.min(1).values.max()), rel=1e-6, abs=1e-9), got
+    assert got["farthest_from_data"] > 4.0, got
+
+
+def test_conditional_info_says_how_much_of_the_path_is_off_the_data():
+    """The conditional path's info carries off_data's figures for the path it returns (also for the starting
+    path returned with iterations=0)."""
+    from gphdm.generation.conditional import conditional_path, off_data
+
+    m = tiny_model("hyperbolic", 2)
+    s, g = class_point(m, m.end_nodes[0]), class_point(m, m.end_nodes[3])
+    for iterations in (0, 30):
+        X, info = conditional_path(m, s, g, steps=10, iterations=iterations, return_info=True)
+        assert {k: info[k] for k in ("off_data_points", "farthest_from_data")} == off_data(m, X), info
+
+
+@pytest.mark.parametrize("geometry", ["hyperbolic", "euclidean"])
 def test_chart_jacobians_match_finite_differences(geometry):
     """d w / d u' of w = V_x^T G Log_x(Exp_b(V_b u')) at u' = u, against central differences of that map
     (no autograd), for points moved well away from their base (where it is not the identity) and at the

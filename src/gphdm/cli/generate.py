@@ -126,6 +126,12 @@ def cmd_generate(args, signals) -> int:
         log(f"note: the path was optimized in {len(stages)} stages, the first {len(stages) - 1} with the dynamics "
             f"noise raised (from {max(stages[0]['noise']):.2g} down to the model's {max(stages[-1]['noise']):.2g}); "
             f"the motion is the last stage's" + (f"; {early} earlier stage(s) stopped at their cap" if early else ""))
+    if motion.info.get("off_data_points"):
+        raw = motion.latent_raw if motion.latent_raw is not None else motion.latent
+        log(f"note: {motion.info['off_data_points']} of {len(raw)} path points lie off the data (the dynamics GP's "
+            f"variance there above half its prior), up to {motion.info['farthest_from_data']:.3g} from the nearest "
+            "training latent: the conditional objective charges steps there by the prior variance, not the dynamics "
+            "noise (docs/math.md, 'Conditional optimization')")
     if motion.info.get("preconditioner_failures"):
         log(f"note: {motion.info['preconditioner_failures']} rebuild(s) of the path optimizer's preconditioner failed; "
             "the scalar L-BFGS scaling was used until the next")

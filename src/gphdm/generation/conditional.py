@@ -33,7 +33,7 @@ from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.optim.driver import StoppingRule
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "dynamics_posterior_with_noise",
-           "training_steps_variance", "initial_path", "DEFAULT_ITERATIONS"]
+           "training_steps_variance", "initial_path", "off_data", "DEFAULT_ITERATIONS", "OFF_DATA_VARIANCE"]
 
 #: The cap on L-BFGS iterations. Measured 2026-12-19 (40-point paths, far class pairs): on the generation
 #: benchmark's 2-D model with reversed motions (1,338 points) 10 of 10 reach the rule in 108-187 iterations;
@@ -41,6 +41,9 @@ __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_lo
 #: 346-729 (the others at the cap).
 #: With the former cap of 200, most of these paths stopped far from it (an objective of 278 against 5,539).
 DEFAULT_ITERATIONS = 1000
+#: A path point is off the data where the dynamics GP's posterior variance there (noise excluded, the largest over
+#: the latent dimensions) is above this share of its prior variance: the training latents explain less than half of it.
+OFF_DATA_VARIANCE = 0.5
 #: The preconditioner is rebuilt at the current path every this many iterations.
 CONDITIONAL_REFRESH = 5
 #: The observation term's curvature joins the preconditioner once the objective's relative change over
@@ -149,6 +152,29 @@ def dynamics_gauss_newton(model, X: torch.Tensor, posterior=None) -> torch.Tenso
         W = torch.linalg.solve_triangular(L, J[:, d], upper=False)
         H = H + W.T @ W
     return H
+
+
+def off_data(model, X: torch.Tensor) -> dict:
+    """Where a path X [M, A] leaves the training data: ``off_data_points``, how many of its points are off the data
+    (the dynamics GP's posterior variance there above ``OFF_DATA_VARIANCE`` of its prior, the largest over the
+    latent dimensions), and ``farthest_from_data``, the largest distance of a path point to its nearest training
+    latent.
+
+    The conditional objective (Eq. (25)) charges a step r^2 / sigma^2 near the data, sigma^2 the dynamics noise,
+    and r^2 / k(x, x) where the dynamics GP is at its prior: with a small noise (one at its floor) its optimum
+    may leave the data, as the paper observes for the reverse transitions (Sec. V-B), and far from it. Measured
+    on the generation benchmark's 2-D model fitted to the training rule (noise 3.8e-7, 1e-4 of its steps'
+    variance; 10 far pairs, 40 points): 9 of the 10 paths have 5-20 points off the data, up to 3.3-37.3 from it,
+    where the geodesics stay within 0.38-0.64; that far out the float64 Lorentz coordinates (~e^r / 2) no longer
+    give a gradient to trust (docs/math.md, "Conditional optimization")."""
+    with torch.no_grad():
+        post_x = model.dynamics_posterior()
+        X = X.detach()
+        var = post_x.variance(X)  # [M, D]
+        prior = model.kernel_x.diag(X)[:, None]
+        off = (var > OFF_DATA_VARIANCE * prior).any(-1)
+        near = model.manifold.dist(X, model.latent.detach()).min(1).values
+    return {"off_data_points": int(off.sum()), "farthest_from_data": float(near.max())}
 
 
 def observation_log_prob(model, X: torch.Tensor) -> torch.Tensor:
@@ -342,7 +368,8 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     them: 5,490 on average against 5,604); in two stages, 10 of 10 at the higher ones. False: the scalar
     scaling. With ``return_info``, also a dict of the objective's terms, the iterations run (all stages),
     whether it converged and why it stopped, the preconditioner and the iteration (counted over all stages)
-    from which the last stage had both terms (``observation_curvature_from``; None if never).
+    from which the last stage had both terms (``observation_curvature_from``; None if never), and how much of
+    the path is off the data (:func:`off_data`: ``off_data_points``, ``farthest_from_data``).
     """
     if not model.dynamics:
         raise GPHDMError(
@@ -360,7 +387,7 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
         value, parts = conditional_objective(model, X0, parts=True)
         info = {"objective": float(value.detach()), "iterations": 0, "converged": free_idx.numel() == 0,
                 "returned_start": True, "stop_reason": "no free points" if free_idx.numel() == 0 else
-                "iterations=0: the starting path", "stages": [], **parts}
+                "iterations=0: the starting path", "stages": [], **parts, **off_data(model, X0)}
         return (X0, info) if return_info else X0
     own = model.dynamics_posterior()
     factor = CONTINUATION_FACTOR if continuation is True else continuation
@@ -432,5 +459,5 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
         info["preconditioner"] = "none (scalar L-BFGS scaling)"
     if return_info:
         value, parts = conditional_objective(model, X, parts=True)
-        return X, {"objective": float(value.detach()), **info, **parts}
+        return X, {"objective": float(value.detach()), **info, **parts, **off_data(model, X)}
     return X
