@@ -222,8 +222,8 @@ def run(args):
               caption="Iterations: the optimizer's, all stages together; for the conditional path with the dynamics-"
                       "noise continuation also each stage's (gphdm.generation.conditional.conditional_path). Paths off "
                       "the data: conditional paths with a point where the dynamics GP's variance is above half its "
-                      "prior (gphdm.generation.conditional.off_data); farthest: the largest distance of such a path's "
-                      "point to its nearest training latent.")
+                      "prior (gphdm.generation.conditional.off_data); farthest: the largest distance of a conditional "
+                      "path's point to its nearest training latent, over the pairs.")
     rep.table(["model", "method", "claim (paper Sec. V-B)", "holds on", "fails on"], claims)
 
     # timings: medians after a warm-up, end to end: pullback and conditional on the first (built-in) model;
