@@ -726,6 +726,32 @@ def test_generate_says_in_one_line_that_a_conditional_path_left_the_data(tiny_mo
     assert code == 0 and "off the data" not in err, err
 
 
+def test_generate_dynamics_noise_reaches_the_path_and_is_said(tiny_model, tmp_path, capsys):
+    """--dynamics-noise 1 gives the conditional path the training steps' variance as its noise: the motion's info
+    says so and generate prints one note; with another method, or a value that is not 'model' or a positive
+    number, one error line and exit 2. --timing reaches every motion of --all-pairs."""
+    from gphdm.generation import Motion
+
+    out = tmp_path / "c.npz"
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "conditional", "--start", "La", "--goal", "St",
+                             "--steps", "8", "--dynamics-noise", "1", "--out", str(out)], capsys)
+    assert code == 0, err
+    assert Motion.load(out).info["dynamics_noise_from"] == "the training steps' variance x 1"
+    assert len([ln for ln in err.splitlines() if "--dynamics-noise" in ln]) == 1, err
+    for argv in (["--method", "pullback", "--dynamics-noise", "1"], ["--method", "conditional", "--dynamics-noise", "0"],
+                 ["--method", "conditional", "--dynamics-noise", "steps"]):
+        code, _, err = run_main(["generate", str(tiny_model), "--start", "La", "--goal", "St", "--steps", "8", *argv,
+                                 "--out", str(tmp_path / "x.npz")], capsys)
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert code == 2 and len(lines) == 1 and "dynamics-noise" in lines[0], (argv, err)
+    lib = tmp_path / "lib"
+    code, _, err = run_main(["generate", str(tiny_model), "--method", "geodesic", "--all-pairs", "--steps", "6",
+                             "--timing", "raw", "--out", str(lib)], capsys)
+    assert code == 0, err
+    made = sorted(lib.glob("*-*.csv"))
+    assert made and all(Motion.load(f).info["timing"].startswith("raw") for f in made), [Motion.load(f).info.get("timing") for f in made[:3]]
+
+
 def test_train_with_a_coarse_stage_prints_one_line_per_stage(tmp_path, small_data):
     out = tmp_path / "m.pt"
     r = cli("train", "--data", small_data, "--iterations", "4", "--coarse", "3", "--out", out)

@@ -970,6 +970,39 @@ def test_off_data_counts_the_points_where_the_dynamics_gp_is_near_its_prior(geom
     assert got["farthest_from_data"] > 4.0, got
 
 
+def test_conditional_dynamics_noise_sets_the_objectives_noise_and_says_so():
+    """dynamics_noise=f puts max(f v_d, sigma_d^2) (v_d the training steps' variance) in the objective: the info
+    names it, the objective returned is conditional_objective under a posterior with that noise (and not the
+    model's), the continuation runs down to it (none at f = 1, within 10x of the steps' variance), and "model" is
+    the default. Bad values are GPHDMErrors naming the argument."""
+    from gphdm.generation.conditional import (conditional_objective, conditional_path, continuation_noises,
+                                              dynamics_posterior_with_noise, training_steps_variance)
+
+    m = _floor_noise_copy(tiny_model("hyperbolic", 2))
+    s, g = class_point(m, m.end_nodes[0]), class_point(m, m.end_nodes[3])
+    own = m.dynamics_posterior()
+    v, sigma = training_steps_variance(own), own.noise.detach()
+    X_model, i_model = conditional_path(m, s, g, steps=10, iterations=40, return_info=True)
+    _, i_default = conditional_path(m, s, g, steps=10, iterations=40, return_info=True, dynamics_noise="model")
+    assert i_model["dynamics_noise_from"] == "the model's fitted noise" and i_model == i_default
+    assert i_model["dynamics_noise"] == pytest.approx(sigma.tolist(), rel=1e-12)
+    for f in (1.0, 0.01):
+        X, info = conditional_path(m, s, g, steps=10, iterations=40, return_info=True, dynamics_noise=f)
+        noise = torch.maximum(f * v, sigma)
+        assert info["dynamics_noise"] == pytest.approx(noise.tolist(), rel=1e-12)
+        assert info["dynamics_noise_from"] == f"the training steps' variance x {f:g}"
+        assert len(info["stages"]) == len(continuation_noises(m, noise=noise)) + 1
+        assert info["stages"][-1]["noise"] == pytest.approx(noise.tolist(), rel=1e-12)
+        post, _ = dynamics_posterior_with_noise(m, own, noise)
+        assert info["objective"] == pytest.approx(float(conditional_objective(m, X, dynamics_posterior=post).detach()),
+                                                  rel=1e-12)
+        assert info["objective"] != pytest.approx(float(conditional_objective(m, X).detach()), rel=1e-6)
+    assert len(conditional_path(m, s, g, steps=10, iterations=5, return_info=True, dynamics_noise=1.0)[1]["stages"]) == 1
+    for bad in ("steps", 0, -1.0, float("nan"), True):
+        with pytest.raises(GPHDMError, match="dynamics_noise"):
+            conditional_path(m, s, g, steps=10, iterations=5, dynamics_noise=bad)
+
+
 def test_conditional_info_says_how_much_of_the_path_is_off_the_data():
     """The conditional path's info carries off_data's figures for the path it returns (also for the starting
     path returned with iterations=0)."""

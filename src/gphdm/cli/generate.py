@@ -15,7 +15,21 @@ def quality_line(q: dict) -> str:
             f"{q['dynamics_logpdf']:.2f}")
 
 
-def _all_pairs(args) -> int:
+def _method_options(args) -> dict:
+    """The method's own options from the command line (``--dynamics-noise``: conditional only)."""
+    if args.dynamics_noise is None:
+        return {}
+    if args.method != "conditional":
+        raise GPHDMError(f"--dynamics-noise is an option of --method conditional, not {args.method}")
+    return {"dynamics_noise": args.dynamics_noise}
+
+
+def _fitted_noise(motion) -> bool:
+    """Whether a motion's path had the model's fitted dynamics noise (or no dynamics noise of its own)."""
+    return motion.info.get("dynamics_noise_from", "the model's fitted noise") == "the model's fitted noise"
+
+
+def _all_pairs(args, options: dict) -> int:
     import sys
     import time
     from pathlib import Path
@@ -47,7 +61,7 @@ def _all_pairs(args) -> int:
 
     t0 = time.perf_counter()
     rows = generate_library(model, args.method, folder, pairs=pairs, steps=args.steps, progress=sys.stderr.isatty(),
-                            on_pair=on_pair)
+                            on_pair=on_pair, timing=args.timing, **options)
     took = time.perf_counter() - t0
     if early:
         log(f"warning: {len(early)} of {len(pairs)} paths stopped before converging: {', '.join(early[:8])}"
@@ -68,8 +82,9 @@ def cmd_generate(args, signals) -> int:
 
     from gphdm.metrics import motion_quality, motion_summary
 
+    options = _method_options(args)
     if args.all_pairs:
-        return _all_pairs(args)
+        return _all_pairs(args, options)
     if args.start is None:
         raise GPHDMError("--start CLASS is needed (or --all-pairs for every pair of classes)")
     out = output_file(args.out, (".csv", ".npz"))
@@ -101,7 +116,7 @@ def cmd_generate(args, signals) -> int:
         log(f"note: {METHOD_TITLES[args.method]} cannot aim; --goal only stops the path once it gets close")
     log(f"{METHOD_TITLES[args.method]} from {args.start}" + (f" to {args.goal}" if goal is not None else "")
         + f", {args.steps} points, with {model_label(model)}")
-    motion = model.generate(args.method, start, goal=goal, steps=args.steps, timing=args.timing)
+    motion = model.generate(args.method, start, goal=goal, steps=args.steps, timing=args.timing, **options)
     motion.save(out)
     s = motion_summary(model, motion)
     if motion.stopped_early:
@@ -123,9 +138,13 @@ def cmd_generate(args, signals) -> int:
     stages = motion.info.get("stages") or []
     if len(stages) > 1:
         early = sum(not st["converged"] for st in stages[:-1])
+        own = "the model's" if _fitted_noise(motion) else "the path's"
         log(f"note: the path was optimized in {len(stages)} stages, the first {len(stages) - 1} with the dynamics "
-            f"noise raised (from {max(stages[0]['noise']):.2g} down to the model's {max(stages[-1]['noise']):.2g}); "
+            f"noise raised (from {max(stages[0]['noise']):.2g} down to {own} {max(stages[-1]['noise']):.2g}); "
             f"the motion is the last stage's" + (f"; {early} earlier stage(s) stopped at their cap" if early else ""))
+    if not _fitted_noise(motion):
+        log(f"note: the path's dynamics prior has {motion.info['dynamics_noise_from']} as its noise, not the model's "
+            f"fitted noise (--dynamics-noise)")
     if motion.info.get("off_data_points"):
         raw = motion.latent_raw if motion.latent_raw is not None else motion.latent
         log(f"note: {motion.info['off_data_points']} of {len(raw)} path points lie off the data (the dynamics GP's "

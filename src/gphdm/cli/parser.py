@@ -186,6 +186,11 @@ def _model_options(p, fresh_defaults: bool):
                         "literal weight")
 
 
+def _dynamics_noise(text: str):
+    """--dynamics-noise: "model" or a positive number."""
+    return text if text == "model" else _float(text, "positive", False)
+
+
 def _debug_option(p, top: bool):
     p.add_argument("--debug", action="store_true", default=False if top else argparse.SUPPRESS,
                    help="show the full traceback of an error")
@@ -309,6 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the motion's time axis: its points along the decoded joint-space arc length with the training "
                         "motions' speed profile (data, the default), at constant decoded speed (uniform), or the "
                         "method's own spacing (raw); times in frames of the training data (the file's time column)")
+    p.add_argument("--dynamics-noise", default=None, type=_dynamics_noise, metavar="F",
+                   help="conditional only: the dynamics prior's noise in the path's objective, 'model' (the default: "
+                        "the fitted noise, as the paper) or a fraction of the training steps' variance (e.g. 1: as "
+                        "embeddings of new motions take it; on a model whose fitted noise sits at its floor the path "
+                        "then stays on the data)")
     p.add_argument("--animate", default=None, metavar="FILE",
                    help="also write the decoded motion as an animated hand beside its latent path (.gif; .mp4 "
                         "where ffmpeg is installed)")

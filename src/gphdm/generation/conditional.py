@@ -295,16 +295,17 @@ def training_steps_variance(posterior) -> torch.Tensor:
     return steps.var(0) if steps.shape[0] > 1 else torch.zeros_like(steps[0])
 
 
-def continuation_noises(model, factor: float = CONTINUATION_FACTOR) -> list[torch.Tensor]:
-    """The dynamics noise variances [D] of the continuation's stages before the model's own (possibly none):
+def continuation_noises(model, factor: float = CONTINUATION_FACTOR, noise: torch.Tensor | None = None) -> list[torch.Tensor]:
+    """The dynamics noise variances [D] of the continuation's stages before the path's own (possibly none):
     per latent dimension d, max(sigma_d^2, v_d / factor^k) for k = 0, 1, ... (v_d the variance of dimension d of
-    the training steps, sigma_d^2 the model's noise), as long as some dimension is still above its noise by
-    more than ``factor`` (default CONTINUATION_FACTOR, 10); the stage after the last is the model's noise."""
+    the training steps, sigma_d^2 the path's noise: ``noise``, default the model's), as long as some dimension is
+    still above its noise by more than ``factor`` (default CONTINUATION_FACTOR, 10); the stage after the last is
+    at that noise."""
     factor = number(factor, "continuation factor")
     if not factor > 1.0:
         raise GPHDMError(f"continuation factor must be above 1 (a factor by which the noise falls per stage), got {factor:g}")
     post_x = model.dynamics_posterior()
-    noise = post_x.noise.detach()
+    noise = post_x.noise.detach() if noise is None else noise
     v = training_steps_variance(post_x)
     stages, level = [], v.clone()
     while bool((level > factor * noise).any()):
@@ -326,7 +327,7 @@ def dynamics_posterior_with_noise(model, own, noise: torch.Tensor, what: str = "
 
 def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
                      iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL, return_info: bool = False,
-                     precondition: bool = True, continuation: bool | float = True):
+                     precondition: bool = True, continuation: bool | float = True, dynamics_noise="model"):
     """The conditionally optimized path [steps, A] from ``start`` to ``goal`` (both kept exactly).
 
     ``via``: intermediate points, a dict {index: point or class name} (or (index, point) pairs), also
@@ -368,8 +369,17 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     them: 5,490 on average against 5,604); in two stages, 10 of 10 at the higher ones. False: the scalar
     scaling. With ``return_info``, also a dict of the objective's terms, the iterations run (all stages),
     whether it converged and why it stopped, the preconditioner and the iteration (counted over all stages)
-    from which the last stage had both terms (``observation_curvature_from``; None if never), and how much of
-    the path is off the data (:func:`off_data`: ``off_data_points``, ``farthest_from_data``).
+    from which the last stage had both terms (``observation_curvature_from``; None if never), how much of
+    the path is off the data (:func:`off_data`: ``off_data_points``, ``farthest_from_data``) and the dynamics
+    noise of the objective (``dynamics_noise``, ``dynamics_noise_from``).
+
+    ``dynamics_noise``: the dynamics prior's noise in the objective: "model" (the default, the paper's Eq. (25):
+    the model's fitted noise) or a fraction f > 0 of the training steps' variance, per latent dimension
+    max(f v_d, sigma_d^2) (as the embeddings of new motions take it, :mod:`gphdm.recognition.embedding`: a
+    generated motion is not a training one, and the fit drives the fitted noise to its floor). Measured on the
+    generation benchmark's 2-D model fitted to the training rule (10 far pairs, 40 points, 2 threads): with the
+    model's noise 0 of 10 reach the rule and 9 of 10 leave the data (:func:`off_data`); with f = 1, 10 of 10 in
+    290-548 iterations (13.8-26.6 s), 9 of 10 with no point off the data (the tenth 5, within 1.28 of it).
     """
     if not model.dynamics:
         raise GPHDMError(
@@ -380,20 +390,21 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     steps = int(steps)
     fixed = _fixed_points(model, start, goal, steps, via)
     X0 = initial_path(model, fixed, steps)
+    own, target_noise, noise_from, target_jitter = _path_dynamics(model, dynamics_noise)
     free = torch.ones(steps, dtype=torch.bool)
     free[sorted(fixed)] = False
     free_idx = torch.nonzero(free)[:, 0]
+    noise_info = {"dynamics_noise": [float(v) for v in target_noise.reshape(-1)], "dynamics_noise_from": noise_from}
     if free_idx.numel() == 0 or iterations == 0:
-        value, parts = conditional_objective(model, X0, parts=True)
+        value, parts = conditional_objective(model, X0, parts=True, dynamics_posterior=own)
         info = {"objective": float(value.detach()), "iterations": 0, "converged": free_idx.numel() == 0,
                 "returned_start": True, "stop_reason": "no free points" if free_idx.numel() == 0 else
-                "iterations=0: the starting path", "stages": [], **parts, **off_data(model, X0)}
+                "iterations=0: the starting path", "stages": [], **parts, **off_data(model, X0), **noise_info}
         return (X0, info) if return_info else X0
-    own = model.dynamics_posterior()
     factor = CONTINUATION_FACTOR if continuation is True else continuation
-    noises = continuation_noises(model, factor) if continuation is not False else []
+    noises = continuation_noises(model, factor, target_noise) if continuation is not False else []
     plan = [(*dynamics_posterior_with_noise(model, own, n), n, CONTINUATION_FTOL) for n in noises]
-    plan.append((own, 0.0, own.noise.detach(), ftol))
+    plan.append((own, target_jitter, target_noise, ftol))
     D = model.latent_dim
     cols = (free_idx[:, None] * D + torch.arange(D)[None, :]).reshape(-1)
 
@@ -458,6 +469,24 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
         info.pop("preconditioner_failures", None)
         info["preconditioner"] = "none (scalar L-BFGS scaling)"
     if return_info:
-        value, parts = conditional_objective(model, X, parts=True)
-        return X, {"objective": float(value.detach()), **info, **parts, **off_data(model, X)}
+        value, parts = conditional_objective(model, X, parts=True, dynamics_posterior=own)
+        return X, {"objective": float(value.detach()), **info, **parts, **off_data(model, X), **noise_info}
     return X
+
+
+def _path_dynamics(model, dynamics_noise):
+    """(posterior, noise [D], what it is, jitter) of the dynamics prior in the path's objective
+    (:func:`conditional_path`'s ``dynamics_noise``)."""
+    own = model.dynamics_posterior()
+    if isinstance(dynamics_noise, str):
+        if dynamics_noise != "model":
+            raise GPHDMError(f'dynamics_noise must be "model" or a fraction of the training steps\' variance, '
+                             f"got {dynamics_noise!r}")
+        return own, own.noise.detach(), "the model's fitted noise", 0.0
+    fraction = number(dynamics_noise, "dynamics_noise", allow_zero=False)
+    if own.targets.shape[0] < 2:
+        raise GPHDMError("dynamics_noise as a fraction of the training steps' variance needs at least two training "
+                         'steps; this model has one (use dynamics_noise="model")')
+    noise = torch.maximum(fraction * training_steps_variance(own), own.noise.detach())
+    post, jitter = dynamics_posterior_with_noise(model, own, noise, "dynamics_noise")
+    return post, noise, f"the training steps' variance x {fraction:g}", jitter
