@@ -33,7 +33,7 @@ from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.optim.driver import StoppingRule
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "dynamics_posterior_with_noise",
-           "training_steps_variance", "initial_path", "off_data", "DEFAULT_ITERATIONS", "OFF_DATA_VARIANCE"]
+           "training_steps_variance", "steps_noise_posterior", "initial_path", "off_data", "DEFAULT_ITERATIONS", "OFF_DATA_VARIANCE"]
 
 #: The cap on L-BFGS iterations. Measured 2026-12-19 (40-point paths, far class pairs): on the generation
 #: benchmark's 2-D model with reversed motions (1,338 points) 10 of 10 reach the rule in 108-187 iterations;
@@ -325,6 +325,17 @@ def dynamics_posterior_with_noise(model, own, noise: torch.Tensor, what: str = "
     return post, jitter.max
 
 
+def steps_noise_posterior(model, fraction: float, what: str):
+    """(posterior, noise [D], jitter): the dynamics posterior with the noise max(sigma_d^2, fraction v_d) per latent
+    dimension, v_d the variance of the training steps (:func:`training_steps_variance`), sigma_d^2 the model's
+    noise: the noise of a motion the model has not seen (a generated path's with ``dynamics_noise``, a new motion's
+    embedding). ``what`` names the use in an error message."""
+    own = model.dynamics_posterior()
+    noise = torch.maximum(own.noise.detach(), fraction * training_steps_variance(own))
+    post, jitter = dynamics_posterior_with_noise(model, own, noise, what)
+    return post, noise, jitter
+
+
 def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int = 50, via=None,
                      iterations: int = DEFAULT_ITERATIONS, ftol: float = FTOL, return_info: bool = False,
                      precondition: bool = True, continuation: bool | float = True, dynamics_noise="model"):
@@ -487,6 +498,5 @@ def _path_dynamics(model, dynamics_noise):
     if own.targets.shape[0] < 2:
         raise GPHDMError("dynamics_noise as a fraction of the training steps' variance needs at least two training "
                          'steps; this model has one (use dynamics_noise="model")')
-    noise = torch.maximum(fraction * training_steps_variance(own), own.noise.detach())
-    post, jitter = dynamics_posterior_with_noise(model, own, noise, "dynamics_noise")
+    post, noise, jitter = steps_noise_posterior(model, fraction, "the path's dynamics prior (dynamics_noise)")
     return post, noise, f"the training steps' variance x {fraction:g}", jitter

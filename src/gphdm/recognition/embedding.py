@@ -59,7 +59,7 @@ from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.generation._path_optimizer import FTOL, minimize_path
 from gphdm.generation.conditional import (conditional_dynamics_log_prob, dynamics_curvature_of_path,
-                                         dynamics_posterior_with_noise, training_steps_variance)
+                                         steps_noise_posterior)
 from gphdm.generation.pullback import jacobian_mean
 from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.recognition.alignment import dtw
@@ -164,8 +164,7 @@ def _new_motion_dynamics(model, fraction: float):
     hit = _NEW_MOTION_POSTERIORS.get(model)
     if hit is not None and hit[0] is own and hit[1] == fraction:
         return hit[2:]
-    noise = torch.maximum(own.noise.detach(), fraction * training_steps_variance(own))
-    post, jitter = dynamics_posterior_with_noise(model, own, noise, "a new motion's dynamics prior")
+    post, noise, jitter = steps_noise_posterior(model, fraction, "a new motion's dynamics prior")
     _NEW_MOTION_POSTERIORS[model] = (own, fraction, post, noise, jitter)
     return post, noise, jitter
 
