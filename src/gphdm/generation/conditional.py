@@ -390,7 +390,8 @@ def conditional_path(model, start: torch.Tensor, goal: torch.Tensor, steps: int 
     generated motion is not a training one, and the fit drives the fitted noise to its floor). Measured on the
     generation benchmark's 2-D model fitted to the training rule (10 far pairs, 40 points, 2 threads): with the
     model's noise 0 of 10 reach the rule and 9 of 10 leave the data (:func:`off_data`); with f = 1, 10 of 10 in
-    290-548 iterations (13.8-26.6 s), 9 of 10 with no point off the data (the tenth 5, within 1.28 of it).
+    290-548 iterations (13.8-26.6 s), 9 of 10 with no point off the data (the tenth 5, within 1.28 of it); under
+    the model's noise their dynamics log-density beats the geodesic's on 2 of 10 (docs/math.md).
     """
     if not model.dynamics:
         raise GPHDMError(
