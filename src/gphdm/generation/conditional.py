@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import weakref
 
 import torch
 
@@ -325,14 +326,23 @@ def dynamics_posterior_with_noise(model, own, noise: torch.Tensor, what: str = "
     return post, jitter.max
 
 
+#: model -> (the model's dynamics posterior, fraction, posterior with that noise, noise, jitter): one factorization
+#: per model and fraction, rebuilt when the model's own posterior is (its parameters changed).
+_STEPS_NOISE_POSTERIORS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
 def steps_noise_posterior(model, fraction: float, what: str):
     """(posterior, noise [D], jitter): the dynamics posterior with the noise max(sigma_d^2, fraction v_d) per latent
     dimension, v_d the variance of the training steps (:func:`training_steps_variance`), sigma_d^2 the model's
     noise: the noise of a motion the model has not seen (a generated path's with ``dynamics_noise``, a new motion's
-    embedding). ``what`` names the use in an error message."""
+    embedding). Cached per model and fraction. ``what`` names the use in an error message."""
     own = model.dynamics_posterior()
+    hit = _STEPS_NOISE_POSTERIORS.get(model)
+    if hit is not None and hit[0] is own and hit[1] == fraction:
+        return hit[2:]
     noise = torch.maximum(own.noise.detach(), fraction * training_steps_variance(own))
     post, jitter = dynamics_posterior_with_noise(model, own, noise, what)
+    _STEPS_NOISE_POSTERIORS[model] = (own, fraction, post, noise, jitter)
     return post, noise, jitter
 
 

@@ -49,7 +49,6 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-import weakref
 from dataclasses import dataclass, field
 
 import torch
@@ -151,24 +150,6 @@ class EmbeddingPrior:
     fallback: str | None = None
 
 
-#: model -> (the model's dynamics posterior, fraction, posterior with the new-motion noise, noise, jitter): the
-#: posterior with the new-motion noise is one factorization per model and noise, rebuilt when the model's
-#: own posterior is (its parameters changed).
-_NEW_MOTION_POSTERIORS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
-def _new_motion_dynamics(model, fraction: float):
-    """(posterior, noise [D], jitter): the dynamics posterior with the noise max(sigma_d^2, fraction v_d),
-    v_d the variance of the training steps in dimension d (cached per model and fraction)."""
-    own = model.dynamics_posterior()
-    hit = _NEW_MOTION_POSTERIORS.get(model)
-    if hit is not None and hit[0] is own and hit[1] == fraction:
-        return hit[2:]
-    post, noise, jitter = steps_noise_posterior(model, fraction, "a new motion's dynamics prior")
-    _NEW_MOTION_POSTERIORS[model] = (own, fraction, post, noise, jitter)
-    return post, noise, jitter
-
-
 def embedding_prior(model, dynamics_weight=None, dynamics_noise=None) -> EmbeddingPrior:
     """The :class:`EmbeddingPrior` of an embedding: beta1 the model's likelihood weight; with dynamics, beta2 =
     ``dynamics_weight`` (None: EMBED_DYNAMICS_WEIGHT) and the dynamics posterior with the noise
@@ -192,7 +173,7 @@ def embedding_prior(model, dynamics_weight=None, dynamics_noise=None) -> Embeddi
     if own.targets.shape[0] < 2:  # one training step: no spread to take
         return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise",
                               fallback="the model has one training step: no steps' variance to take")
-    post, noise, jitter = _new_motion_dynamics(model, fraction)
+    post, noise, jitter = steps_noise_posterior(model, fraction, "a new motion's dynamics prior")
     return EmbeddingPrior(beta1, beta2, post, noise, f"the training steps' variance x {fraction:g}", jitter)
 
 
