@@ -11,8 +11,9 @@ from gphdm.datasets.hand_grasps import hand_grasp_taxonomy
 import torch
 from scipy.stats import spearmanr
 
-from gphdm.datasets import (Dataset, ShortTrajectoryWarning, from_grasp_poses, hand_grasps, load, resolve_source,
-                            save, static_poses)
+from gphdm.datasets import (Dataset, ShortTrajectoryWarning, from_grasp_poses, hand_grasps, load,
+                            preshaped_from_grasp_poses, resolve_source, save, static_poses)
+from gphdm.datasets import preshaped
 from gphdm.datasets.hand_grasps import GRASP_CODES, JOINT_LOWER, JOINT_NAMES, JOINT_UPPER
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import Taxonomy
@@ -213,6 +214,61 @@ def test_from_grasp_poses(grasp_poses_npz, grasp_closure_csv):
         assert np.abs(rows - t[-1].numpy()).max(axis=1).min() < 0.01
     assert_same(from_grasp_poses(grasp_poses_npz, grasp_closure_csv), ds)
     assert len(from_grasp_poses(grasp_poses_npz, grasp_closure_csv, per_grasp=5, seed=3)) == 95
+
+
+def test_preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv):
+    """The second generator's dataset: the first's goals (the same recorded rows for a seed), its own motions."""
+    ds = preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv)
+    first = from_grasp_poses(grasp_poses_npz, grasp_closure_csv)
+    assert len(ds) == 38 and ds.end_nodes == first.end_nodes and ds.start_nodes == ["root"] * 38
+    assert ds.joint_names == first.joint_names and ds.sources == first.sources
+    assert all(25 <= n <= 50 for n in ds.lengths) and ds.lengths != first.lengths
+    for t, u in zip(ds.trajectories, first.trajectories):  # the same recorded pose at the end, up to the noise
+        assert (t[-1] - u[-1]).abs().max() < 0.02
+    assert_same(preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv), ds)
+    assert len(preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv, per_grasp=3, seed=2)) == 57
+
+
+def test_preshaped_motions_open_the_hand_before_the_grasp(grasp_poses_npz, grasp_closure_csv):
+    """The preshape: flexion joints go below both their start and their end on the way (by the 0.1-0.3 rad
+    opening, less the progress towards a closing grasp by then), which the first generator's monotone
+    profiles do not (only by its 1e-3 noise; measured: at most 0.0017 rad, the second's at least 0.018)."""
+    def dip(ds):
+        flex = preshaped.flexion_joints(ds.joint_names)
+        out = []
+        for t in ds.trajectories:
+            y = t.numpy()[:, flex]
+            out.append(float((np.minimum(y[0], y[-1]) - y.min(axis=0)).mean()))
+        return np.array(out)
+    second = dip(preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv))
+    first = dip(from_grasp_poses(grasp_poses_npz, grasp_closure_csv))
+    assert second.min() > 0.01 and np.median(second) > 0.03 and first.max() < 0.005, (second, first.max())
+
+
+def test_preshaped_reach_profiles():
+    """Progress (a joint moved 10 rad, so the 2e-3 noise is 2e-4 of it) rises monotonically from 0 to 1 with
+    its speed peak before the middle (a beta profile with a < b; the first generator's minimum-jerk bells
+    are symmetric); the preshape alone (goal = rest) dips by the drawn opening at 55-70 % of the motion."""
+    rng = np.random.default_rng(0)
+    groups = np.array([0])
+    peaks = []
+    for _ in range(50):
+        m = preshaped.preshaped_reach(np.zeros(1), np.full(1, 10.0), groups, np.zeros(1, bool), 200, rng)[:, 0] / 10
+        assert abs(m[0]) < 2e-3 and abs(m[-1] - 1) < 2e-3 and (np.diff(m) > -1e-3).all()
+        peaks.append(np.argmax(np.diff(m)) / 199)
+    assert max(peaks) < 0.55 and np.median(peaks) < 0.45, (max(peaks), np.median(peaks))
+    for _ in range(20):
+        m = preshaped.preshaped_reach(np.zeros(2), np.zeros(2), np.array([1, 1]), np.array([True, False]), 200, rng)
+        assert 0.09 < -m[:, 0].min() < 0.31 and 0.55 - 0.02 < np.argmin(m[:, 0]) / 199 < 0.7 + 0.02
+        assert np.abs(m[:, 1]).max() < 0.01  # a joint that is not a flexion joint is not opened
+
+
+def test_preshaped_noise_is_correlated():
+    """The second generator's noise: std 2e-3 and lag-one autocorrelation 0.9 (the first's: white, 1e-3)."""
+    e = preshaped._correlated_noise(40000, 2, np.random.default_rng(1))
+    assert abs(e.std() / 2e-3 - 1) < 0.05
+    r = np.mean([np.corrcoef(e[:-1, j], e[1:, j])[0, 1] for j in range(2)])
+    assert abs(r - 0.9) < 0.01, r
 
 
 def test_static_poses(grasp_poses_npz, grasp_closure_csv):
@@ -453,3 +509,8 @@ def test_resolve_source(tmp_path, builtin):
 def test_resolve_source_poses(grasp_poses_npz, grasp_closure_csv):
     ds = resolve_source(f"poses:{grasp_poses_npz},{grasp_closure_csv}")
     assert len(ds) == 38 and ds.joint_names[0] == "RWx_joint"
+    pre = resolve_source(f"preshaped:{grasp_poses_npz},{grasp_closure_csv}")
+    assert_same(pre, preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv))
+    for bad in ("preshaped:only_one", "preshaped:a,b,c"):
+        with pytest.raises(GPHDMError, match="expected preshaped:NPZ,CSV"):
+            resolve_source(bad)

@@ -138,8 +138,10 @@ def radius(text: str):
 _EPILOG = """\
 SOURCE (--data) is 'builtin' (the built-in reach-to-grasp motions, 2 per grasp type of the hand
 taxonomy), 'poses' (motions towards the 94 recorded grasp poses, downloaded once and cached),
-'poses:NPZ,CSV' (the same from your copies of the pose NPZ and the taxonomy edges CSV), or a dataset
-folder (taxonomy.csv, labels.csv, one CSV per trajectory) or .npz bundle. Wrong input: one line 'gphdm: error: ...' on stderr and exit status 2.
+'poses:NPZ,CSV' (the same from your copies of the pose NPZ and the taxonomy edges CSV), 'preshaped' or
+'preshaped:NPZ,CSV' (motions to the same poses by a second generator: skewed speed profiles, a grip
+preshape, other start poses, correlated noise), or a dataset folder (taxonomy.csv, labels.csv, one CSV per
+trajectory) or .npz bundle. Wrong input: one line 'gphdm: error: ...' on stderr and exit status 2.
 """
 
 

@@ -16,10 +16,11 @@ from gphdm.datasets.dataset import Dataset
 from gphdm.datasets.hand_grasps import (GRASP_CODES, JOINT_NAMES, REST_POSE, check_count, check_seed,
                                         jitter_rest, joint_groups, make_motions)
 from gphdm.datasets.io import float_matrix, read_npz, require_keys, string_array
+from gphdm.datasets.preshaped import flexion_joints, preshaped_motions, preshaped_rest
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import Taxonomy
 
-__all__ = ["from_grasp_poses", "static_poses", "read_grasp_poses"]
+__all__ = ["from_grasp_poses", "preshaped_from_grasp_poses", "static_poses", "read_grasp_poses"]
 
 _POSE_KEYS = ("joint_data", "grasp_names", "joint_names")
 
@@ -77,6 +78,26 @@ def from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_grasp: int =
     ends = [codes[r] for r in rows]
     return Dataset(motions, [taxonomy.root] * len(rows), ends, taxonomy, joints,
                    name=f"grasp poses {Path(npz).name} (seed={seed})",
+                   sources=[f"{npz} pose {r} ({codes[r]})" for r in rows])
+
+
+def preshaped_from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_grasp: int = 2,
+                               seed: int = 0) -> Dataset:
+    """Preshaped reaches to recorded grasp poses: the goals of :func:`from_grasp_poses` (the same rows for
+    the same ``seed``), motions by the second generator (:mod:`gphdm.datasets.preshaped`: skewed beta speed
+    profiles, a grip-aperture preshape, resting poses around a partly closed hand, correlated noise, 25 to 50
+    samples), so that a result measured on the first generator's motions can be checked on motions it did
+    not make. Start node: the taxonomy root; end node: the pose's grasp code."""
+    seed, per_grasp = check_seed(seed), check_count(per_grasp, "per_grasp")
+    taxonomy = Taxonomy.from_csv(taxonomy_csv)
+    poses, codes, joints = read_grasp_poses(npz, taxonomy)
+    rng = np.random.default_rng(seed)
+    rows = _pick_rows(codes, per_grasp, rng)
+    rest = _rest_pose(joints, poses)
+    pairs = [(preshaped_rest(rest, poses, rng), poses[r]) for r in rows]
+    motions = preshaped_motions(pairs, joint_groups(joints), flexion_joints(joints), rng)
+    return Dataset(motions, [taxonomy.root] * len(rows), [codes[r] for r in rows], taxonomy, joints,
+                   name=f"preshaped reaches to grasp poses {Path(npz).name} (seed={seed})",
                    sources=[f"{npz} pose {r} ({codes[r]})" for r in rows])
 
 
