@@ -67,15 +67,17 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
-    """Remember which trained models the selected tests need, so that one session trains them all at once."""
-    config._gphdm_trained = sorted({n for item in items for m in item.iter_markers("trained") for n in m.args})
+    """Remember which trained models the selected tests need, so that one session trains them all at once
+    (those on the recorded poses only when the poses are beside the checkout: their tests skip otherwise)."""
+    names = {n for item in items for m in item.iter_markers("trained") for n in m.args}
+    config._gphdm_trained = sorted(n for n in names if GRASP_POSES_NPZ.is_file() or not trained.needs_poses(n))
 
 
 @pytest.fixture(scope="session")
 def trained_paths(request):
     """{name: path} of every trained test model that a selected test asks for (tests/trained.py)."""
     try:
-        return trained.ensure(request.config._gphdm_trained)
+        return trained.ensure(request.config._gphdm_trained, poses=(GRASP_POSES_NPZ, GRASP_CLOSURE_CSV))
     except RuntimeError as e:
         pytest.fail(str(e))
 

@@ -23,6 +23,7 @@ from gphdm.generation.endpoints import class_point, class_points, resolve_point
 from gphdm.generation.pullback import jacobian_moments, spline_energy
 
 from processes import run_parallel
+from trained import RULE_CAP
 
 # pairs of grasp classes far apart in the taxonomy tree (graph distance 6 to 10)
 FAR_PAIRS = [("La", "St"), ("Ri", "PS"), ("ET", "LD"), ("PE", "MW"), ("Qu", "TP")]
@@ -482,8 +483,8 @@ def test_pullback_motions_record_their_paths_energy_and_keep_their_ends(gphdms, 
     print(f"\n{dim}-D curve energy (pair, geodesic, pullback):", report)
 
 
-# the mean-prediction claim on models trained to convergence under fit()'s default cap (tests/trained.py:
-# eight grasps, free latents; their records are asserted)
+# the mean-prediction claim on models fitted to the stopping rule (tests/trained.py: eight grasps, free
+# latents; their records are asserted)
 OUTWARD_MODELS = {2: "table-gphdm-2d-free", 3: "gphdm-3d-claims"}
 
 
@@ -494,11 +495,11 @@ def test_mean_prediction_inside_an_outward_motion_keeps_moving_outward(trained_m
     """Started in the middle of a training trajectory whose second half moves outward (as the paper's
     lateral-grasp example: a reach goes from the root, near the origin, out to its leaf), the mean
     prediction of the rest of the motion moves outward at every step too, and covers at least half the
-    training half's outward distance. On models trained to convergence under fit()'s default cap (their
-    records are asserted: the claim is not checked at a hand-picked budget; measured 2026-12-18: the
-    predictions end within 4e-4 of the training halves' ends in distance from the origin)."""
+    training half's outward distance. On models fitted to the stopping rule (their records are asserted:
+    the claim is not checked at a hand-picked budget; measured 2026-12-18: the predictions end within 4e-4
+    of the training halves' ends in distance from the origin)."""
     model = trained_models[OUTWARD_MODELS[dim]]
-    assert model.fit_info["max_iterations"] == 1000 and model.fit_info["converged"], model.fit_info
+    assert model.fit_info["max_iterations"] == RULE_CAP and model.fit_info["converged"], model.fit_info
     M = model.manifold
     r_of = lambda X: M.pointwise_dist(X, M.origin(X.shape[0]))  # noqa: E731
 

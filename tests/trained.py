@@ -21,20 +21,22 @@ import time
 import torch
 
 import gphdm
-from gphdm.training.fit import DEFAULT_MAX_ITERATIONS
 
 SRC = pathlib.Path(gphdm.__file__).resolve().parent
 JOINTS = 24  # of the built-in data
-# Every test model is trained with the shipped fit at fit()'s default cap (no budget of the suite's own), on
-# subsets of the built-in data that CI affords on 2 cores; its record says whether it converged. One is trained
-# to the stopping rule instead: the generation claims' model (a cap that the rule reaches first).
+# Every test model is trained with the shipped fit on subsets of the built-in data that CI affords on 2 cores,
+# no budget of the suite's own: Table I's models and the generation claims' model to the stopping rule (under a
+# cap that the rule reaches first), the generation mechanics' models at fit()'s default cap; each model's record
+# says whether it converged.
 
 
 # eight grasps spread over the taxonomy (La, ET, PE, St, LD, MW, PS, Ri) and their reversed motions, in
 # hand_grasps(per_grasp=1, reverse=True)'s order (the 19 forward motions, then the 19 reversed ones)
 CLAIM_MOTIONS = [0, 1, 3, 5, 9, 10, 14, 18, 19, 20, 22, 24, 28, 29, 33, 37]
-#: The claims model's cap on iterations: above where it reaches the stopping rule (7,596), not a budget.
-CLAIMS_CAP = 12000
+#: The cap of the models fitted to the stopping rule: above where each reaches it (the claims model at 7,596,
+#: Table I's at 478-7,173, measured 2026-12-24), not a budget; a machine that ends elsewhere still stops, and
+#: the model's record then says so.
+RULE_CAP = 12000
 
 
 # Table I at the shipped defaults on what CI affords (tests/test_fidelity.py): the eight grasps' forward motions
@@ -69,24 +71,48 @@ RECIPES = {
     # iteration 7,596 (170.042; 388 s on one core of the 2026-12-24 VM), under a cap of 12,000 so that a
     # machine that ends elsewhere still stops (its record then says so, and the claims tests print it)
     "gphdm-2d-reversed-converged": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), subset=CLAIM_MOTIONS,
-                                        dynamics_weight="balanced", iterations=CLAIMS_CAP),
+                                        dynamics_weight="balanced", iterations=RULE_CAP),
 }
-# the mean-prediction claim (tests/test_generation.py) at the shipped default: the free 2-D GPHDM of Table I
-# below ("table-gphdm-2d-free") and its 3-D twin, trained to convergence under fit()'s own cap on the eight grasps
+# the mean-prediction claim (tests/test_generation.py): the free 2-D GPHDM of Table I below
+# ("table-gphdm-2d-free") and its 3-D twin, fitted to the stopping rule on the eight grasps
 RECIPES["gphdm-3d-claims"] = dict(_recipe(3, "hyperbolic", True, per_grasp=1), subset=TABLE_MOTIONS,
-                                  dynamics_weight="balanced")
+                                  dynamics_weight="balanced", iterations=RULE_CAP)
 # Table I by the paper's protocol (back-constrained), with the taxonomy-based back-constraints and with free
-# latents, every model to convergence under fit()'s default cap with the default weights (the 'balanced'
-# dynamics weight), as gphdm compare trains them
+# latents, every model to the stopping rule with the default weights (the 'balanced' dynamics weight), as
+# `gphdm compare --iterations 12000` trains them (at fit()'s default cap of 1,000, 9 of these 12 fits
+# stopped at the cap: measured 2026-12-24, the rule reached at 478-7,173 iterations)
 for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euclidean", True),
                                     ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True)):
     for _protocol, _bc in (("bc", True), ("free", False), ("tax", True)):
         RECIPES[f"table-{_name}-2d-{_protocol}"] = dict(
             _recipe(2, _geometry, _dynamics, per_grasp=1), subset=TABLE_MOTIONS,
-            dynamics_weight="balanced", back_constraints=_bc,
+            dynamics_weight="balanced", back_constraints=_bc, iterations=RULE_CAP,
             **({"back_constraint_kernel": "taxonomy"} if _protocol == "tax" else {}))
-# rough single-core cost per 1,000 iterations, to start the longest fits first
-_COST = {"hyperbolic": 3.0, "euclidean": 1.0}
+# Table I on motions the models were not designed on: the second generator's preshaped reaches to the
+# recorded poses (gphdm.datasets.preshaped_from_grasp_poses, one per grasp), the same eight grasps, the
+# taxonomy-based back-constraints (the default protocol), to the stopping rule; they need the recorded poses
+# beside the checkout (``ensure(..., poses=...)``)
+TABLE_GRASPS = ["La", "ET", "PE", "St", "LD", "MW", "PS", "Ri"]
+for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euclidean", True),
+                                    ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True)):
+    RECIPES[f"table-{_name}-2d-tax-preshaped"] = dict(
+        _recipe(2, _geometry, _dynamics, per_grasp=1), source="preshaped", grasps=TABLE_GRASPS,
+        dynamics_weight="balanced", back_constraints=True, back_constraint_kernel="taxonomy", iterations=RULE_CAP)
+
+
+def needs_poses(name: str) -> bool:
+    """Whether the model ``name`` is trained on the recorded poses (which a user's clone may not have)."""
+    return RECIPES[name].get("source") == "preshaped"
+
+
+# single-core seconds of each fit (its record's, 2026-12-24 VM), only to start the longest fits first
+_SECONDS = {"gphdm-2d-reversed-converged": 364, "table-gphdm-2d-bc": 122, "gphdm-3d-reversed": 96,
+            "gphdm-2d-reversed": 88, "table-gphlvm-2d-free": 36, "table-gphlvm-2d-tax": 21, "table-gpdm-2d-bc": 20,
+            "table-gphlvm-2d-bc": 19, "table-gpdm-2d-free": 19, "gphdm-2d": 17, "table-gplvm-2d-free": 15,
+            "table-gplvm-2d-tax": 15, "gphdm-3d": 13, "gphdm-3d-claims": 9, "table-gphdm-2d-tax": 8,
+            "table-gplvm-2d-bc": 8, "table-gphdm-2d-free": 7, "table-gpdm-2d-tax": 4,
+            "table-gphlvm-2d-tax-preshaped": 34, "table-gphdm-2d-tax-preshaped": 14,
+            "table-gplvm-2d-tax-preshaped": 11, "table-gpdm-2d-tax-preshaped": 6}
 
 _TRAIN = """
 import json, sys, torch, gphdm, gphdm.datasets
@@ -94,9 +120,14 @@ torch.set_num_threads(1)
 r = json.loads(sys.argv[1])
 m = gphdm.GPHDM(r["latent_dim"], geometry=r["geometry"], dynamics=r["dynamics"], dynamics_weight=r["dynamics_weight"],
                 back_constraints=r["back_constraints"], back_constraint_kernel=r.get("back_constraint_kernel", "data"))
-data = gphdm.datasets.hand_grasps(**r["data"])
+if r.get("source") == "preshaped":  # the recorded poses' files: sys.argv[3:5]
+    data = gphdm.datasets.preshaped_from_grasp_poses(sys.argv[3], sys.argv[4], **r["data"])
+else:
+    data = gphdm.datasets.hand_grasps(**r["data"])
 if r.get("subset") is not None:
     data = data.subset(r["subset"])
+if r.get("grasps") is not None:
+    data = data.subset([i for i, e in enumerate(data.end_nodes) if e in r["grasps"]])
 kw = {} if r["iterations"] is None else {"iterations": r["iterations"]}  # None: fit()'s default cap
 m.fit(data, seed=r["seed"], progress=False, **kw)
 m.save(sys.argv[2])
@@ -115,17 +146,20 @@ def cache_key(recipe: dict) -> str:
     return h.hexdigest()[:16]
 
 
-def ensure(names, workers: int = 2) -> dict:
-    """{name: path} of the trained models, training the missing ones (``workers`` processes at once)."""
+def ensure(names, workers: int = 2, poses=None) -> dict:
+    """{name: path} of the trained models, training the missing ones (``workers`` processes at once);
+    ``poses``: (npz, csv) of the recorded poses, for the models that need them (:func:`needs_poses`)."""
     unknown = sorted(set(names) - set(RECIPES))
     if unknown:
         raise KeyError(f"no recipe for the test model(s) {unknown}; known: {sorted(RECIPES)}")
+    if poses is None and any(needs_poses(n) for n in names):
+        raise ValueError(f"the test models {[n for n in names if needs_poses(n)]} need the recorded poses")
     folder = pathlib.Path(tempfile.gettempdir()) / "gphdm-test-cache"
     folder.mkdir(exist_ok=True)
     paths = {n: folder / f"{n}-{cache_key(RECIPES[n])}.pt" for n in names}
     retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
     todo = sorted((n for n, p in paths.items() if retrain or not _loads(p)),
-                  key=lambda n: -_COST[RECIPES[n]["geometry"]] * RECIPES[n]["latent_dim"] * (RECIPES[n]["iterations"] or DEFAULT_MAX_ITERATIONS))
+                  key=lambda n: -_SECONDS.get(n, 0))
     running: dict = {}
     failures = []
     while todo or running:
@@ -133,7 +167,8 @@ def ensure(names, workers: int = 2) -> dict:
             n = todo.pop(0)
             tmp = paths[n].with_suffix(".part")
             log = tempfile.TemporaryFile()  # not a pipe: a chatty process must not block on a full one
-            running[n] = (subprocess.Popen([sys.executable, "-c", _TRAIN, json.dumps(RECIPES[n]), str(tmp)],
+            extra = [str(f) for f in poses] if needs_poses(n) else []
+            running[n] = (subprocess.Popen([sys.executable, "-c", _TRAIN, json.dumps(RECIPES[n]), str(tmp), *extra],
                                            stdout=log, stderr=subprocess.STDOUT), tmp, log)
         for n, (p, tmp, log) in list(running.items()):
             if p.poll() is None:
