@@ -70,7 +70,8 @@ def pytest_collection_modifyitems(config, items):
     """Remember which trained models the selected tests need, so that one session trains them all at once
     (those on the recorded poses only when the poses are beside the checkout: their tests skip otherwise)."""
     names = {n for item in items for m in item.iter_markers("trained") for n in m.args}
-    config._gphdm_trained = sorted(n for n in names if GRASP_POSES_NPZ.is_file() or not trained.needs_poses(n))
+    poses = GRASP_POSES_NPZ.is_file() and GRASP_CLOSURE_CSV.is_file()
+    config._gphdm_trained = sorted(n for n in names if poses or not trained.needs_poses(n))
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,7 @@ from scipy.stats import spearmanr
 from gphdm.datasets import (Dataset, ShortTrajectoryWarning, from_grasp_poses, hand_grasps, load,
                             preshaped_from_grasp_poses, resolve_source, save, static_poses)
 from gphdm.datasets import preshaped
-from gphdm.datasets.hand_grasps import GRASP_CODES, JOINT_LOWER, JOINT_NAMES, JOINT_UPPER
+from gphdm.datasets.hand_grasps import GRASP_CODES, JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, REST_POSE
 from gphdm.errors import GPHDMError
 from gphdm.taxonomy import Taxonomy
 
@@ -230,9 +230,11 @@ def test_preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv):
 
 
 def test_preshaped_motions_open_the_hand_before_the_grasp(grasp_poses_npz, grasp_closure_csv):
-    """The preshape: flexion joints go below both their start and their end on the way (by the 0.1-0.3 rad
-    opening, less the progress towards a closing grasp by then), which the first generator's monotone
-    profiles do not (only by its 1e-3 noise; measured: at most 0.0017 rad, the second's at least 0.018)."""
+    """The preshape: the flexion joints, on average over them, go below both their start and their end on
+    the way (by the 0.1-0.3 rad opening, less the progress towards a closing grasp by then), which the first
+    generator's monotone profiles do not (only by its 1e-3 noise; measured: at most 0.0017 rad, the second's
+    at least 0.0099 per motion, median 0.03); and every joint stays within the built-in limits up to the noise (an
+    unclipped opening took the flexion joints 0.25 rad below theirs)."""
     def dip(ds):
         flex = preshaped.flexion_joints(ds.joint_names)
         out = []
@@ -242,13 +244,34 @@ def test_preshaped_motions_open_the_hand_before_the_grasp(grasp_poses_npz, grasp
         return np.array(out)
     second = dip(preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv))
     first = dip(from_grasp_poses(grasp_poses_npz, grasp_closure_csv))
-    assert second.min() > 0.01 and np.median(second) > 0.03 and first.max() < 0.005, (second, first.max())
+    assert second.min() > 0.005 and np.median(second) > 0.03 and first.max() < 0.003, (second, first.max())
+    ds = preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv)
+    limits = {n: (lo, up) for n, lo, up in zip(JOINT_NAMES, JOINT_LOWER, JOINT_UPPER)}
+    lower, upper = np.array([limits[n] for n in ds.joint_names]).T
+    y = ds.stacked().numpy()
+    assert (y > lower - 0.01).all() and (y < upper + 0.01).all(), ((lower - y).max(), (y - upper).max())
+
+
+def test_preshaped_motions_start_around_a_partly_closed_hand(grasp_poses_npz, grasp_closure_csv):
+    """The second generator's starts: on average a third of the way from the built-in rest to the recorded
+    poses' median (measured: within 0.021 rad on every joint over 38 motions), where the first generator's
+    starts are at the built-in rest (0.21 away)."""
+    with np.load(grasp_poses_npz, allow_pickle=False) as f:
+        median = np.median(f["joint_data"], axis=0)
+    ds = preshaped_from_grasp_poses(grasp_poses_npz, grasp_closure_csv)
+    built_in = np.array([dict(zip(JOINT_NAMES, REST_POSE))[n] for n in ds.joint_names])  # the file's joint order
+    rest = built_in + (median - built_in) / 3
+    for make, near in ((preshaped_from_grasp_poses, True), (from_grasp_poses, False)):
+        starts = np.array([t[0].numpy() for t in make(grasp_poses_npz, grasp_closure_csv).trajectories])
+        off = np.abs(starts.mean(axis=0) - rest).max()
+        assert (off < 0.04) if near else (off > 0.1), (make.__name__, off)
 
 
 def test_preshaped_reach_profiles():
     """Progress (a joint moved 10 rad, so the 2e-3 noise is 2e-4 of it) rises monotonically from 0 to 1 with
-    its speed peak before the middle (a beta profile with a < b; the first generator's minimum-jerk bells
-    are symmetric); the preshape alone (goal = rest) dips by the drawn opening at 55-70 % of the motion."""
+    its speed peak at 0.21-0.52 of the motion (and a few samples' noise) and mostly before 0.45 (a beta profile with a < b after a
+    delay of at most 0.1; the first generator's minimum-jerk bells are symmetric); the preshape alone
+    (goal = rest) dips by the drawn opening at 55-70 % of the motion, and no lower than a joint's limit."""
     rng = np.random.default_rng(0)
     groups = np.array([0])
     peaks = []
@@ -256,11 +279,14 @@ def test_preshaped_reach_profiles():
         m = preshaped.preshaped_reach(np.zeros(1), np.full(1, 10.0), groups, np.zeros(1, bool), 200, rng)[:, 0] / 10
         assert abs(m[0]) < 2e-3 and abs(m[-1] - 1) < 2e-3 and (np.diff(m) > -1e-3).all()
         peaks.append(np.argmax(np.diff(m)) / 199)
-    assert max(peaks) < 0.55 and np.median(peaks) < 0.45, (max(peaks), np.median(peaks))
+    assert 0.2 < min(peaks) and max(peaks) < 0.56 and np.median(peaks) < 0.45, (min(peaks), max(peaks))
     for _ in range(20):
         m = preshaped.preshaped_reach(np.zeros(2), np.zeros(2), np.array([1, 1]), np.array([True, False]), 200, rng)
         assert 0.09 < -m[:, 0].min() < 0.31 and 0.55 - 0.02 < np.argmin(m[:, 0]) / 199 < 0.7 + 0.02
         assert np.abs(m[:, 1]).max() < 0.01  # a joint that is not a flexion joint is not opened
+        m = preshaped.preshaped_reach(np.full(1, 0.05), np.full(1, 0.05), np.array([1]), np.array([True]), 200, rng,
+                                      lower=np.zeros(1))
+        assert m.min() > -0.01 and m.min() < 0.01  # opened as far as its limit, not beyond
 
 
 def test_preshaped_noise_is_correlated():

@@ -2,9 +2,9 @@
 geodesics, recursive mean prediction, conditional optimization, Motion files and error cases.
 
 Fast tests use tiny models (one motion per grasp, a few training iterations). The ``slow`` tests use
-GPHDMs (2-D and 3-D) trained at fit()'s default cap on subsets of the built-in data (tests/trained.py: trained
-once per session, in parallel with the other test models, and cached across sessions unless the training
-code changed).
+GPHDMs (2-D and 3-D) trained on subsets of the built-in data, at fit()'s default cap (the mean-prediction
+claim's: to the stopping rule; tests/trained.py: trained once per session, in parallel with the other test
+models, and cached across sessions unless the training code changed).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Models trained on the built-in data for the slow tests, shared between test modules.
+"""Models trained for the slow tests (on the built-in data, four on the recorded poses), shared between test modules.
 
 A test asks for models with ``@pytest.mark.trained("name", ...)`` and the ``trained_models`` fixture
 (conftest.py); the session trains every model that the selected tests need once, two processes at a
@@ -24,7 +24,8 @@ import gphdm
 
 SRC = pathlib.Path(gphdm.__file__).resolve().parent
 JOINTS = 24  # of the built-in data
-# Every test model is trained with the shipped fit on subsets of the built-in data that CI affords on 2 cores,
+# Every test model is trained with the shipped fit on subsets of the built-in data (four: of the second
+# generator's motions to the recorded poses) that CI affords on 2 cores,
 # no budget of the suite's own: Table I's models and the generation claims' model to the stopping rule (under a
 # cap that the rule reaches first), the generation mechanics' models at fit()'s default cap; each model's record
 # says whether it converged.
@@ -50,9 +51,10 @@ GENERATION_MOTIONS_REVERSED = GENERATION_MOTIONS + [i + 19 for i in GENERATION_M
 
 
 def _recipe(latent_dim: int, geometry: str, dynamics: bool, **data) -> dict:
-    """fit()'s default cap and the same seed for every model; the dynamics prior weighted by Dy/D ('balanced',
-    as the CLI's demo and compare), the latent prior of the models without dynamics by 1; ``data``: keyword
-    arguments of gphdm.datasets.hand_grasps (default: the built-in dataset itself)."""
+    """fit()'s default cap (a recipe's ``iterations`` may set another) and the same seed for every model; the
+    dynamics prior weighted by Dy/D ('balanced', as the CLI's demo and compare), the latent prior of the
+    models without dynamics by 1; ``data``: keyword arguments of gphdm.datasets.hand_grasps (default: the
+    built-in dataset itself), or of preshaped_from_grasp_poses with the recipe's ``source="preshaped"``."""
     return {"latent_dim": latent_dim, "geometry": geometry, "dynamics": dynamics,
             "dynamics_weight": JOINTS / latent_dim if dynamics else 1.0,
             "iterations": None, "seed": 0, "data": data, "back_constraints": False}
@@ -68,7 +70,7 @@ RECIPES = {
     # the generation claims (tests/test_generation_claims.py), on what CI affords (eight grasps, one motion each
     # and its reverse), fitted to the training stopping rule: at fit()'s default cap (1,000 iterations) it was
     # a fit in mid-creep (163.165) whose claims moved with the machine's rounding; the rule is reached at
-    # iteration 7,596 (170.042; 388 s on one core of the 2026-12-24 VM), under a cap of 12,000 so that a
+    # iteration 7,596 (170.042; 364-388 s on one core of the 2026-12-24 VM), under a cap of 12,000 so that a
     # machine that ends elsewhere still stops (its record then says so, and the claims tests print it)
     "gphdm-2d-reversed-converged": dict(_recipe(2, "hyperbolic", True, per_grasp=1, reverse=True), subset=CLAIM_MOTIONS,
                                         dynamics_weight="balanced", iterations=RULE_CAP),
@@ -134,8 +136,11 @@ m.save(sys.argv[2])
 """
 
 
-def cache_key(recipe: dict) -> str:
+def cache_key(recipe: dict, files=()) -> str:
+    """The model-side sources, the torch version, the recipe and the contents of the data ``files`` it reads."""
     h = hashlib.sha256()
+    for f in files:
+        h.update(pathlib.Path(f).read_bytes())
     for f in sorted(SRC.rglob("*.py")):
         rel = f.relative_to(SRC).as_posix()
         if rel.startswith(("generation/", "plotting/", "explorer/", "cli/", "metrics/")):
@@ -156,7 +161,7 @@ def ensure(names, workers: int = 2, poses=None) -> dict:
         raise ValueError(f"the test models {[n for n in names if needs_poses(n)]} need the recorded poses")
     folder = pathlib.Path(tempfile.gettempdir()) / "gphdm-test-cache"
     folder.mkdir(exist_ok=True)
-    paths = {n: folder / f"{n}-{cache_key(RECIPES[n])}.pt" for n in names}
+    paths = {n: folder / f"{n}-{cache_key(RECIPES[n], poses if needs_poses(n) else ())}.pt" for n in names}
     retrain = os.environ.get("GPHDM_TEST_RETRAIN") == "1"
     todo = sorted((n for n, p in paths.items() if retrain or not _loads(p)),
                   key=lambda n: -_SECONDS.get(n, 0))

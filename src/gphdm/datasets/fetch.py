@@ -61,7 +61,7 @@ def _download(url: str, target: Path, sha: str, timeout: float) -> None:
     except (urllib.error.URLError, OSError, ValueError) as exc:
         reason = getattr(exc, "reason", None) or exc
         raise GPHDMError(f"could not download {url} ({reason}); the recorded grasp poses need a network connection "
-                         "once (or pass the files yourself: --data poses:NPZ,CSV)") from None
+                         "once (or pass the files yourself: --data poses:NPZ,CSV or preshaped:NPZ,CSV)") from None
     if hashlib.sha256(data).hexdigest() != sha:
         raise GPHDMError(f"{url}: the downloaded file's SHA-256 does not match the expected {sha[:12]}... "
                          "(the file changed upstream or the download was corrupted); nothing was cached")

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from gphdm.datasets.dataset import Dataset
-from gphdm.datasets.hand_grasps import (GRASP_CODES, JOINT_NAMES, REST_POSE, check_count, check_seed,
-                                        jitter_rest, joint_groups, make_motions)
+from gphdm.datasets.hand_grasps import (GRASP_CODES, JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, REST_POSE,
+                                        check_count, check_seed, jitter_rest, joint_groups, make_motions)
 from gphdm.datasets.io import float_matrix, read_npz, require_keys, string_array
 from gphdm.datasets.preshaped import flexion_joints, preshaped_motions, preshaped_rest
 from gphdm.errors import GPHDMError
@@ -47,6 +47,13 @@ def _rest_pose(joints: list[str], poses: np.ndarray) -> np.ndarray:
     table = dict(zip(JOINT_NAMES, REST_POSE))
     median = np.median(poses, axis=0)
     return np.array([table.get(j, median[i]) for i, j in enumerate(joints)], dtype=np.float64)
+
+
+def _joint_limits(joints: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """The built-in (lower, upper) joint limits for joints it knows (by name); infinite for the others."""
+    table = {name: (lo, up) for name, lo, up in zip(JOINT_NAMES, JOINT_LOWER, JOINT_UPPER)}
+    limits = np.array([table.get(j, (-np.inf, np.inf)) for j in joints], dtype=np.float64)
+    return limits[:, 0], limits[:, 1]
 
 
 def _pick_rows(codes: list[str], per_grasp: int, rng: np.random.Generator) -> list[int]:
@@ -86,16 +93,18 @@ def preshaped_from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_gr
     """Preshaped reaches to recorded grasp poses: the goals of :func:`from_grasp_poses` (the same rows for
     the same ``seed``), motions by the second generator (:mod:`gphdm.datasets.preshaped`: skewed beta speed
     profiles, a grip-aperture preshape, resting poses around a partly closed hand, correlated noise, 25 to 50
-    samples), so that a result measured on the first generator's motions can be checked on motions it did
-    not make. Start node: the taxonomy root; end node: the pose's grasp code."""
+    samples; a joint the built-in tables know rests and opens within its limits), so that a result measured on
+    the first generator's motions can be checked on motions it did not make. Start node: the taxonomy root;
+    end node: the pose's grasp code."""
     seed, per_grasp = check_seed(seed), check_count(per_grasp, "per_grasp")
     taxonomy = Taxonomy.from_csv(taxonomy_csv)
     poses, codes, joints = read_grasp_poses(npz, taxonomy)
     rng = np.random.default_rng(seed)
     rows = _pick_rows(codes, per_grasp, rng)
     rest = _rest_pose(joints, poses)
-    pairs = [(preshaped_rest(rest, poses, rng), poses[r]) for r in rows]
-    motions = preshaped_motions(pairs, joint_groups(joints), flexion_joints(joints), rng)
+    lower, upper = _joint_limits(joints)
+    pairs = [(preshaped_rest(rest, poses, rng, lower, upper), poses[r]) for r in rows]
+    motions = preshaped_motions(pairs, joint_groups(joints), flexion_joints(joints), rng, lower)
     return Dataset(motions, [taxonomy.root] * len(rows), [codes[r] for r in rows], taxonomy, joints,
                    name=f"preshaped reaches to grasp poses {Path(npz).name} (seed={seed})",
                    sources=[f"{npz} pose {r} ({codes[r]})" for r in rows])

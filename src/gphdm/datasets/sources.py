@@ -29,6 +29,6 @@ def resolve_source(spec) -> Dataset:
                 raise GPHDMError(f"data source {text!r}: expected {kind}:NPZ,CSV (a pose .npz and a taxonomy .csv)")
             return make(*parts)
     if not text or not Path(text).exists():
-        raise GPHDMError(f"data source {text!r}: not 'builtin', 'poses', 'poses:NPZ,CSV', 'preshaped', "
-                         "'preshaped:NPZ,CSV' and no such dataset folder or .npz file")
+        raise GPHDMError(f"data source {text!r}: not 'builtin' nor any of 'poses', 'poses:NPZ,CSV', 'preshaped', "
+                         "'preshaped:NPZ,CSV', and no such dataset folder or .npz file")
     return load(text)
