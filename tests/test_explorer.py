@@ -141,8 +141,10 @@ def test_explore_embeds_a_motion_and_says_whether_it_converged(tiny, tmp_path, c
     m, path = tiny
     motion = _write_motion(tmp_path / "new.csv", m.dataset.joint_names, _new_motion().numpy())
     page = tmp_path / "e.html"
+    # the page's embedding against the library's under the same thread count (the CLI takes one thread on a
+    # busy machine, and an optimizer's end point moves with the reductions' order by ~1e-8)
     argv = ["explore", str(path), "--out", str(page), "--pairs", "La:St", "--methods", "geodesic", "--grid", "5",
-            "--motion", str(motion)]
+            "--motion", str(motion), "--threads", str(torch.get_num_threads())]
     assert main(argv) == 0
     [entry] = _page_data(page)["embedded"]
     emb = m.embed(_new_motion())
