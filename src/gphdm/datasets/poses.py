@@ -67,6 +67,21 @@ def _pick_rows(codes: list[str], per_grasp: int, rng: np.random.Generator) -> li
     return picked
 
 
+def _reaches_to_poses(npz, taxonomy_csv, per_grasp, seed, motions_for, label: str) -> Dataset:
+    """Reaches to ``per_grasp`` recorded poses of each grasp type (the rows drawn with ``seed``):
+    ``motions_for(rest, poses, rows, joints, rng)`` makes them from the built-in resting pose ``rest``.
+    Start node: the taxonomy root; end node: the pose's grasp code; joint names from the file."""
+    seed, per_grasp = check_seed(seed), check_count(per_grasp, "per_grasp")
+    taxonomy = Taxonomy.from_csv(taxonomy_csv)
+    poses, codes, joints = read_grasp_poses(npz, taxonomy)
+    rng = np.random.default_rng(seed)
+    rows = _pick_rows(codes, per_grasp, rng)
+    motions = motions_for(_rest_pose(joints, poses), poses, rows, joints, rng)
+    return Dataset(motions, [taxonomy.root] * len(rows), [codes[r] for r in rows], taxonomy, joints,
+                   name=f"{label} {Path(npz).name} (seed={seed})",
+                   sources=[f"{npz} pose {r} ({codes[r]})" for r in rows])
+
+
 def from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_grasp: int = 2, seed: int = 0) -> Dataset:
     """Reach-to-grasp motions that end at recorded grasp poses (docs/math.md Sec. 7, paper Sec. V).
 
@@ -75,17 +90,10 @@ def from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_grasp: int =
     slightly changed per motion. With the paper's 94 poses: 19 types, 38 motions, about 1,300 points.
     Start node: the taxonomy root; end node: the pose's grasp code. Joint names come from the file.
     """
-    seed, per_grasp = check_seed(seed), check_count(per_grasp, "per_grasp")
-    taxonomy = Taxonomy.from_csv(taxonomy_csv)
-    poses, codes, joints = read_grasp_poses(npz, taxonomy)
-    rng = np.random.default_rng(seed)
-    rows = _pick_rows(codes, per_grasp, rng)
-    rest = _rest_pose(joints, poses)
-    motions = make_motions([(jitter_rest(rest, rng), poses[r]) for r in rows], joint_groups(joints), rng)
-    ends = [codes[r] for r in rows]
-    return Dataset(motions, [taxonomy.root] * len(rows), ends, taxonomy, joints,
-                   name=f"grasp poses {Path(npz).name} (seed={seed})",
-                   sources=[f"{npz} pose {r} ({codes[r]})" for r in rows])
+    def motions_for(rest, poses, rows, joints, rng):
+        return make_motions([(jitter_rest(rest, rng), poses[r]) for r in rows], joint_groups(joints), rng)
+
+    return _reaches_to_poses(npz, taxonomy_csv, per_grasp, seed, motions_for, "grasp poses")
 
 
 def preshaped_from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_grasp: int = 2,
@@ -96,18 +104,12 @@ def preshaped_from_grasp_poses(npz: str | Path, taxonomy_csv: str | Path, per_gr
     samples; a joint the built-in tables know rests and opens within its limits), so that a result measured on
     the first generator's motions can be checked on motions it did not make. Start node: the taxonomy root;
     end node: the pose's grasp code."""
-    seed, per_grasp = check_seed(seed), check_count(per_grasp, "per_grasp")
-    taxonomy = Taxonomy.from_csv(taxonomy_csv)
-    poses, codes, joints = read_grasp_poses(npz, taxonomy)
-    rng = np.random.default_rng(seed)
-    rows = _pick_rows(codes, per_grasp, rng)
-    rest = _rest_pose(joints, poses)
-    lower, upper = _joint_limits(joints)
-    pairs = [(preshaped_rest(rest, poses, rng, lower, upper), poses[r]) for r in rows]
-    motions = preshaped_motions(pairs, joint_groups(joints), flexion_joints(joints), rng, lower)
-    return Dataset(motions, [taxonomy.root] * len(rows), [codes[r] for r in rows], taxonomy, joints,
-                   name=f"preshaped reaches to grasp poses {Path(npz).name} (seed={seed})",
-                   sources=[f"{npz} pose {r} ({codes[r]})" for r in rows])
+    def motions_for(rest, poses, rows, joints, rng):
+        lower, upper = _joint_limits(joints)
+        pairs = [(preshaped_rest(rest, poses, rng, lower, upper), poses[r]) for r in rows]
+        return preshaped_motions(pairs, joint_groups(joints), flexion_joints(joints), rng, lower)
+
+    return _reaches_to_poses(npz, taxonomy_csv, per_grasp, seed, motions_for, "preshaped reaches to grasp poses")
 
 
 def static_poses(npz: str | Path, taxonomy_csv: str | Path) -> Dataset:
