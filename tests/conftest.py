@@ -66,6 +66,7 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "trained(*names): the test uses these models of tests/trained.py")
 
 
+@pytest.hookimpl(trylast=True)  # after -k / -m deselected theirs: a subset trains only what it uses
 def pytest_collection_modifyitems(config, items):
     """Remember which trained models the selected tests need, so that one session trains them all at once
     (those on the recorded poses only when the poses are beside the checkout: their tests skip otherwise)."""
