@@ -83,8 +83,10 @@ RECIPES["gphdm-3d-claims"] = dict(_recipe(3, "hyperbolic", True, per_grasp=1), s
 # latents, every model to the stopping rule with the default weights (the 'balanced' dynamics weight), as
 # `gphdm compare --iterations 12000` trains them (at fit()'s default cap of 1,000, 9 of these 12 fits
 # stopped at the cap: measured 2026-12-24, the rule reached at 478-7,173 iterations)
-for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euclidean", True),
-                                    ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True)):
+#: the paper's four models: (name, geometry, dynamics)
+_PAPER_MODELS = (("gplvm", "euclidean", False), ("gpdm", "euclidean", True),
+                 ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True))
+for _name, _geometry, _dynamics in _PAPER_MODELS:
     for _protocol, _bc in (("bc", True), ("free", False), ("tax", True)):
         RECIPES[f"table-{_name}-2d-{_protocol}"] = dict(
             _recipe(2, _geometry, _dynamics, per_grasp=1), subset=TABLE_MOTIONS,
@@ -95,8 +97,7 @@ for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euc
 # taxonomy-based back-constraints (the default protocol), to the stopping rule; they need the recorded poses
 # beside the checkout (``ensure(..., poses=...)``)
 TABLE_GRASPS = ["La", "ET", "PE", "St", "LD", "MW", "PS", "Ri"]
-for _name, _geometry, _dynamics in (("gplvm", "euclidean", False), ("gpdm", "euclidean", True),
-                                    ("gphlvm", "hyperbolic", False), ("gphdm", "hyperbolic", True)):
+for _name, _geometry, _dynamics in _PAPER_MODELS:
     RECIPES[f"table-{_name}-2d-tax-preshaped"] = dict(
         _recipe(2, _geometry, _dynamics, per_grasp=1), source="preshaped", grasps=TABLE_GRASPS,
         dynamics_weight="balanced", back_constraints=True, back_constraint_kernel="taxonomy", iterations=RULE_CAP)

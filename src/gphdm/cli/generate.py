@@ -26,7 +26,9 @@ def _method_options(args) -> dict:
 
 def _fitted_noise(motion) -> bool:
     """Whether a motion's path had the model's fitted dynamics noise (or no dynamics noise of its own)."""
-    return motion.info.get("dynamics_noise_from", "the model's fitted noise") == "the model's fitted noise"
+    from gphdm.generation.conditional import FITTED_NOISE
+
+    return motion.info.get("dynamics_noise_from", FITTED_NOISE) == FITTED_NOISE
 
 
 def _all_pairs(args, options: dict) -> int:

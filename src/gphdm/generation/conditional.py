@@ -34,7 +34,7 @@ from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.optim.driver import StoppingRule
 
 __all__ = ["conditional_path", "conditional_objective", "conditional_dynamics_log_prob", "dynamics_posterior_with_noise",
-           "training_steps_variance", "steps_noise_posterior", "initial_path", "off_data", "DEFAULT_ITERATIONS", "OFF_DATA_VARIANCE"]
+           "training_steps_variance", "steps_noise_posterior", "steps_noise_label", "FITTED_NOISE", "initial_path", "off_data", "DEFAULT_ITERATIONS", "OFF_DATA_VARIANCE"]
 
 #: The cap on L-BFGS iterations. Measured 2026-12-19 (40-point paths, far class pairs): on the generation
 #: benchmark's 2-D model with reversed motions (1,338 points) 10 of 10 reach the rule in 108-187 iterations;
@@ -326,6 +326,15 @@ def dynamics_posterior_with_noise(model, own, noise: torch.Tensor, what: str = "
     return post, jitter.max
 
 
+#: What a path's or an embedding's dynamics noise is (``info["dynamics_noise_from"]``) when it is the model's.
+FITTED_NOISE = "the model's fitted noise"
+
+
+def steps_noise_label(fraction: float) -> str:
+    """What the noise of :func:`steps_noise_posterior` is, for ``info["dynamics_noise_from"]``."""
+    return f"the training steps' variance x {fraction:g}"
+
+
 #: model -> (the model's dynamics posterior, fraction, posterior with that noise, noise, jitter): one factorization
 #: per model and fraction, rebuilt when the model's own posterior is (its parameters changed).
 _STEPS_NOISE_POSTERIORS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
@@ -504,10 +513,10 @@ def _path_dynamics(model, dynamics_noise):
         if dynamics_noise != "model":
             raise GPHDMError(f'dynamics_noise must be "model" or a fraction of the training steps\' variance, '
                              f"got {dynamics_noise!r}")
-        return own, own.noise.detach(), "the model's fitted noise", 0.0
+        return own, own.noise.detach(), FITTED_NOISE, 0.0
     fraction = number(dynamics_noise, "dynamics_noise", allow_zero=False)
     if own.targets.shape[0] < 2:
         raise GPHDMError("dynamics_noise as a fraction of the training steps' variance needs at least two training "
                          'steps; this model has one (use dynamics_noise="model")')
     post, noise, jitter = steps_noise_posterior(model, fraction, "the path's dynamics prior (dynamics_noise)")
-    return post, noise, f"the training steps' variance x {fraction:g}", jitter
+    return post, noise, steps_noise_label(fraction), jitter

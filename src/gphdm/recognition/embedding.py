@@ -57,8 +57,8 @@ from gphdm._validate import integer, number
 from gphdm.distributions import standard_wrapped_log_prob
 from gphdm.errors import GPHDMError, NumericalError
 from gphdm.generation._path_optimizer import FTOL, minimize_path
-from gphdm.generation.conditional import (conditional_dynamics_log_prob, dynamics_curvature_of_path,
-                                         steps_noise_posterior)
+from gphdm.generation.conditional import (FITTED_NOISE, conditional_dynamics_log_prob, dynamics_curvature_of_path,
+                                         steps_noise_label, steps_noise_posterior)
 from gphdm.generation.pullback import jacobian_mean
 from gphdm.models.gp import cholesky_with_jitter, record_jitter
 from gphdm.recognition.alignment import dtw
@@ -168,13 +168,13 @@ def embedding_prior(model, dynamics_weight=None, dynamics_noise=None) -> Embeddi
         if dynamics_noise != "model":
             raise GPHDMError(f'dynamics_noise must be a fraction of the training steps\' variance or "model", '
                              f"got {dynamics_noise!r}")
-        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise")
+        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), FITTED_NOISE)
     fraction = EMBED_STEP_NOISE if dynamics_noise is None else number(dynamics_noise, "dynamics_noise")
     if own.targets.shape[0] < 2:  # one training step: no spread to take
-        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), "the model's fitted noise",
+        return EmbeddingPrior(beta1, beta2, own, own.noise.detach(), FITTED_NOISE,
                               fallback="the model has one training step: no steps' variance to take")
     post, noise, jitter = steps_noise_posterior(model, fraction, "a new motion's dynamics prior")
-    return EmbeddingPrior(beta1, beta2, post, noise, f"the training steps' variance x {fraction:g}", jitter)
+    return EmbeddingPrior(beta1, beta2, post, noise, steps_noise_label(fraction), jitter)
 
 
 def embedding_objective(model, X: torch.Tensor, Yc: torch.Tensor, obs: list[int], dynamics_weight=None,
